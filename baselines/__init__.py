@@ -1,0 +1,1 @@
+"""Policy heads and training (see issue: learning from demonstrations)."""

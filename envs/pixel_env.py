@@ -1,0 +1,188 @@
+"""A Gymnasium env over one MetaWorld v3 task whose observation is an upright RGB frame + proprio.
+
+Observation (``gymnasium.spaces.Dict``):
+
+* ``image``: uint8 ``(H, W, 3)``, upright (the ``corner*`` cameras render upside-down and are turned).
+* ``proprio``: float32 ``(4,)``: end-effector position x, y, z (metres, world frame) and the
+  gripper opening (0 closed .. 1 open), i.e. dims 0-3 of MetaWorld's 39-d state.
+
+``info`` carries MetaWorld's metrics (``success`` is 1.0/0.0), the full 39-d state under ``state``
+(what the scripted experts read), the ``episode_seed`` that reproduces the episode via
+``reset(seed=episode_seed)``, and the camera and render profile in use.
+
+Seeding follows Gymnasium: ``reset(seed=s)`` fixes the start (object and goal positions, hence
+frames) in any process; ``reset()`` continues a seeded sequence of fresh starts. MetaWorld itself
+ignores reset seeds and draws from 50 presampled starts; here each episode's random reset vector is
+drawn from a generator seeded with that episode's seed.
+
+Example:
+    >>> env = MetaWorldPixelEnv("bin-picking", camera="corner4", render_profile="fast")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs["image"].shape, obs["proprio"].shape
+    ((224, 224, 3), (4,))
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from .rendering import DEFAULT_RENDER_PROFILE, SafeRenderer, get_render_profile
+from .tasks import TaskSpec, get_task
+
+PROPRIO_DIMS = ("hand_x", "hand_y", "hand_z", "gripper_opening")
+CAMERAS = ("corner", "corner2", "corner3", "corner4", "topview", "behindGripper", "gripperPOV")
+UPSIDE_DOWN_CAMERAS = frozenset({"corner", "corner2", "corner3", "corner4"})
+_SEED_MAX = 2**31 - 1
+
+
+class MetaWorldPixelEnv(gym.Env):
+    """Pixel observations of a MetaWorld v3 task with Gymnasium seeding (see module docstring).
+
+    Args:
+        task: display name (``BinPicking``) or MetaWorld name (``bin-picking-v3``).
+        camera: one of :data:`CAMERAS`; defaults to the task table's camera.
+        image_size: square frame size in pixels, or ``(height, width)``.
+        horizon: steps until ``truncated``; defaults to the task table's horizon.
+        render_profile: a name from ``RENDER_PROFILES`` (``benchmark`` keeps shadows, ``fast`` does not).
+        terminate_on_success: end the episode (``terminated=True``) at the first success.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 80}
+
+    def __init__(
+        self,
+        task: str | TaskSpec = "BinPicking",
+        camera: str | None = None,
+        image_size: int | tuple[int, int] | None = None,
+        horizon: int | None = None,
+        render_profile: str = DEFAULT_RENDER_PROFILE,
+        terminate_on_success: bool = False,
+        render_mode: str | None = "rgb_array",
+    ):
+        self.task = get_task(task)
+        self.camera = camera or self.task.camera
+        if self.camera not in CAMERAS:
+            raise ValueError(f"unknown camera {self.camera!r}; valid cameras: {', '.join(CAMERAS)}")
+        size = image_size or self.task.resolution
+        self.height, self.width = (size, size) if isinstance(size, int) else tuple(size)
+        if min(self.height, self.width) < 16:
+            raise ValueError(f"image_size {size!r} is too small; use at least 16 pixels")
+        self.horizon = int(horizon or self.task.horizon)
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon!r}")
+        self.render_profile = get_render_profile(render_profile)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: 'rgb_array' or None")
+        self.render_mode = render_mode
+        self.terminate_on_success = bool(terminate_on_success)
+
+        from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+
+        self._mw = ALL_V3_ENVIRONMENTS[self.task.env_name]()
+        self._mw._set_task_called = True
+        self._mw._partially_observable = False  # the goal is part of info["state"]
+        self._mw._freeze_rand_vec = False
+        self._mw.seeded_rand_vec = True  # draw reset vectors from self._mw.np_random, which we seed
+        self._mw.max_path_length = self.horizon
+        self._renderer: SafeRenderer | None = None
+
+        state_space = self._mw.sawyer_observation_space
+        self.observation_space = spaces.Dict(
+            {
+                "image": spaces.Box(0, 255, (self.height, self.width, 3), np.uint8),
+                "proprio": spaces.Box(
+                    state_space.low[:4].astype(np.float32), state_space.high[:4].astype(np.float32), dtype=np.float32
+                ),
+            }
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self._seed_rng = np.random.default_rng()
+        self._t = 0
+        self._episode_seed: int | None = None
+        self._frame: np.ndarray | None = None
+
+    # -- helpers -----------------------------------------------------------------------------
+    @property
+    def unwrapped_metaworld(self):
+        """The underlying MetaWorld env (physics, model and data)."""
+        return self._mw
+
+    @property
+    def renderer(self) -> SafeRenderer:
+        """This env's renderer, made on first use so each worker process gets its own GL context."""
+        if self._renderer is None:
+            self._renderer = SafeRenderer(
+                self._mw.model,
+                self.height,
+                self.width,
+                self.camera,
+                self.render_profile,
+                upright=self.camera in UPSIDE_DOWN_CAMERAS,
+            )
+        return self._renderer
+
+    @property
+    def elapsed_steps(self) -> int:
+        """Steps taken since the last reset."""
+        return self._t
+
+    def _observe(self, state: np.ndarray) -> dict[str, np.ndarray]:
+        self._frame = self.renderer.render(self._mw.data)
+        return {"image": self._frame, "proprio": state[:4].astype(np.float32)}
+
+    def _info(self, state: np.ndarray, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        info = dict(extra or {})
+        info["success"] = float(info.get("success", 0.0))
+        info["state"] = state
+        info["episode_seed"] = self._episode_seed
+        info["step"] = self._t
+        info["camera"] = self.camera
+        info["render_profile"] = self.render_profile.name
+        return info
+
+    # -- Gymnasium API -----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            if not 0 <= int(seed) <= _SEED_MAX:
+                raise ValueError(f"seed must be in [0, {_SEED_MAX}], got {seed!r}")
+            episode_seed = int(seed)
+            self._seed_rng = np.random.default_rng((episode_seed, 1))
+        else:
+            episode_seed = int(self._seed_rng.integers(_SEED_MAX))
+        self._episode_seed = episode_seed
+        self._mw.np_random = np.random.default_rng(episode_seed)
+        state, _ = self._mw.reset()
+        self._t = 0
+        return self._observe(state), self._info(state)
+
+    def step(self, action):
+        if self._episode_seed is None:
+            raise RuntimeError("call reset() before step()")
+        if self._t >= self.horizon:
+            raise RuntimeError(f"episode is over (horizon {self.horizon}); call reset()")
+        action = np.asarray(action, dtype=np.float32)
+        if action.shape != (4,):
+            raise ValueError(f"action must have shape (4,), got {action.shape}")
+        state, reward, _, _, mw_info = self._mw.step(action)
+        self._t += 1
+        info = self._info(state, mw_info)
+        terminated = bool(self.terminate_on_success and info["success"] > 0)
+        truncated = self._t >= self.horizon
+        return self._observe(state), float(reward), terminated, truncated, info
+
+    def render(self):
+        """The last observed frame (``render_mode='rgb_array'``)."""
+        if self.render_mode is None:
+            return None
+        return None if self._frame is None else self._frame.copy()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()

@@ -1,0 +1,92 @@
+"""The task table: the paper's 10 MetaWorld v3 tasks, and name lookup for every other v3 task.
+
+Example:
+    >>> from pvr_gym.envs.tasks import get_task
+    >>> get_task("BinPicking").env_name
+    'bin-picking-v3'
+    >>> get_task("bin-picking").horizon
+    175
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import re
+
+DEFAULT_CAMERA = "corner4"
+DEFAULT_RESOLUTION = 224
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    """One MetaWorld task as pvr-gym runs it.
+
+    Attributes:
+        display_name: CamelCase name used in env ids (``PVR-<display_name>-v0``).
+        env_name: MetaWorld v3 name, e.g. ``bin-picking-v3``.
+        horizon: steps per episode (the paper's horizons, inferred from its videos).
+        camera: default camera; ``corner*`` cameras are turned upright by the pixel env.
+        resolution: default square image size in pixels.
+        paper: whether the task is one of the paper's 10.
+    """
+
+    display_name: str
+    env_name: str
+    horizon: int = 175
+    camera: str = DEFAULT_CAMERA
+    resolution: int = DEFAULT_RESOLUTION
+    paper: bool = False
+
+
+PAPER_TASKS: tuple[TaskSpec, ...] = (
+    TaskSpec("Assembly", "assembly-v3", 175, paper=True),
+    TaskSpec("CoffeePull", "coffee-pull-v3", 175, paper=True),
+    TaskSpec("ButtonPressWall", "button-press-wall-v3", 125, paper=True),
+    TaskSpec("PickPlaceWall", "pick-place-wall-v3", 175, paper=True),
+    TaskSpec("BinPicking", "bin-picking-v3", 175, paper=True),
+    TaskSpec("DrawerOpen", "drawer-open-v3", 125, paper=True),
+    TaskSpec("PegInsertSide", "peg-insert-side-v3", 175, paper=True),
+    TaskSpec("ShelfPlace", "shelf-place-v3", 175, paper=True),
+    TaskSpec("Disassemble", "disassemble-v3", 175, paper=True),
+    TaskSpec("BoxClose", "box-close-v3", 175, paper=True),
+)
+
+
+def camel_case(env_name: str) -> str:
+    """``'peg-insert-side-v3'`` -> ``'PegInsertSide'``."""
+    stem = re.sub(r"-v\d+$", "", env_name)
+    return "".join(part.capitalize() for part in stem.split("-"))
+
+
+def _normalise(name: str) -> str:
+    return re.sub(r"[^a-z0-9]", "", re.sub(r"-v\d+$", "", name.lower()))
+
+
+@functools.cache
+def all_tasks() -> dict[str, TaskSpec]:
+    """Every MetaWorld v3 task, keyed by display name; the paper's 10 carry their own defaults."""
+    from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+
+    tasks = {t.display_name: t for t in PAPER_TASKS}
+    for env_name in ALL_V3_ENVIRONMENTS:
+        spec = TaskSpec(camel_case(env_name), env_name, horizon=175)
+        tasks.setdefault(spec.display_name, spec)
+    return tasks
+
+
+def get_task(name: str) -> TaskSpec:
+    """Look a task up by display name (``BinPicking``) or MetaWorld name (``bin-picking-v3``).
+
+    Raises:
+        ValueError: unknown task; the message lists the valid names.
+    """
+    if isinstance(name, TaskSpec):
+        return name
+    key = _normalise(name)
+    for spec in all_tasks().values():
+        if _normalise(spec.display_name) == key or _normalise(spec.env_name) == key:
+            return spec
+    paper = ", ".join(t.display_name for t in PAPER_TASKS)
+    others = ", ".join(sorted(t for t in all_tasks() if t not in {p.display_name for p in PAPER_TASKS}))
+    raise ValueError(f"unknown task {name!r}. The paper's tasks: {paper}. Other MetaWorld v3 tasks: {others}.")

@@ -1,0 +1,1 @@
+"""pvr_gym: frozen pre-trained visual representations for visuo-motor learning."""

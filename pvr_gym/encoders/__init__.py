@@ -1,0 +1,103 @@
+"""The PVR zoo: a registry of frozen pre-trained visual representations behind one interface.
+
+Example:
+    >>> from pvr_gym import encoders
+    >>> [s.name for s in encoders.list()]
+    ['efficientnet-lite0', 'efficientnet-lite2', 'random-efficientnet-lite2']
+    >>> enc = encoders.load("efficientnet-lite2", device="cpu", dtype="fp32")
+    >>> out = enc(images_uint8)   # out.global_ [B, 1280], out.tokens [B, 49, 1280]
+"""
+
+from __future__ import annotations
+
+import builtins
+from pathlib import Path
+
+from . import efficientnet  # noqa: F401  (registers the built-in PVRs)
+from .base import DTYPES, EncoderOutput, Preprocessing, PVREncoder
+from .registry import ENTRY_POINT_GROUP, PVRSpec, get_spec, register_pvr, registered, reload_entry_points
+from .weights import WeightsChecksumError, WeightsNotFoundError, WeightsSource, resolve, verify
+
+DEFAULT_PVR = "efficientnet-lite2"
+
+
+def list() -> builtins.list[PVRSpec]:  # noqa: A001  (mirrors timm.list_models)
+    """All registered PVRs, sorted by name."""
+    return [registered()[name] for name in sorted(registered())]
+
+
+def weights_available(name: str) -> bool:
+    """Whether ``name``'s weights can be found offline (always True for random-weight PVRs)."""
+    spec = get_spec(name)
+    if spec.random_weights or spec.weights is None:
+        return True
+    try:
+        resolve(name, spec.weights)
+        return True
+    except WeightsNotFoundError:
+        return False
+
+
+def load(
+    name: str = DEFAULT_PVR,
+    device: str = "cpu",
+    dtype: str = "fp32",
+    weights: str | Path | None = None,
+    allow_custom_weights: bool = False,
+    channels_last: bool = True,
+    seed: int = 0,
+) -> PVREncoder:
+    """Build a frozen PVR by name with its weights, verified by sha256.
+
+    Args:
+        name: a registry name (see :func:`list`).
+        device: torch device string.
+        dtype: ``fp32``, ``bf16`` or ``fp16`` autocast.
+        weights: explicit weights file (otherwise searched: see ``pvr_gym.encoders.weights``).
+        allow_custom_weights: accept a file whose sha256 differs from the registry's.
+        channels_last: channels-last memory format.
+        seed: initialisation seed for random-weight PVRs.
+    """
+    import torch
+
+    spec = get_spec(name)
+    if dtype not in DTYPES:
+        raise ValueError(f"unknown dtype {dtype!r}; valid: {', '.join(DTYPES)}")
+    sha = None
+    path = None
+    if not spec.random_weights and spec.weights is not None:
+        path = resolve(name, spec.weights, weights)
+        sha = verify(path, spec.weights.sha256, name, allow_mismatch=allow_custom_weights)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        backbone = spec.build(spec, path)
+    return PVREncoder(
+        backbone,
+        spec.preprocessing,
+        name=name,
+        global_dim=spec.global_dim,
+        token_dim=spec.token_dim,
+        device=device,
+        dtype=dtype,
+        channels_last=channels_last,
+        weights_sha256=sha,
+    )
+
+
+__all__ = [
+    "DEFAULT_PVR",
+    "ENTRY_POINT_GROUP",
+    "EncoderOutput",
+    "PVREncoder",
+    "PVRSpec",
+    "Preprocessing",
+    "WeightsChecksumError",
+    "WeightsNotFoundError",
+    "WeightsSource",
+    "get_spec",
+    "list",
+    "load",
+    "register_pvr",
+    "reload_entry_points",
+    "weights_available",
+]

@@ -1,0 +1,174 @@
+"""The encoder interface: uint8 images in, a global vector and local tokens out.
+
+Every PVR in the zoo is a :class:`PVREncoder`: it owns its preprocessing (resize, crop, value
+range, mean/std), device and dtype, is frozen, and runs under ``torch.inference_mode``.
+
+Example:
+    >>> from pvr_gym import encoders
+    >>> enc = encoders.load("efficientnet-lite2")
+    >>> out = enc(images_uint8)          # numpy or torch, (B, H, W, 3) uint8
+    >>> out.global_.shape, out.tokens.shape
+    (torch.Size([B, 1280]), torch.Size([B, 49, 1280]))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
+
+
+class EncoderOutput(NamedTuple):
+    """``global_``: ``[B, D]`` (CLS token / average pool / the model's head); ``tokens``:
+    ``[B, N, C]`` local features (ViT patch tokens without CLS, CNN map cells) or ``None``."""
+
+    global_: torch.Tensor
+    tokens: torch.Tensor | None
+
+
+@dataclasses.dataclass(frozen=True)
+class Preprocessing:
+    """How a PVR wants its pixels.
+
+    Attributes:
+        input_size: square side the network sees.
+        crop_pct: resize the shorter side to ``input_size / crop_pct``, then centre-crop
+            (1.0: resize straight to ``input_size``; frames already that size are untouched).
+        interpolation: ``bilinear`` or ``bicubic``.
+        value_range: pixel scale before normalisation: 1.0 for [0, 1], 255.0 for [0, 255] (R3M).
+        mean, std: per-channel normalisation applied after scaling to ``value_range``.
+    """
+
+    input_size: int = 224
+    crop_pct: float = 1.0
+    interpolation: str = "bilinear"
+    value_range: float = 1.0
+    mean: tuple[float, float, float] = (0.485, 0.456, 0.406)
+    std: tuple[float, float, float] = (0.229, 0.224, 0.225)
+
+
+IMAGENET = Preprocessing()
+
+
+class Backbone(nn.Module):
+    """What a PVR builder returns: ``forward(x) -> (global [B, D], tokens [B, N, C])`` on a
+    preprocessed float batch ``[B, 3, S, S]``."""
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # pragma: no cover
+        raise NotImplementedError
+
+
+class PVREncoder(nn.Module):
+    """A frozen PVR with its own preprocessing, device and dtype.
+
+    Args:
+        backbone: a :class:`Backbone`.
+        preprocessing: the PVR's :class:`Preprocessing`.
+        name: registry name (recorded in results).
+        global_dim: size of ``global_``.
+        token_dim: channels per token.
+        device: ``cpu``, ``cuda``, ``cuda:1``, ...
+        dtype: ``fp32``, ``bf16`` or ``fp16`` (autocast; outputs are always float32).
+        channels_last: use the channels-last memory format (faster for CNNs on CPU).
+        weights_sha256: hash of the weights file that was loaded (None for random weights).
+    """
+
+    def __init__(
+        self,
+        backbone: nn.Module,
+        preprocessing: Preprocessing,
+        name: str,
+        global_dim: int,
+        token_dim: int,
+        device: str | torch.device = "cpu",
+        dtype: str = "fp32",
+        channels_last: bool = True,
+        weights_sha256: str | None = None,
+    ):
+        super().__init__()
+        if dtype not in DTYPES:
+            raise ValueError(f"unknown dtype {dtype!r}; valid: {', '.join(DTYPES)}")
+        self.backbone = backbone
+        self.preprocessing = preprocessing
+        self.name = name
+        self.global_dim = global_dim
+        self.token_dim = token_dim
+        self.dtype_name = dtype
+        self.device = torch.device(device)
+        self.channels_last = channels_last
+        self.weights_sha256 = weights_sha256
+        mean = torch.tensor(preprocessing.mean).view(1, 3, 1, 1)
+        std = torch.tensor(preprocessing.std).view(1, 3, 1, 1)
+        # Fold value range and normalisation into one affine map of [0, 255] pixels.
+        scale = preprocessing.value_range / 255.0
+        self.register_buffer("_mul", scale / std, persistent=False)
+        self.register_buffer("_add", -mean / std, persistent=False)
+        self.requires_grad_(False)
+        self.eval()
+        self.to(self.device)
+        if channels_last:
+            self.backbone.to(memory_format=torch.channels_last)
+        self._num_tokens: int | None = None
+
+    def train(self, mode: bool = True) -> PVREncoder:
+        """Always stays in eval mode: PVRs are frozen (BatchNorm statistics included)."""
+        return super().train(False)
+
+    @property
+    def num_tokens(self) -> int:
+        """Tokens per image at the encoder's input size (found by one dummy forward, then cached)."""
+        if self._num_tokens is None:
+            size = self.preprocessing.input_size
+            dummy = np.zeros((1, size, size, 3), np.uint8)
+            self._num_tokens = int(self(dummy, tokens=True).tokens.shape[1])
+        return self._num_tokens
+
+    def preprocess(self, images: np.ndarray | torch.Tensor) -> torch.Tensor:
+        """uint8 ``[B, H, W, 3]`` (or ``[H, W, 3]``) -> normalised float ``[B, 3, S, S]`` on device."""
+        x = torch.as_tensor(images)
+        if x.dtype != torch.uint8:
+            raise TypeError(f"images must be uint8 RGB, got dtype {x.dtype}")
+        if x.ndim == 3:
+            x = x.unsqueeze(0)
+        if x.ndim != 4 or x.shape[-1] != 3:
+            raise ValueError(f"images must have shape [B, H, W, 3], got {tuple(x.shape)}")
+        x = x.to(self.device, non_blocking=True).permute(0, 3, 1, 2).float()
+        x = self._resize_crop(x)
+        x = x * self._mul + self._add
+        return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x.contiguous()
+
+    def _resize_crop(self, x: torch.Tensor) -> torch.Tensor:
+        p = self.preprocessing
+        h, w = x.shape[-2:]
+        if h == w == p.input_size:
+            return x
+        short = p.input_size if p.crop_pct >= 1.0 else int(math.floor(p.input_size / p.crop_pct))
+        if p.crop_pct >= 1.0 and h == w:
+            size = (p.input_size, p.input_size)
+        else:
+            scale = short / min(h, w)
+            size = (max(p.input_size, round(h * scale)), max(p.input_size, round(w * scale)))
+        x = F.interpolate(x, size=size, mode=p.interpolation, align_corners=False, antialias=True)
+        x = x.clamp_(0, 255)
+        top = (x.shape[-2] - p.input_size) // 2
+        left = (x.shape[-1] - p.input_size) // 2
+        return x[..., top : top + p.input_size, left : left + p.input_size]
+
+    @torch.inference_mode()
+    def forward(self, images: np.ndarray | torch.Tensor, tokens: bool = True) -> EncoderOutput:
+        """Encode a batch of uint8 RGB images; outputs are float32 on the encoder's device."""
+        x = self.preprocess(images)
+        use_autocast = self.dtype_name != "fp32"
+        with torch.autocast(self.device.type, dtype=DTYPES[self.dtype_name], enabled=use_autocast):
+            global_, toks = self.backbone(x)
+        return EncoderOutput(global_.float(), toks.float() if tokens else None)
+
+    def extra_repr(self) -> str:
+        return f"name={self.name!r}, device={self.device}, dtype={self.dtype_name}, global_dim={self.global_dim}"
