@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import weakref
 
 import numpy as np
 
@@ -126,6 +127,7 @@ class SafeRenderer:
         self._profile = profile
         self._upright = upright
         self._closed = False
+        self._finalizer = weakref.finalize(self, _free_renderer, self._renderer)
 
     def make_current(self) -> None:
         """Make this renderer's GL context current (needed before any direct ``mjr_*`` call)."""
@@ -151,20 +153,21 @@ class SafeRenderer:
 
     def close(self) -> None:
         """Free the render context inside its own GL context, then the GL context."""
-        if self._closed:
-            return
         self._closed = True
-        r = self._renderer
-        if r._mjr_context is not None:
-            self.make_current()
-            r._mjr_context.free()
-            r._mjr_context = None
-        if r._gl_context is not None:
-            r._gl_context.free()
-            r._gl_context = None
+        self._finalizer()
 
-    def __del__(self) -> None:
-        try:
-            self.close()
-        except Exception:  # interpreter shutdown: GL may already be gone
-            pass
+
+def _free_renderer(renderer) -> None:
+    """Free in the right order: the MjrContext with its own GL context current, then that context.
+
+    Runs on ``close()``, on garbage collection and at interpreter exit (``weakref.finalize``
+    runs before modules are torn down, so EGL is still there).
+    """
+    if renderer._mjr_context is not None:
+        if renderer._gl_context is not None:
+            renderer._gl_context.make_current()
+        renderer._mjr_context.free()
+        renderer._mjr_context = None
+    if renderer._gl_context is not None:
+        renderer._gl_context.free()
+        renderer._gl_context = None

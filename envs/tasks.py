@@ -53,6 +53,22 @@ PAPER_TASKS: tuple[TaskSpec, ...] = (
 )
 
 
+# MetaWorld 3.1.1's v3 task names (metaworld.env_dict.ALL_V3_ENVIRONMENTS; a test keeps them in sync),
+# listed here so that registering env ids does not import MetaWorld and MuJoCo.
+METAWORLD_V3_TASKS: tuple[str, ...] = (
+    "assembly-v3", "basketball-v3", "bin-picking-v3", "box-close-v3", "button-press-topdown-v3",
+    "button-press-topdown-wall-v3", "button-press-v3", "button-press-wall-v3", "coffee-button-v3",
+    "coffee-pull-v3", "coffee-push-v3", "dial-turn-v3", "disassemble-v3", "door-close-v3", "door-lock-v3",
+    "door-open-v3", "door-unlock-v3", "hand-insert-v3", "drawer-close-v3", "drawer-open-v3", "faucet-open-v3",
+    "faucet-close-v3", "hammer-v3", "handle-press-side-v3", "handle-press-v3", "handle-pull-side-v3",
+    "handle-pull-v3", "lever-pull-v3", "pick-place-wall-v3", "pick-out-of-hole-v3", "pick-place-v3",
+    "plate-slide-v3", "plate-slide-side-v3", "plate-slide-back-v3", "plate-slide-back-side-v3",
+    "peg-insert-side-v3", "peg-unplug-side-v3", "soccer-v3", "stick-push-v3", "stick-pull-v3", "push-v3",
+    "push-wall-v3", "push-back-v3", "reach-v3", "reach-wall-v3", "shelf-place-v3", "sweep-into-v3",
+    "sweep-v3", "window-open-v3", "window-close-v3",
+)  # fmt: skip
+
+
 def camel_case(env_name: str) -> str:
     """``'peg-insert-side-v3'`` -> ``'PegInsertSide'``."""
     stem = re.sub(r"-v\d+$", "", env_name)
@@ -66,10 +82,8 @@ def _normalise(name: str) -> str:
 @functools.cache
 def all_tasks() -> dict[str, TaskSpec]:
     """Every MetaWorld v3 task, keyed by display name; the paper's 10 carry their own defaults."""
-    from metaworld.env_dict import ALL_V3_ENVIRONMENTS
-
     tasks = {t.display_name: t for t in PAPER_TASKS}
-    for env_name in ALL_V3_ENVIRONMENTS:
+    for env_name in METAWORLD_V3_TASKS:
         spec = TaskSpec(camel_case(env_name), env_name, horizon=175)
         tasks.setdefault(spec.display_name, spec)
     return tasks

@@ -1,0 +1,117 @@
+"""One validated description of a PVR environment, shared by the single env and the vector envs.
+
+:class:`PVREnvConfig` holds every option ``gym.make("PVR-...")`` accepts; the single-env factory
+and the batched vector env both read it, so both build the same observation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from .envs.rendering import DEFAULT_RENDER_PROFILE, RENDER_PROFILES
+from .envs.tasks import get_task
+from .wrappers.flare import DEFAULT_HISTORY
+from .wrappers.history import FeatureHistory
+from .wrappers.temporal import DEFAULT_TE_FREQUENCIES, DEFAULT_TE_SCALE, check_te_params
+
+TEMPORAL_MODES = ("none", "te", "flare", "stack")
+DEFAULT_PVR = "efficientnet-lite2"
+
+
+@dataclasses.dataclass(frozen=True)
+class PVREnvConfig:
+    """Options of a PVR env (all are keyword overrides at ``gym.make``).
+
+    Attributes:
+        task: display or MetaWorld name.
+        temporal: ``none``, ``te`` (temporal encoding), ``flare`` or ``stack`` (feature history).
+        pvr: encoder name in the zoo (``pvr_gym.encoders.list()``).
+        pvr_weights: explicit weights file (else searched offline, see ``pvr_gym.encoders.weights``).
+        allow_custom_weights: accept weights whose sha256 differs from the registry's.
+        device: torch device for the encoder.
+        dtype: ``fp32``, ``bf16`` or ``fp16`` autocast for the encoder.
+        tokens: add the ``tokens`` key (local features ``[N, C]``).
+        camera, image_size, horizon, render_profile, terminate_on_success: pixel env options.
+        te_frequencies, te_scale, te_mode: TE's T, s and formula reading.
+        progress: add ``progress`` = t / horizon (with ``temporal="te"`` or alone).
+        history: window length for ``flare`` / ``stack``.
+    """
+
+    task: str = "BinPicking"
+    temporal: str = "none"
+    pvr: str = DEFAULT_PVR
+    pvr_weights: str | None = None
+    allow_custom_weights: bool = False
+    device: str = "cpu"
+    dtype: str = "fp32"
+    tokens: bool = False
+    camera: str | None = None
+    image_size: int | None = None
+    horizon: int | None = None
+    render_profile: str = DEFAULT_RENDER_PROFILE
+    terminate_on_success: bool = False
+    te_frequencies: int = DEFAULT_TE_FREQUENCIES
+    te_scale: float = DEFAULT_TE_SCALE
+    te_mode: str = "paper"
+    progress: bool = False
+    history: int = DEFAULT_HISTORY
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> PVREnvConfig:
+        """Build and validate; an unknown option or value fails at once, listing the valid ones."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(kwargs) - set(names))
+        if unknown:
+            raise TypeError(
+                f"unknown option(s) {', '.join(map(repr, unknown))} for a PVR env; valid options: {', '.join(names)}"
+            )
+        cfg = cls(**kwargs)
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        from . import encoders
+        from .envs.pixel_env import CAMERAS
+
+        get_task(self.task)
+        if self.temporal not in TEMPORAL_MODES:
+            raise ValueError(f"unknown temporal mode {self.temporal!r}; valid: {', '.join(TEMPORAL_MODES)}")
+        encoders.get_spec(self.pvr)
+        if self.dtype not in encoders.DTYPES:
+            raise ValueError(f"unknown dtype {self.dtype!r}; valid: {', '.join(encoders.DTYPES)}")
+        if self.camera is not None and self.camera not in CAMERAS:
+            raise ValueError(f"unknown camera {self.camera!r}; valid cameras: {', '.join(CAMERAS)}")
+        if self.render_profile not in RENDER_PROFILES:
+            raise ValueError(f"unknown render profile {self.render_profile!r}; valid: {', '.join(RENDER_PROFILES)}")
+        if self.temporal == "te":
+            check_te_params(self.te_frequencies, self.te_scale, self.te_mode)
+        if self.temporal in ("flare", "stack"):
+            FeatureHistory(1, self.history, 1, self.temporal)  # validates history
+        _check_device(self.device)
+
+    def pixel_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for :class:`~pvr_gym.envs.MetaWorldPixelEnv`."""
+        return dict(
+            task=self.task,
+            camera=self.camera,
+            image_size=self.image_size,
+            horizon=self.horizon,
+            render_profile=self.render_profile,
+            terminate_on_success=self.terminate_on_success,
+        )
+
+    @property
+    def resolved_horizon(self) -> int:
+        return int(self.horizon or get_task(self.task).horizon)
+
+
+def _check_device(device: str) -> None:
+    import torch
+
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"invalid device {device!r}; use 'cpu', 'cuda', 'cuda:N' or 'mps'") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {device!r} requested but CUDA is not available here; use device='cpu'")

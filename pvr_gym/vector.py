@@ -1,0 +1,215 @@
+"""Batched PVR vector envs: sub-envs render in worker processes, one encoder forward per step.
+
+:class:`PVRVectorEnv` is a Gymnasium ``VectorEnv`` (what ``gym.make_vec("PVR-...")`` returns);
+:class:`PVRSB3VecEnv` is the same pipeline as a stable-baselines3 ``VecEnv``. In both, each
+sub-env is a :class:`~pvr_gym.envs.MetaWorldPixelEnv` in its own process (its own GL context),
+the encoder lives once in the main process, and the observation equals the single env's
+(``gym.make`` with the same id, options and seeds).
+
+Seeds follow Gymnasium: ``reset(seed=s)`` gives sub-env i the seed ``s + i``; autoresets continue
+each sub-env's seeded sequence of starts.
+
+Example:
+    >>> vec = gym.make_vec("PVR-BinPicking-TE-v0", num_envs=4)
+    >>> obs, info = vec.reset(seed=0)
+    >>> obs["pvr"].shape, obs["te"].shape
+    ((4, 1280), (4, 16))
+"""
+
+from __future__ import annotations
+
+import functools
+import multiprocessing
+import os
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AsyncVectorEnv, AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from .config import PVREnvConfig
+from .envs.pixel_env import MetaWorldPixelEnv
+from .wrappers.features import encode_images, feature_spaces
+from .wrappers.history import FeatureHistory
+from .wrappers.temporal import progress, progress_space, te_space, temporal_encoding
+
+
+class FeaturePipeline:
+    """The batched twin of the single-env wrapper stack (PVRFeatures -> fusion -> TE).
+
+    It keeps each sub-env's step counter and feature history and turns a batch of pixel
+    observations into the same Dict observation the wrappers produce.
+    """
+
+    def __init__(self, cfg: PVREnvConfig, encoder, num_envs: int, pixel_space: spaces.Dict):
+        self.cfg = cfg
+        self.encoder = encoder
+        self.num_envs = num_envs
+        self.t = np.zeros(num_envs, np.int64)
+        self.horizon = cfg.resolved_horizon
+        fusing = cfg.temporal in ("flare", "stack")
+        self.history = FeatureHistory(num_envs, cfg.history, encoder.global_dim, cfg.temporal) if fusing else None
+        new = {k: v for k, v in pixel_space.spaces.items() if k != "image"}
+        new.update(feature_spaces(encoder, cfg.tokens))
+        if self.history is not None:
+            new["pvr"] = spaces.Box(-np.inf, np.inf, (cfg.history * encoder.global_dim,), np.float32)
+        if cfg.temporal == "te":
+            new["te"] = te_space(cfg.te_frequencies)
+        if cfg.progress:
+            new["progress"] = progress_space()
+        self.single_observation_space = spaces.Dict(new)
+
+    def features(self, pixel_obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Encode a batch of frames (no state change)."""
+        feats = encode_images(self.encoder, pixel_obs["image"], self.cfg.tokens)
+        for key, value in pixel_obs.items():
+            if key != "image":
+                feats[key] = np.array(value, copy=True)
+        return feats
+
+    def observe(self, feats: dict[str, np.ndarray], t: np.ndarray, fused: np.ndarray | None) -> dict[str, np.ndarray]:
+        obs = dict(feats)
+        if fused is not None:
+            obs["pvr"] = fused
+        if self.cfg.temporal == "te":
+            obs["te"] = temporal_encoding(t, self.cfg.te_frequencies, self.cfg.te_scale, self.cfg.te_mode)
+        if self.cfg.progress:
+            obs["progress"] = progress(t, self.horizon)
+        return {k: obs[k] for k in self.single_observation_space.spaces}
+
+    def reset(self, feats: dict[str, np.ndarray], mask: np.ndarray | None = None) -> None:
+        mask = np.ones(self.num_envs, bool) if mask is None else mask
+        self.t[mask] = 0
+        if self.history is not None:
+            self.history.reset(feats["pvr"], mask)
+
+    def advance(self, feats: dict[str, np.ndarray], mask: np.ndarray) -> None:
+        self.t[mask] += 1
+        if self.history is not None:
+            self.history.push(feats["pvr"], mask)
+
+    def fused(self) -> np.ndarray | None:
+        return None if self.history is None else self.history.fused()
+
+
+def default_context() -> str:
+    """``forkserver`` on Linux (workers never inherit the parent's GL or torch threads), else ``spawn``."""
+    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+
+
+class PVRVectorEnv(gym.vector.VectorEnv):
+    """Gymnasium vector env of PVR observations with batched encoding (see module docstring).
+
+    Args:
+        cfg: the env options (as for ``gym.make``).
+        num_envs: number of sub-envs (worker processes).
+        autoreset_mode: ``NextStep`` (Gymnasium's default) or ``SameStep`` (final obs in info).
+        context: multiprocessing start method for the workers.
+        max_concurrency: at most this many workers step at once (defaults to the CPU count).
+        encoder: reuse an already loaded encoder.
+    """
+
+    def __init__(
+        self,
+        cfg: PVREnvConfig,
+        num_envs: int = 1,
+        autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP,
+        context: str | None = None,
+        max_concurrency: int | None = None,
+        encoder=None,
+    ):
+        from .factory import encoder_for
+
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        mode = AutoresetMode(autoreset_mode)
+        if mode == AutoresetMode.DISABLED:
+            raise ValueError("autoreset_mode 'Disabled' is not supported; use 'NextStep' or 'SameStep'")
+        self.cfg = cfg
+        self.num_envs = int(num_envs)
+        self.encoder = encoder if encoder is not None else encoder_for(cfg)
+        concurrency = max_concurrency or min(self.num_envs, os.cpu_count() or 1)
+        env_fn = functools.partial(MetaWorldPixelEnv, **cfg.pixel_kwargs())
+        self.pixel_envs = AsyncVectorEnv(
+            [env_fn] * self.num_envs,
+            shared_memory=True,
+            copy=False,
+            context=context or default_context(),
+            autoreset_mode=mode,
+            max_concurrency=concurrency if concurrency < self.num_envs else None,
+        )
+        self.pipeline = FeaturePipeline(cfg, self.encoder, self.num_envs, self.pixel_envs.single_observation_space)
+        self.single_observation_space = self.pipeline.single_observation_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.single_action_space = self.pixel_envs.single_action_space
+        self.action_space = self.pixel_envs.action_space
+        self.metadata = {"autoreset_mode": mode, "render_modes": ["rgb_array"]}
+        self.render_mode = "rgb_array"
+        self._autoreset = np.zeros(self.num_envs, bool)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        pixel_obs, info = self.pixel_envs.reset(seed=seed, options=options)
+        feats = self.pipeline.features(pixel_obs)
+        mask = None
+        if options is not None and "reset_mask" in (options or {}):
+            mask = np.asarray(options["reset_mask"], bool)
+        self.pipeline.reset(feats, mask)
+        self._autoreset[mask if mask is not None else slice(None)] = False
+        return self.pipeline.observe(feats, self.pipeline.t, self.pipeline.fused()), info
+
+    def step(self, actions):
+        pixel_obs, reward, terminated, truncated, info = self.pixel_envs.step(actions)
+        feats = self.pipeline.features(pixel_obs)
+        done = np.logical_or(terminated, truncated)
+        if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+            # Sub-envs that finished last step were reset by this call, ignoring their action.
+            self.pipeline.advance(feats, ~self._autoreset)
+            self.pipeline.reset(feats, self._autoreset)
+            self._autoreset = done
+        elif done.any():  # SameStep: the returned obs is the reset obs; the final obs goes into info
+            info = self._final_obs_into_info(info, feats, done)
+        else:
+            self.pipeline.advance(feats, np.ones(self.num_envs, bool))
+        obs = self.pipeline.observe(feats, self.pipeline.t, self.pipeline.fused())
+        return obs, reward, terminated, truncated, info
+
+    def _final_obs_into_info(self, info: dict, feats: dict[str, np.ndarray], done: np.ndarray) -> dict:
+        idx = np.flatnonzero(done)
+        final_pixels = {
+            key: np.stack([info["final_obs"][i][key] for i in idx]) for key in info["final_obs"][idx[0]].keys()
+        }
+        final_feats = self.pipeline.features(final_pixels)
+        # Advance every env with its real next feature: terminal features for done envs.
+        step_feats = {k: v.copy() for k, v in feats.items()}
+        for key in step_feats:
+            step_feats[key][idx] = final_feats[key]
+        self.pipeline.advance(step_feats, np.ones(self.num_envs, bool))
+        final_obs = self.pipeline.observe(step_feats, self.pipeline.t, self.pipeline.fused())
+        info = dict(info)
+        info["final_obs"] = np.array([None] * self.num_envs, dtype=object)
+        for i in idx:
+            info["final_obs"][i] = {k: v[i] for k, v in final_obs.items()}
+        self.pipeline.reset(feats, done)
+        return info
+
+    def render(self):
+        return self.pixel_envs.call("render")
+
+    def call(self, name: str, *args, **kwargs):
+        return self.pixel_envs.call(name, *args, **kwargs)
+
+    def close_extras(self, **kwargs):
+        self.pixel_envs.close()
+
+
+def make_pvr_vector_env(num_envs: int = 1, **kwargs: Any) -> PVRVectorEnv:
+    """Vector entry point of every ``PVR-*`` id (``gym.make_vec``).
+
+    Extra keyword arguments besides the env options: ``autoreset_mode``, ``context``,
+    ``max_concurrency``.
+    """
+    vector_opts = {k: kwargs.pop(k) for k in ("autoreset_mode", "context", "max_concurrency") if k in kwargs}
+    cfg = PVREnvConfig.from_kwargs(**kwargs)
+    return PVRVectorEnv(cfg, num_envs, **vector_opts)

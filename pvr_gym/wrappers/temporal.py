@@ -1,0 +1,140 @@
+"""Temporal encoding (TE) of the step since reset, the paper's fix for temporal entanglement.
+
+The paper's formula, with t the env step since reset:
+
+    gamma(t) = ( sin(2^k * pi * t / s^k), cos(2^k * pi * t / s^k) )  for k = 0 .. T-1
+
+The k-th pair has angular frequency ``pi * (2/s)^k``. Consequences worth knowing:
+
+* k = 0 is always ``(0, +-1)``: a parity bit, whatever ``s`` is;
+* ``s = 2`` makes every pair that parity bit (degenerate; a warning is raised);
+* ``s = 4`` gives periods 2, 4, 8, ..., 2^T like a binary counter.
+
+Defaults: ``mode="paper"``, ``T = 8``, ``s = 4``: periods 2 .. 256, so the code is unique for
+every step of a 175-step (or 256-step) episode. ``mode="normalized"`` is the NeRF-style reading
+``sin(2^k * pi * t / s)`` with ``s`` a horizon-like scale (frequencies rise with k). Values are
+interleaved per k: ``[sin_0, cos_0, sin_1, cos_1, ...]``.
+
+Example:
+    >>> np.round(temporal_encoding(1, num_frequencies=2, scale=4.0), 6)   # angles pi and pi/2
+    array([ 0., -1.,  1.,  0.], dtype=float32)
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+TE_MODES = ("paper", "normalized")
+DEFAULT_TE_FREQUENCIES = 8
+DEFAULT_TE_SCALE = 4.0
+
+
+def check_te_params(num_frequencies: int, scale: float, mode: str) -> None:
+    """Validate TE parameters; warns on the degenerate ``s <= 2`` of the paper's formula."""
+    if mode not in TE_MODES:
+        raise ValueError(f"unknown TE mode {mode!r}; valid modes: {', '.join(TE_MODES)}")
+    if int(num_frequencies) != num_frequencies or num_frequencies < 1:
+        raise ValueError(f"te_frequencies (T) must be a positive integer, got {num_frequencies!r}")
+    if not scale > 0:
+        raise ValueError(f"te_scale (s) must be > 0, got {scale!r}")
+    if mode == "paper" and scale <= 2:
+        warnings.warn(
+            f"te_scale={scale} <= 2 with the paper's formula: every channel pair is the parity of t or "
+            "oscillates faster; use s > 2 (default 4) for slow channels",
+            stacklevel=3,
+        )
+
+
+def temporal_encoding(
+    t: int | np.ndarray,
+    num_frequencies: int = DEFAULT_TE_FREQUENCIES,
+    scale: float = DEFAULT_TE_SCALE,
+    mode: str = "paper",
+) -> np.ndarray:
+    """gamma(t) as float32, shape ``t.shape + (2 * num_frequencies,)`` (see module docstring)."""
+    t = np.asarray(t, dtype=np.float64)
+    k = np.arange(num_frequencies, dtype=np.float64)
+    if mode == "paper":
+        freq = np.pi * (2.0 / scale) ** k
+    elif mode == "normalized":
+        freq = (2.0**k) * np.pi / scale
+    else:
+        raise ValueError(f"unknown TE mode {mode!r}; valid modes: {', '.join(TE_MODES)}")
+    angle = t[..., None] * freq
+    out = np.stack([np.sin(angle), np.cos(angle)], axis=-1)  # [..., T, 2]
+    return out.reshape(*t.shape, 2 * num_frequencies).astype(np.float32)
+
+
+def te_space(num_frequencies: int) -> spaces.Box:
+    return spaces.Box(-1.0, 1.0, (2 * num_frequencies,), np.float32)
+
+
+def progress_space() -> spaces.Box:
+    return spaces.Box(0.0, 1.0, (1,), np.float32)
+
+
+def progress(t: int | np.ndarray, horizon: int) -> np.ndarray:
+    """Normalised task progress ``t / horizon`` (clipped to [0, 1]) as float32 ``[..., 1]``."""
+    return np.clip(np.asarray(t, dtype=np.float32) / float(horizon), 0.0, 1.0)[..., None]
+
+
+class TemporalEncoding(gym.ObservationWrapper):
+    """Add ``te`` = gamma(t) and/or ``progress`` = t / horizon to a Dict observation.
+
+    t counts steps since the last reset (0 at reset).
+
+    Example:
+        >>> env = TemporalEncoding(PVRFeatures(MetaWorldPixelEnv("bin-picking"), enc), num_frequencies=8, scale=4)
+        >>> obs, _ = env.reset(seed=0); obs["te"].shape
+        (16,)
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        num_frequencies: int = DEFAULT_TE_FREQUENCIES,
+        scale: float = DEFAULT_TE_SCALE,
+        mode: str = "paper",
+        include_progress: bool = False,
+        horizon: int | None = None,
+        include_te: bool = True,
+    ):
+        super().__init__(env)
+        check_te_params(num_frequencies, scale, mode)
+        if not isinstance(env.observation_space, spaces.Dict):
+            raise TypeError("TemporalEncoding needs a Dict observation space")
+        self.num_frequencies = int(num_frequencies)
+        self.scale = float(scale)
+        self.mode = mode
+        self.include_progress = include_progress
+        self.horizon = int(horizon or getattr(env.unwrapped, "horizon", 0) or 0)
+        if include_progress and self.horizon < 1:
+            raise ValueError("include_progress needs a horizon (the env has none; pass horizon=)")
+        new = dict(env.observation_space.spaces)
+        self.include_te = include_te
+        if include_te:
+            new["te"] = te_space(self.num_frequencies)
+        if include_progress:
+            new["progress"] = progress_space()
+        self.observation_space = spaces.Dict(new)
+        self._t = 0
+
+    def reset(self, **kwargs):
+        self._t = 0
+        return super().reset(**kwargs)
+
+    def step(self, action):
+        self._t += 1
+        return super().step(action)
+
+    def observation(self, observation):
+        obs = dict(observation)
+        if self.include_te:
+            obs["te"] = temporal_encoding(self._t, self.num_frequencies, self.scale, self.mode)
+        if self.include_progress:
+            obs["progress"] = progress(self._t, self.horizon)
+        return obs
