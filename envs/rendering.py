@@ -8,6 +8,7 @@ live env's, which then renders black. Rendering also needs the env's own context
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import os
 import weakref
@@ -128,6 +129,9 @@ class SafeRenderer:
         self._upright = upright
         self._closed = False
         self._finalizer = weakref.finalize(self, _free_renderer, self._renderer)
+        self._finalizer.atexit = False  # exit is handled by _close_all_at_exit, before EGL terminates
+        _LIVE_RENDERERS.add(self)
+        _register_exit_hook()
 
     def make_current(self) -> None:
         """Make this renderer's GL context current (needed before any direct ``mjr_*`` call)."""
@@ -155,6 +159,27 @@ class SafeRenderer:
         """Free the render context inside its own GL context, then the GL context."""
         self._closed = True
         self._finalizer()
+
+
+_exit_hook_registered = False
+_LIVE_RENDERERS: weakref.WeakSet[SafeRenderer] = weakref.WeakSet()
+
+
+def _register_exit_hook() -> None:
+    # Registered after MuJoCo's first GL context (whose module registers eglTerminate at exit), so
+    # it runs first (atexit is LIFO) and frees every live renderer while EGL is still initialised.
+    global _exit_hook_registered
+    if not _exit_hook_registered:
+        atexit.register(_close_all_at_exit)
+        _exit_hook_registered = True
+
+
+def _close_all_at_exit() -> None:
+    for renderer in list(_LIVE_RENDERERS):
+        try:
+            renderer.close()
+        except Exception:  # nothing useful to do about a GL error at exit
+            pass
 
 
 def _free_renderer(renderer) -> None:
