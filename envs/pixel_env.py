@@ -71,7 +71,7 @@ class MetaWorldPixelEnv(gym.Env):
         self.height, self.width = (size, size) if isinstance(size, int) else tuple(size)
         if min(self.height, self.width) < 16:
             raise ValueError(f"image_size {size!r} is too small; use at least 16 pixels")
-        self.horizon = int(horizon or self.task.horizon)
+        self.horizon = int(self.task.horizon if horizon is None else horizon)
         if self.horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon!r}")
         self.render_profile = get_render_profile(render_profile)

@@ -103,7 +103,7 @@ class PVREnvConfig:
 
     @property
     def resolved_horizon(self) -> int:
-        return int(self.horizon or get_task(self.task).horizon)
+        return int(get_task(self.task).horizon if self.horizon is None else self.horizon)
 
 
 def _check_device(device: str) -> None:
