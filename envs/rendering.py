@@ -11,6 +11,7 @@ from __future__ import annotations
 import atexit
 import dataclasses
 import os
+import sys
 import weakref
 
 import numpy as np
@@ -124,6 +125,7 @@ class SafeRenderer:
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
         self._renderer = mujoco.Renderer(model, height=height, width=width)
+        _guard_against_llvm_clash()
         self._camera_id = cam_id
         self._profile = profile
         self._upright = upright
@@ -159,6 +161,25 @@ class SafeRenderer:
         """Free the render context inside its own GL context, then the GL context."""
         self._closed = True
         self._finalizer()
+
+
+def _guard_against_llvm_clash() -> None:
+    """Keep triton from loading after Mesa's software renderer (llvmpipe) in this process.
+
+    Both bundle LLVM; importing triton (which ``torch._dynamo``, and so timm/torchvision, pull in)
+    after a llvmpipe context exists segfaults. torch runs fine without triton on a CPU, and on an
+    NVIDIA EGL context there is no clash, so this only acts on software GL.
+    """
+    if "triton" in sys.modules:
+        return
+    try:
+        from OpenGL import GL
+
+        renderer = (GL.glGetString(GL.GL_RENDERER) or b"").decode(errors="replace").lower()
+    except Exception:  # no PyOpenGL or no current context: assume software GL to be safe
+        renderer = "unknown"
+    if any(name in renderer for name in ("llvmpipe", "softpipe", "unknown", "swrast")):
+        sys.modules["triton"] = None  # `import triton` now raises ImportError; torch treats it as absent
 
 
 _exit_hook_registered = False

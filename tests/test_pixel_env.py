@@ -168,3 +168,14 @@ def test_many_envs_created_and_closed_never_render_black():
 def test_bad_options_name_the_valid_choices(kwargs, match):
     with pytest.raises(ValueError, match=match):
         MetaWorldPixelEnv(**{"task": "BinPicking", **kwargs})
+
+
+def test_torch_imports_after_software_gl_without_crashing():
+    # Mesa's llvmpipe and triton both bundle LLVM; importing triton after a GL context segfaulted.
+    code = (
+        "import pvr_gym; from pvr_gym.envs import MetaWorldPixelEnv;"
+        "e=MetaWorldPixelEnv('BinPicking', render_profile='fast'); e.reset(seed=0);"
+        "import timm, torch._dynamo; from pvr_gym import encoders; encoders.load('efficientnet-lite0'); print('ok')"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]

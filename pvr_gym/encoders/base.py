@@ -78,6 +78,8 @@ class PVREncoder(nn.Module):
         dtype: ``fp32``, ``bf16`` or ``fp16`` (autocast; outputs are always float32).
         channels_last: use the channels-last memory format (faster for CNNs on CPU).
         weights_sha256: hash of the weights file that was loaded (None for random weights).
+        max_batch: split larger batches into chunks of this size (None: never). On CPU, cache
+            effects make very large batches slower per image, so the default there is 8.
     """
 
     def __init__(
@@ -91,6 +93,7 @@ class PVREncoder(nn.Module):
         dtype: str = "fp32",
         channels_last: bool = True,
         weights_sha256: str | None = None,
+        max_batch: int | None = -1,
     ):
         super().__init__()
         if dtype not in DTYPES:
@@ -116,6 +119,7 @@ class PVREncoder(nn.Module):
         if channels_last:
             self.backbone.to(memory_format=torch.channels_last)
         self._num_tokens: int | None = None
+        self.max_batch = (8 if self.device.type == "cpu" else None) if max_batch == -1 else max_batch
 
     def train(self, mode: bool = True) -> PVREncoder:
         """Always stays in eval mode: PVRs are frozen (BatchNorm statistics included)."""
@@ -164,6 +168,15 @@ class PVREncoder(nn.Module):
     @torch.inference_mode()
     def forward(self, images: np.ndarray | torch.Tensor, tokens: bool = True) -> EncoderOutput:
         """Encode a batch of uint8 RGB images; outputs are float32 on the encoder's device."""
+        images = torch.as_tensor(images)
+        n = 1 if images.ndim == 3 else len(images)
+        if self.max_batch is None or n <= self.max_batch:
+            return self._forward_chunk(images, tokens)
+        chunks = [self._forward_chunk(c, tokens) for c in torch.split(images, self.max_batch)]
+        toks = torch.cat([c.tokens for c in chunks]) if tokens else None
+        return EncoderOutput(torch.cat([c.global_ for c in chunks]), toks)
+
+    def _forward_chunk(self, images: torch.Tensor, tokens: bool) -> EncoderOutput:
         x = self.preprocess(images)
         use_autocast = self.dtype_name != "fp32"
         with torch.autocast(self.device.type, dtype=DTYPES[self.dtype_name], enabled=use_autocast):
