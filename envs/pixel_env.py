@@ -30,6 +30,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .perturbations import PerturbationSet
 from .rendering import DEFAULT_RENDER_PROFILE, SafeRenderer, get_render_profile
 from .tasks import TaskSpec, get_task
 
@@ -49,6 +50,12 @@ class MetaWorldPixelEnv(gym.Env):
         horizon: steps until ``truncated``; defaults to the task table's horizon.
         render_profile: a name from ``RENDER_PROFILES`` (``benchmark`` keeps shadows, ``fast`` does not).
         terminate_on_success: end the episode (``terminated=True``) at the first success.
+        perturbation: visual perturbation(s), e.g. ``"texture"``, ``"texture+light"``, ``"all"``
+            (see :mod:`pvr_gym.envs.perturbations`); None for the clean scene.
+        split: ``eval`` (held-out values, the default) or ``train``.
+        level: ``easy``, ``medium`` or ``hard``.
+        perturbation_mode: ``episode`` (new values each episode, drawn from its seed) or ``fixed``.
+        perturbation_seed: the seed of the values in ``fixed`` mode.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 80}
@@ -62,6 +69,11 @@ class MetaWorldPixelEnv(gym.Env):
         render_profile: str = DEFAULT_RENDER_PROFILE,
         terminate_on_success: bool = False,
         render_mode: str | None = "rgb_array",
+        perturbation: str | None = None,
+        split: str = "eval",
+        level: str = "medium",
+        perturbation_mode: str = "episode",
+        perturbation_seed: int = 0,
     ):
         self.task = get_task(task)
         self.camera = camera or self.task.camera
@@ -79,6 +91,8 @@ class MetaWorldPixelEnv(gym.Env):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: 'rgb_array' or None")
         self.render_mode = render_mode
         self.terminate_on_success = bool(terminate_on_success)
+        self.perturbations = PerturbationSet(perturbation, split, level, perturbation_mode, perturbation_seed)
+        self._perturbation_info: dict[str, Any] | None = None
 
         from metaworld.env_dict import ALL_V3_ENVIRONMENTS
 
@@ -89,6 +103,7 @@ class MetaWorldPixelEnv(gym.Env):
         self._mw.seeded_rand_vec = True  # draw reset vectors from self._mw.np_random, which we seed
         self._mw.max_path_length = self.horizon
         self._renderer: SafeRenderer | None = None
+        self.perturbations.bind(self)
 
         state_space = self._mw.sawyer_observation_space
         self.observation_space = spaces.Dict(
@@ -142,6 +157,8 @@ class MetaWorldPixelEnv(gym.Env):
         info["step"] = self._t
         info["camera"] = self.camera
         info["render_profile"] = self.render_profile.name
+        if self._perturbation_info is not None:
+            info["perturbation"] = self._perturbation_info
         return info
 
     # -- Gymnasium API -----------------------------------------------------------------------
@@ -158,6 +175,8 @@ class MetaWorldPixelEnv(gym.Env):
         self._mw.np_random = np.random.default_rng(episode_seed)
         state, _ = self._mw.reset()
         self._t = 0
+        if self.perturbations:
+            self._perturbation_info = self.perturbations.apply(self, episode_seed)
         return self._observe(state), self._info(state)
 
     def step(self, action):

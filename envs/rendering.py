@@ -157,6 +157,19 @@ class SafeRenderer:
             frame = np.ascontiguousarray(frame[::-1, ::-1])
         return frame
 
+    def segmentation(self, data) -> np.ndarray:
+        """Per-pixel geom id (``-1`` for background), oriented like :meth:`render` (for tests and masks)."""
+        import mujoco
+
+        self._renderer.update_scene(data, camera=self._camera_id)
+        self._renderer.enable_segmentation_rendering()
+        try:
+            seg = self._renderer.render()
+        finally:
+            self._renderer.disable_segmentation_rendering()
+        ids = np.where(seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM, seg[..., 0], -1)
+        return np.ascontiguousarray(ids[::-1, ::-1]) if self._upright else ids
+
     def close(self) -> None:
         """Free the render context inside its own GL context, then the GL context."""
         self._closed = True

@@ -36,6 +36,8 @@ class PVREnvConfig:
         te_frequencies, te_scale, te_mode: TE's T, s and formula reading.
         progress: add ``progress`` = t / horizon (with ``temporal="te"`` or alone).
         history: window length for ``flare`` / ``stack``.
+        perturbation, split, level, perturbation_mode, perturbation_seed: visual perturbations
+            (see :mod:`pvr_gym.envs.perturbations`).
     """
 
     task: str = "BinPicking"
@@ -56,6 +58,11 @@ class PVREnvConfig:
     te_mode: str = "paper"
     progress: bool = False
     history: int = DEFAULT_HISTORY
+    perturbation: str | None = None
+    split: str = "eval"
+    level: str = "medium"
+    perturbation_mode: str = "episode"
+    perturbation_seed: int = 0
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> PVREnvConfig:
@@ -89,6 +96,9 @@ class PVREnvConfig:
         if self.temporal in ("flare", "stack"):
             FeatureHistory(1, self.history, 1, self.temporal)  # validates history
         _check_device(self.device)
+        from .envs.perturbations import PerturbationSet
+
+        PerturbationSet(self.perturbation, self.split, self.level, self.perturbation_mode, self.perturbation_seed)
 
     def pixel_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for :class:`~pvr_gym.envs.MetaWorldPixelEnv`."""
@@ -99,6 +109,11 @@ class PVREnvConfig:
             horizon=self.horizon,
             render_profile=self.render_profile,
             terminate_on_success=self.terminate_on_success,
+            perturbation=self.perturbation,
+            split=self.split,
+            level=self.level,
+            perturbation_mode=self.perturbation_mode,
+            perturbation_seed=self.perturbation_seed,
         )
 
     @property

@@ -3,7 +3,9 @@
 ``<Task>`` is a display name from the task table (``BinPicking``, ``PegInsertSide``, and every
 other MetaWorld v3 task, e.g. ``SweepInto``). The optional temporal suffix picks the temporal
 input: ``TE`` (the paper's temporal encoding), ``FLARE`` (latent-flow baseline) or ``Stack``
-(feature stacking). The perturbation suffix is reserved for the perturbation suite.
+(feature stacking). The optional perturbation suffix (``Texture``, ``Light``, ``Camera``, ``Floor``,
+``Wall``, ``Color``) renders held-out (eval-split) variations of that kind, new each episode; any
+combination is available through ``perturbation="texture+light"`` (and ``split``, ``level``).
 
 Example:
     >>> import pvr_gym
@@ -19,31 +21,43 @@ import re
 
 import gymnasium as gym
 
+from .envs.perturbations import ID_SUFFIXES
 from .envs.rendering import DEFAULT_RENDER_PROFILE
 from .envs.tasks import PAPER_TASKS, all_tasks
 
 TEMPORAL_SUFFIXES = {"": "none", "TE": "te", "FLARE": "flare", "Stack": "stack"}
-_ID_RE = re.compile(r"^PVR-(?P<task>[A-Za-z0-9]+)(?:-(?P<temporal>TE|FLARE|Stack))?-v0$")
+_ID_RE = re.compile(
+    r"^PVR-(?P<task>[A-Za-z0-9]+)(?:-(?P<temporal>TE|FLARE|Stack))?(?:-(?P<perturbation>[A-Za-z]+))?-v0$"
+)
 _REGISTERED: list[str] = []
 
 
-def env_id(task: str, temporal: str = "none") -> str:
-    """``env_id("BinPicking", "te")`` -> ``'PVR-BinPicking-TE-v0'``."""
+def env_id(task: str, temporal: str = "none", perturbation: str | None = None) -> str:
+    """``env_id("BinPicking", "te", "texture")`` -> ``'PVR-BinPicking-TE-Texture-v0'``."""
     suffix = {v: k for k, v in TEMPORAL_SUFFIXES.items()}[temporal]
-    return f"PVR-{task}{'-' + suffix if suffix else ''}-v0"
+    pert = {v: k for k, v in ID_SUFFIXES.items()}[perturbation] if perturbation else ""
+    return f"PVR-{task}{'-' + suffix if suffix else ''}{'-' + pert if pert else ''}-v0"
 
 
 def parse_env_id(env_id_: str) -> dict[str, str]:
     """Split a ``PVR-*`` id into its parts; raises ``ValueError`` naming the valid grammar and tasks."""
     m = _ID_RE.match(env_id_)
     tasks = all_tasks()
-    if not m or m.group("task") not in tasks:
+    if (
+        not m
+        or m.group("task") not in tasks
+        or (m.group("perturbation") and m.group("perturbation") not in ID_SUFFIXES)
+    ):
         paper = ", ".join(t.display_name for t in PAPER_TASKS)
         raise ValueError(
-            f"{env_id_!r} is not a pvr-gym env id. Grammar: PVR-<Task>[-TE|-FLARE|-Stack]-v0; "
-            f"paper tasks: {paper} (all {len(tasks)} MetaWorld v3 tasks work; see pvr_gym.list_envs())"
+            f"{env_id_!r} is not a pvr-gym env id. Grammar: PVR-<Task>[-TE|-FLARE|-Stack][-<Perturbation>]-v0 "
+            f"with <Perturbation> one of {', '.join(ID_SUFFIXES)}; paper tasks: {paper} "
+            f"(all {len(tasks)} MetaWorld v3 tasks work; see pvr_gym.list_envs())"
         )
-    return {"task": m.group("task"), "temporal": TEMPORAL_SUFFIXES[m.group("temporal") or ""]}
+    out = {"task": m.group("task"), "temporal": TEMPORAL_SUFFIXES[m.group("temporal") or ""]}
+    if m.group("perturbation"):
+        out["perturbation"] = ID_SUFFIXES[m.group("perturbation")]
+    return out
 
 
 def register_envs() -> None:
@@ -52,15 +66,18 @@ def register_envs() -> None:
         return
     for task in all_tasks():
         for temporal in TEMPORAL_SUFFIXES.values():
-            id_ = env_id(task, temporal)
-            gym.register(
-                id=id_,
-                entry_point="pvr_gym.factory:make_pvr_env",
-                vector_entry_point="pvr_gym.vector:make_pvr_vector_env",
-                kwargs={"task": task, "temporal": temporal, "render_profile": DEFAULT_RENDER_PROFILE},
-                disable_env_checker=False,
-            )
-            _REGISTERED.append(id_)
+            for perturbation in (None, *ID_SUFFIXES.values()):
+                id_ = env_id(task, temporal, perturbation)
+                kwargs = {"task": task, "temporal": temporal, "render_profile": DEFAULT_RENDER_PROFILE}
+                if perturbation:
+                    kwargs.update(perturbation=perturbation, split="eval")
+                gym.register(
+                    id=id_,
+                    entry_point="pvr_gym.factory:make_pvr_env",
+                    vector_entry_point="pvr_gym.vector:make_pvr_vector_env",
+                    kwargs=kwargs,
+                )
+                _REGISTERED.append(id_)
 
 
 def list_envs(paper_only: bool = False) -> list[str]:

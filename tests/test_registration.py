@@ -8,7 +8,7 @@ import pvr_gym
 
 def test_ids_for_the_ten_tasks_and_all_variants():
     ids = pvr_gym.list_envs(paper_only=True)
-    assert len(ids) == 40
+    assert len(ids) == 40 * 8
     for task in ("BinPicking", "PegInsertSide", "ButtonPressWall", "BoxClose"):
         for suffix in ("", "-TE", "-FLARE", "-Stack"):
             assert f"PVR-{task}{suffix}-v0" in ids
@@ -17,7 +17,9 @@ def test_ids_for_the_ten_tasks_and_all_variants():
 
 
 def test_bad_id_lists_grammar():
-    with pytest.raises(ValueError, match=r"Grammar: PVR-<Task>\[-TE\|-FLARE\|-Stack\]-v0.*BinPicking"):
+    with pytest.raises(
+        ValueError, match=r"Grammar: PVR-<Task>\[-TE\|-FLARE\|-Stack\]\[-<Perturbation>\]-v0.*Texture.*BinPicking"
+    ):
         pvr_gym.parse_env_id("PVR-BinPicking-Fancy-v0")
 
 
