@@ -5,6 +5,7 @@ Examples::
     pvr-gym demo                       # scripted expert in PVR-BinPicking-TE-v0 + throughput table
     pvr-gym throughput --num-envs 4 --render-profile fast
     pvr-gym envs                       # the registered env ids
+    pvr-gym gallery --task all --perturbation all --out gallery.png
     pvr-gym pvr list                   # the PVR zoo and whether weights are present
 """
 
@@ -81,6 +82,25 @@ def _pvr_list(args: argparse.Namespace) -> None:
         print(f"| {s.name} | {s.family} | {s.architecture} | {s.global_dim} | {s.tokens} | {present} | {s.license} |")
 
 
+def _gallery(args: argparse.Namespace) -> None:
+    from .envs.perturbations import parse_perturbation
+    from .gallery import make_gallery, resolve_tasks
+
+    tasks = resolve_tasks(args.task)
+    names = parse_perturbation(args.perturbation)
+    costs = make_gallery(
+        tasks, names, args.out, split=args.split, level=args.level, seed=args.seed,
+        render_profile=args.render_profile, size=args.size,
+    )  # fmt: skip
+    print(f"wrote {args.out}: {len(tasks)} task(s) x {len(names) + 1} scenes ({args.split} split, level {args.level})")
+    clean = costs.get("clean", 0.0)
+    print(f"reset cost on {tasks[0]} ({args.render_profile} profile, mean of 5 resets):")
+    print("| scene | ms per reset | extra vs clean |")
+    print("|---|---:|---:|")
+    for name, ms in costs.items():
+        print(f"| {name} | {ms:.1f} | {ms - clean:+.1f} |")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pvr-gym", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -102,6 +122,17 @@ def build_parser() -> argparse.ArgumentParser:
     envs = sub.add_parser("envs", help="list the registered env ids")
     envs.add_argument("--all", action="store_true", help="every MetaWorld v3 task, not only the paper's 10")
     envs.set_defaults(func=_envs)
+
+    gal = sub.add_parser("gallery", help="PNG grid of the perturbations (task x perturbation) and their reset cost")
+    gal.add_argument("--task", default="BinPicking", help="task name, comma-separated names, or 'all' (the paper's 10)")
+    gal.add_argument("--perturbation", default="all", help="e.g. texture, texture+light, all")
+    gal.add_argument("--out", default="gallery.png")
+    gal.add_argument("--split", default="eval", help="train or eval")
+    gal.add_argument("--level", default="medium", help="easy, medium or hard")
+    gal.add_argument("--seed", type=int, default=0)
+    gal.add_argument("--size", type=int, default=224, help="tile size in pixels")
+    gal.add_argument("--render-profile", default="benchmark")
+    gal.set_defaults(func=_gallery)
 
     pvr = sub.add_parser("pvr", help="the PVR zoo")
     pvr_sub = pvr.add_subparsers(dest="pvr_command", required=True)
