@@ -60,10 +60,21 @@ class FeaturePipeline:
         if cfg.progress:
             new["progress"] = progress_space()
         self.single_observation_space = spaces.Dict(new)
+        frame_shape = pixel_space["image"].shape
+        self.frames = (
+            FeatureHistory(num_envs, encoder.frames, frame_shape, "stack", np.uint8) if encoder.is_video else None
+        )
 
-    def features(self, pixel_obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Encode a batch of frames (no state change)."""
-        feats = encode_images(self.encoder, pixel_obs["image"], self.cfg.tokens)
+    def features(self, pixel_obs: dict[str, np.ndarray], reset_mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Encode a batch of frames. Video PVRs first update each env's frame window: refilled where
+        ``reset_mask`` is set (all envs if None), the new frame appended elsewhere."""
+        images = pixel_obs["image"]
+        if self.frames is not None:
+            reset = np.ones(self.num_envs, bool) if reset_mask is None else reset_mask
+            self.frames.reset(images, reset)
+            self.frames.push(images, ~reset)
+            images = self.frames.window()
+        feats = encode_images(self.encoder, images, self.cfg.tokens)
         for key, value in pixel_obs.items():
             if key != "image":
                 feats[key] = np.array(value, copy=True)
@@ -92,6 +103,12 @@ class FeaturePipeline:
 
     def fused(self) -> np.ndarray | None:
         return None if self.history is None else self.history.fused()
+
+
+def _is_video(encoder, cfg: PVREnvConfig) -> bool:
+    from . import encoders
+
+    return encoder.is_video if encoder is not None else encoders.get_spec(cfg.pvr).frames > 1
 
 
 def default_context() -> str:
@@ -127,6 +144,11 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         mode = AutoresetMode(autoreset_mode)
         if mode == AutoresetMode.DISABLED:
             raise ValueError("autoreset_mode 'Disabled' is not supported; use 'NextStep' or 'SameStep'")
+        if mode == AutoresetMode.SAME_STEP and _is_video(encoder, cfg):
+            raise ValueError(
+                f"video PVR {cfg.pvr!r} is supported with NextStep autoreset (gym.make_vec), not SameStep "
+                "(the SB3 VecEnv); use a DummyVecEnv of gym.make envs for SB3"
+            )
         self.cfg = cfg
         self.num_envs = int(num_envs)
         self.encoder = encoder if encoder is not None else encoder_for(cfg)
@@ -150,28 +172,30 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         self._autoreset = np.zeros(self.num_envs, bool)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
-        pixel_obs, info = self.pixel_envs.reset(seed=seed, options=options)
-        feats = self.pipeline.features(pixel_obs)
         mask = None
-        if options is not None and "reset_mask" in (options or {}):
+        if options is not None and "reset_mask" in options:
             mask = np.asarray(options["reset_mask"], bool)
+        pixel_obs, info = self.pixel_envs.reset(seed=seed, options=options)
+        feats = self.pipeline.features(pixel_obs, reset_mask=mask)
         self.pipeline.reset(feats, mask)
         self._autoreset[mask if mask is not None else slice(None)] = False
         return self.pipeline.observe(feats, self.pipeline.t, self.pipeline.fused()), info
 
     def step(self, actions):
         pixel_obs, reward, terminated, truncated, info = self.pixel_envs.step(actions)
-        feats = self.pipeline.features(pixel_obs)
         done = np.logical_or(terminated, truncated)
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+            feats = self.pipeline.features(pixel_obs, reset_mask=self._autoreset)
             # Sub-envs that finished last step were reset by this call, ignoring their action.
             self.pipeline.advance(feats, ~self._autoreset)
             self.pipeline.reset(feats, self._autoreset)
             self._autoreset = done
-        elif done.any():  # SameStep: the returned obs is the reset obs; the final obs goes into info
-            info = self._final_obs_into_info(info, feats, done)
         else:
-            self.pipeline.advance(feats, np.ones(self.num_envs, bool))
+            feats = self.pipeline.features(pixel_obs, reset_mask=np.zeros(self.num_envs, bool))
+            if done.any():  # SameStep: the returned obs is the reset obs; the final obs goes into info
+                info = self._final_obs_into_info(info, feats, done)
+            else:
+                self.pipeline.advance(feats, np.ones(self.num_envs, bool))
         obs = self.pipeline.observe(feats, self.pipeline.t, self.pipeline.fused())
         return obs, reward, terminated, truncated, info
 
@@ -180,7 +204,8 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         final_pixels = {
             key: np.stack([info["final_obs"][i][key] for i in idx]) for key in info["final_obs"][idx[0]].keys()
         }
-        final_feats = self.pipeline.features(final_pixels)
+        final_feats = encode_images(self.encoder, final_pixels["image"], self.cfg.tokens)
+        final_feats.update({k: np.array(v) for k, v in final_pixels.items() if k != "image"})
         # Advance every env with its real next feature: terminal features for done envs.
         step_feats = {k: v.copy() for k, v in feats.items()}
         for key in step_feats:

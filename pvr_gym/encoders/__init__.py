@@ -13,10 +13,10 @@ from __future__ import annotations
 import builtins
 from pathlib import Path
 
-from . import efficientnet  # noqa: F401  (registers the built-in PVRs)
+from . import efficientnet, video, zoo  # noqa: F401  (register the built-in PVRs)
 from .base import DTYPES, EncoderOutput, Preprocessing, PVREncoder
 from .registry import ENTRY_POINT_GROUP, PVRSpec, get_spec, register_pvr, registered, reload_entry_points
-from .weights import WeightsChecksumError, WeightsNotFoundError, WeightsSource, resolve, verify
+from .weights import WeightsChecksumError, WeightsNotFoundError, WeightsSource, check, resolve
 
 DEFAULT_PVR = "efficientnet-lite2"
 
@@ -46,6 +46,7 @@ def load(
     allow_custom_weights: bool = False,
     channels_last: bool = True,
     seed: int = 0,
+    arch_kwargs: dict | None = None,
 ) -> PVREncoder:
     """Build a frozen PVR by name with its weights, verified by sha256.
 
@@ -57,31 +58,48 @@ def load(
         allow_custom_weights: accept a file whose sha256 differs from the registry's.
         channels_last: channels-last memory format.
         seed: initialisation seed for random-weight PVRs.
+        arch_kwargs: overrides for the architecture constructor (smaller test models, custom variants);
+            the checkpoint must then match the changed architecture, still with strict keys.
     """
     import torch
 
     spec = get_spec(name)
     if dtype not in DTYPES:
         raise ValueError(f"unknown dtype {dtype!r}; valid: {', '.join(DTYPES)}")
-    sha = None
-    path = None
+    sha, status, path = None, "random", None
     if not spec.random_weights and spec.weights is not None:
         path = resolve(name, spec.weights, weights)
-        sha = verify(path, spec.weights.sha256, name, allow_mismatch=allow_custom_weights)
+        sha, status = check(path, spec.weights, name, allow_mismatch=allow_custom_weights)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        backbone = spec.build(spec, path)
-    return PVREncoder(
+        backbone = spec.build(spec, path, arch_kwargs)
+    global_dim, token_dim = spec.global_dim, spec.token_dim
+    if arch_kwargs:  # a changed architecture changes the widths: read them off the model
+        global_dim, token_dim = _probe_dims(backbone, spec)
+    encoder = PVREncoder(
         backbone,
         spec.preprocessing,
         name=name,
-        global_dim=spec.global_dim,
-        token_dim=spec.token_dim,
+        global_dim=global_dim,
+        token_dim=token_dim,
         device=device,
         dtype=dtype,
         channels_last=channels_last,
         weights_sha256=sha,
+        frames=spec.frames,
     )
+    encoder.weights_status = status
+    return encoder
+
+
+def _probe_dims(backbone, spec: PVRSpec) -> tuple[int, int]:
+    import torch
+
+    size = spec.preprocessing.input_size
+    shape = (1, spec.frames, 3, size, size) if spec.frames > 1 else (1, 3, size, size)
+    with torch.inference_mode():
+        g, t = backbone.eval()(torch.zeros(shape))
+    return int(g.shape[-1]), int(t.shape[-1])
 
 
 __all__ = [

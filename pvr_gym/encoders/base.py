@@ -94,6 +94,7 @@ class PVREncoder(nn.Module):
         channels_last: bool = True,
         weights_sha256: str | None = None,
         max_batch: int | None = -1,
+        frames: int = 1,
     ):
         super().__init__()
         if dtype not in DTYPES:
@@ -107,6 +108,8 @@ class PVREncoder(nn.Module):
         self.device = torch.device(device)
         self.channels_last = channels_last
         self.weights_sha256 = weights_sha256
+        # How the weights were checked (see weights.check); set by encoders.load.
+        self.weights_status = "random" if weights_sha256 is None else "unknown"
         mean = torch.tensor(preprocessing.mean).view(1, 3, 1, 1)
         std = torch.tensor(preprocessing.std).view(1, 3, 1, 1)
         # Fold value range and normalisation into one affine map of [0, 255] pixels.
@@ -116,9 +119,10 @@ class PVREncoder(nn.Module):
         self.requires_grad_(False)
         self.eval()
         self.to(self.device)
-        if channels_last:
+        if channels_last and frames == 1:
             self.backbone.to(memory_format=torch.channels_last)
         self._num_tokens: int | None = None
+        self.frames = int(frames)  # > 1: a video PVR taking clips [B, T, H, W, 3]
         self.max_batch = (8 if self.device.type == "cpu" else None) if max_batch == -1 else max_batch
 
     def train(self, mode: bool = True) -> PVREncoder:
@@ -126,27 +130,47 @@ class PVREncoder(nn.Module):
         return super().train(False)
 
     @property
+    def is_video(self) -> bool:
+        return self.frames > 1
+
+    @property
     def num_tokens(self) -> int:
-        """Tokens per image at the encoder's input size (found by one dummy forward, then cached)."""
+        """Tokens per image (or clip) at the encoder's input size (one dummy forward, then cached)."""
         if self._num_tokens is None:
             size = self.preprocessing.input_size
-            dummy = np.zeros((1, size, size, 3), np.uint8)
-            self._num_tokens = int(self(dummy, tokens=True).tokens.shape[1])
+            shape = (1, self.frames, size, size, 3) if self.is_video else (1, size, size, 3)
+            self._num_tokens = int(self(np.zeros(shape, np.uint8), tokens=True).tokens.shape[1])
         return self._num_tokens
 
     def preprocess(self, images: np.ndarray | torch.Tensor) -> torch.Tensor:
-        """uint8 ``[B, H, W, 3]`` (or ``[H, W, 3]``) -> normalised float ``[B, 3, S, S]`` on device."""
+        """uint8 ``[B, H, W, 3]`` (or ``[H, W, 3]``) -> normalised float ``[B, 3, S, S]`` on device.
+
+        Video PVRs take clips ``[B, T, H, W, 3]`` and return ``[B, T, 3, S, S]``."""
         x = torch.as_tensor(images)
         if x.dtype != torch.uint8:
             raise TypeError(f"images must be uint8 RGB, got dtype {x.dtype}")
+        if self.is_video:
+            if x.ndim != 5 or x.shape[1] != self.frames:
+                raise ValueError(f"{self.name} takes clips [B, {self.frames}, H, W, 3], got {tuple(x.shape)}")
+            b, t = x.shape[:2]
+            flat = self._preprocess_images(x.reshape(b * t, *x.shape[2:]))
+            return flat.contiguous().reshape(b, t, *flat.shape[1:])
         if x.ndim == 3:
             x = x.unsqueeze(0)
+        return self._preprocess_images(x)
+
+    def _preprocess_images(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 4 or x.shape[-1] != 3:
             raise ValueError(f"images must have shape [B, H, W, 3], got {tuple(x.shape)}")
+        # NHWC memory permuted to NCHW is already channels-last: no copy beyond the float conversion.
         x = x.to(self.device, non_blocking=True).permute(0, 3, 1, 2).float()
         x = self._resize_crop(x)
-        x = x * self._mul + self._add
-        return x.contiguous(memory_format=torch.channels_last) if self.channels_last else x.contiguous()
+        x.mul_(self._mul).add_(self._add)
+        return (
+            x.contiguous(memory_format=torch.channels_last)
+            if self.channels_last and not self.is_video
+            else x.contiguous()
+        )
 
     def _resize_crop(self, x: torch.Tensor) -> torch.Tensor:
         p = self.preprocessing
@@ -169,7 +193,7 @@ class PVREncoder(nn.Module):
     def forward(self, images: np.ndarray | torch.Tensor, tokens: bool = True) -> EncoderOutput:
         """Encode a batch of uint8 RGB images; outputs are float32 on the encoder's device."""
         images = torch.as_tensor(images)
-        n = 1 if images.ndim == 3 else len(images)
+        n = len(images) if images.ndim >= 4 else 1
         if self.max_batch is None or n <= self.max_batch:
             return self._forward_chunk(images, tokens)
         chunks = [self._forward_chunk(c, tokens) for c in torch.split(images, self.max_batch)]

@@ -73,10 +73,10 @@ class EfficientNetBackbone(Backbone):
         return self.model(x)
 
 
-def build_efficientnet(spec: PVRSpec, weights: Path | None) -> EfficientNetBackbone:
+def build_efficientnet(spec: PVRSpec, weights: Path | None, arch_kwargs: dict | None = None) -> EfficientNetBackbone:
     import timm
 
-    model = timm.create_model(spec.architecture, pretrained=False)
+    model = timm.create_model(spec.architecture, pretrained=False, **(arch_kwargs or {}))
     if weights is not None:
         state = torch.load(weights, map_location="cpu", weights_only=True)
         state = convert_state_dict(state, [len(stage) for stage in model.blocks])

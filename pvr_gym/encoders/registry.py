@@ -17,9 +17,9 @@ import dataclasses
 import logging
 from collections.abc import Callable
 from importlib import metadata
-from pathlib import Path
 
 from .base import Preprocessing
+from .checkpoints import CheckpointFormat
 from .weights import WeightsSource
 
 log = logging.getLogger(__name__)
@@ -42,9 +42,12 @@ class PVRSpec:
         preprocessing: resize / crop / value range / mean / std.
         weights: where the weights file comes from; None for random-weight PVRs.
         license: the weights' licence.
-        build: ``build(spec, weights_path_or_None) -> Backbone``.
+        build: ``build(spec, weights_path_or_None, arch_kwargs_or_None) -> Backbone``.
         random_weights: True for ablation models with random initialisation.
         description: one line for listings.
+        checkpoint: how the upstream file maps onto the architecture (containers, prefixes, renames).
+        frames: clip length for video PVRs (1 for image PVRs).
+        extra: architecture details for the builder (timm kwargs, number of classes, ...).
     """
 
     name: str
@@ -55,12 +58,15 @@ class PVRSpec:
     global_dim: int
     token_dim: int
     preprocessing: Preprocessing
-    build: Callable[[PVRSpec, Path | None], object]
+    build: Callable[..., object]
     weights: WeightsSource | None = None
     license: str = "unknown"
     paper_name: str | None = None
     random_weights: bool = False
     description: str = ""
+    checkpoint: CheckpointFormat = CheckpointFormat()
+    frames: int = 1
+    extra: dict = dataclasses.field(default_factory=dict)
 
 
 _REGISTRY: dict[str, PVRSpec] = {}

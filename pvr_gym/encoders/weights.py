@@ -9,7 +9,9 @@ Resolution order for a PVR's weights file (the first hit wins):
    cache (``$TORCH_HOME/hub/checkpoints`` or ``~/.cache/torch/hub/checkpoints``);
 4. a file shipped inside an installed Python package (the offline default).
 
-Every file is checked against the registry's sha256 before it is loaded.
+Every file is checked before it is loaded: against the registry's sha256 where we know it, against
+the hash prefix an upstream file name carries (mmcv style, ``...-d7ce3ad0.pth``), and otherwise
+against the hash pinned locally when the file was first imported or downloaded (trust on first use).
 """
 
 from __future__ import annotations
@@ -41,6 +43,9 @@ class WeightsSource:
         hf_repo: ``owner/name`` on the Hugging Face hub that holds ``filename``.
         package_file: a callable returning the path of a copy shipped in an installed package.
         package: the pip package that ships it (named in errors).
+        torch_hub: the torch hub entry (``repo:entry``) that downloads the same file, for reference.
+        sha256_prefix: the leading hex digits of the sha256 that the upstream file name carries.
+        where: where to get the file by hand when there is no direct URL (named in errors).
     """
 
     filename: str
@@ -49,6 +54,9 @@ class WeightsSource:
     hf_repo: str | None = None
     package_file: Callable[[], str] | None = None
     package: str | None = None
+    torch_hub: str | None = None
+    sha256_prefix: str | None = None
+    where: str | None = None
 
 
 def pvr_gym_home() -> Path:
@@ -112,29 +120,138 @@ def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
     return digest
 
 
-def verify(path: str | Path, expected: str | None, pvr: str, allow_mismatch: bool = False) -> str:
-    """Return the file's sha256; raise :class:`WeightsChecksumError` if it differs from ``expected``.
+def _pin_file(pvr: str) -> Path:
+    return pvr_gym_home() / "weights" / pvr / "sha256-pins.json"
 
-    ``allow_mismatch=True`` accepts deliberate custom weights (the real hash is returned and
-    recorded in results so nobody mistakes them for the registered ones).
+
+def read_pin(pvr: str, filename: str) -> str | None:
+    try:
+        return json.loads(_pin_file(pvr).read_text()).get(filename)
+    except (OSError, ValueError):
+        return None
+
+
+def write_pin(pvr: str, filename: str, digest: str) -> None:
+    path = _pin_file(pvr)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        pins = json.loads(path.read_text())
+    except (OSError, ValueError):
+        pins = {}
+    pins[filename] = digest
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(pins, indent=1))
+    os.replace(tmp, path)
+
+
+def _mismatch(pvr: str, path, actual: str, expected: str, what: str) -> WeightsChecksumError:
+    return WeightsChecksumError(
+        f"weights for {pvr!r} at {path} have sha256 {actual}, but {what} {expected}. "
+        "The file is corrupt, truncated or a different checkpoint. Delete it and download again "
+        f"(`pvr-gym pvr download {pvr}`), or pass allow_custom_weights=True (CLI: --allow-custom-weights) "
+        "to use it deliberately; results then record its hash as custom."
+    )
+
+
+def check(path: str | Path, source: WeightsSource, pvr: str, allow_mismatch: bool = False) -> tuple[str, str]:
+    """Verify a weights file; returns ``(sha256, status)``.
+
+    status: ``registered`` (matches the registry's sha256), ``prefix`` (matches the hash prefix in the
+    upstream file name), ``pinned`` (matches the local pin), ``unpinned`` (nothing to compare with yet)
+    or ``custom`` (a mismatch accepted with ``allow_mismatch``).
     """
     actual = sha256_file(path)
-    if expected is not None and actual != expected and not allow_mismatch:
-        raise WeightsChecksumError(
-            f"weights for {pvr!r} at {path} have sha256 {actual}, but the registry expects {expected}. "
-            "The file is corrupt, truncated or a different checkpoint. Delete it and download again "
-            f"(`pvr-gym pvr download {pvr}`), or pass allow_custom_weights=True (CLI: --allow-custom-weights) "
-            "to use it deliberately; results then record its hash as custom."
-        )
-    return actual
+    if source.sha256 is not None:
+        if actual == source.sha256:
+            return actual, "registered"
+        if not allow_mismatch:
+            raise _mismatch(pvr, path, actual, source.sha256, "the registry expects")
+        return actual, "custom"
+    if source.sha256_prefix is not None:
+        if actual.startswith(source.sha256_prefix):
+            return actual, "prefix"
+        if not allow_mismatch:
+            raise _mismatch(pvr, path, actual, source.sha256_prefix + "...", "its upstream file name says")
+        return actual, "custom"
+    pin = read_pin(pvr, source.filename)
+    if pin is None:
+        return actual, "unpinned"
+    if actual == pin:
+        return actual, "pinned"
+    if not allow_mismatch:
+        raise _mismatch(pvr, path, actual, pin, "it was pinned locally at import/download as")
+    return actual, "custom"
+
+
+def import_file(pvr: str, source: WeightsSource, src: str | Path) -> tuple[Path, str, str]:
+    """Copy a file the user has into the cache (verified first; never a half-written file there)."""
+    import shutil
+
+    src = Path(src).expanduser()
+    if not src.is_file():
+        raise WeightsNotFoundError(f"no such file: {src}")
+    digest, status = check(src, source, pvr)
+    dest = cache_path(pvr, source.filename)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_name(dest.name + f".{os.getpid()}.partial")
+    try:
+        shutil.copyfile(src, tmp)
+        os.replace(tmp, dest)
+    finally:
+        tmp.unlink(missing_ok=True)
+    if status == "unpinned":
+        write_pin(pvr, source.filename, digest)
+        status = "pinned"
+    return dest, digest, status
+
+
+def download(pvr: str, source: WeightsSource, timeout: float = 60.0) -> tuple[Path, str, str]:
+    """Fetch the weights (URLs, then the Hugging Face repo), verify, then move into the cache."""
+    import tempfile
+    import urllib.request
+
+    dest = cache_path(pvr, source.filename)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    errors = []
+    for url in source.urls:
+        fd, tmp_name = tempfile.mkstemp(dir=dest.parent, suffix=".partial")
+        tmp = Path(tmp_name)
+        try:
+            with os.fdopen(fd, "wb") as out, urllib.request.urlopen(url, timeout=timeout) as response:
+                while block := response.read(1 << 20):
+                    out.write(block)
+            return import_file(pvr, source, tmp)
+        except Exception as exc:  # network errors, checksum errors: try the next source
+            errors.append(f"{url}: {exc}")
+        finally:
+            tmp.unlink(missing_ok=True)
+    if source.hf_repo:
+        try:
+            from huggingface_hub import hf_hub_download
+
+            return import_file(pvr, source, hf_hub_download(source.hf_repo, source.filename))
+        except Exception as exc:
+            errors.append(f"hf://{source.hf_repo}/{source.filename}: {exc}")
+    if not errors:
+        errors.append("no download source is known for this file")
+    raise WeightsNotFoundError(
+        f"could not download weights for {pvr!r}:\n  "
+        + "\n  ".join(errors)
+        + "\n"
+        + missing_weights_message(pvr, source, [])
+    )
 
 
 def missing_weights_message(pvr: str, source: WeightsSource, searched: list[Path]) -> str:
-    lines = [f"no weights found for PVR {pvr!r} (file {source.filename!r}). Searched:"]
+    lines = [f"no weights found for PVR {pvr!r} (file {source.filename!r})." + (" Searched:" if searched else "")]
     lines += [f"  {p}" for p in searched]
     lines.append("Get the file on a machine with internet access:")
     if source.package:
         lines.append(f"  pip install {source.package}")
+    if source.where:
+        lines.append(f"  download {source.filename!r} from {source.where}")
+    if source.torch_hub:
+        lines.append(f"  (torch hub entry {source.torch_hub} downloads the same file)")
     if source.urls or source.hf_repo:
         lines.append(f"  pvr-gym pvr download {pvr}")
         for url in source.urls:

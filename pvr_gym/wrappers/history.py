@@ -18,26 +18,33 @@ FUSIONS = ("flare", "stack")
 
 
 class FeatureHistory:
-    """A ring of the last ``history`` features for each of ``num_envs`` sub-envs."""
+    """The last ``history`` features (or frames) of each of ``num_envs`` sub-envs, oldest first."""
 
-    def __init__(self, num_envs: int, history: int, dim: int, fusion: str = "flare"):
+    def __init__(
+        self, num_envs: int, history: int, dim: int | tuple[int, ...], fusion: str = "flare", dtype=np.float32
+    ):
         if fusion not in FUSIONS:
             raise ValueError(f"unknown fusion {fusion!r}; valid: {', '.join(FUSIONS)}")
         if int(history) != history or history < 2:
             raise ValueError(f"history must be an integer >= 2, got {history!r}")
         self.fusion = fusion
         self.history = int(history)
-        self._buf = np.zeros((num_envs, self.history, dim), np.float32)
+        dims = (dim,) if isinstance(dim, int) else tuple(dim)
+        self._buf = np.zeros((num_envs, self.history, *dims), dtype)
 
     def reset(self, features: np.ndarray, mask: np.ndarray | None = None) -> None:
         """Fill the windows of the masked envs (all if None) with their first feature."""
         mask = np.ones(len(self._buf), bool) if mask is None else np.asarray(mask, bool)
-        self._buf[mask] = features[mask][:, None, :]
+        self._buf[mask] = features[mask][:, None]
 
     def push(self, features: np.ndarray, mask: np.ndarray | None = None) -> None:
         """Append the newest feature of the masked envs (all if None)."""
         mask = np.ones(len(self._buf), bool) if mask is None else np.asarray(mask, bool)
-        self._buf[mask] = np.concatenate([self._buf[mask][:, 1:], features[mask][:, None, :]], axis=1)
+        self._buf[mask] = np.concatenate([self._buf[mask][:, 1:], features[mask][:, None]], axis=1)
+
+    def window(self) -> np.ndarray:
+        """The raw windows ``[num_envs, history, ...]``, oldest first (e.g. video clips)."""
+        return self._buf
 
     def fused(self) -> np.ndarray:
         """``[num_envs, history * dim]`` float32 (FLARE or stacked, see module docstring)."""

@@ -1,0 +1,111 @@
+"""The paper's video PVRs: upstream (Hugging Face) checkpoints load strictly and compute the same,
+and the observation wrappers feed them each env's last T frames."""
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from conftest import FAST
+
+from pvr_gym import encoders
+from pvr_gym.encoders.video import VIDEO_SPECS
+
+transformers = pytest.importorskip("transformers")
+
+SMALL = {"hidden_size": 32, "num_hidden_layers": 1, "num_attention_heads": 2, "intermediate_size": 64}
+
+UPSTREAM = {  # the HF repos' layouts: the base model under a prefix, plus the task head
+    "timesformer-b16": lambda sd: {
+        **{"timesformer." + k: v for k, v in sd.items()},
+        "classifier.weight": torch.zeros(400, 32),
+    },
+    "videomae-b16": lambda sd: {
+        **{"videomae." + k: v for k, v in sd.items()},
+        "encoder_to_decoder.weight": torch.zeros(4, 4),
+        "decoder.head.weight": torch.zeros(4, 4),
+        "mask_token": torch.zeros(1, 1, 4),
+    },
+    "vivit-b16": lambda sd: {**{"vivit." + k: v for k, v in sd.items()}, "classifier.weight": torch.zeros(400, 32)},
+}
+
+
+@pytest.mark.parametrize("spec", VIDEO_SPECS, ids=lambda s: s.name)
+def test_video_checkpoint_loads_strictly_and_computes_the_same(spec, tmp_path, pvr_home):
+    config = getattr(transformers, spec.extra["config"])(**{**spec.extra["config_kwargs"], **SMALL})
+    kwargs = {"add_pooling_layer": False} if spec.extra["model"] == "VivitModel" else {}
+    torch.manual_seed(0)
+    ref = getattr(transformers, spec.extra["model"])(config, **kwargs).eval()
+    path = tmp_path / spec.weights.filename
+    torch.save(UPSTREAM[spec.name](ref.state_dict()), path)
+    enc = encoders.load(spec.name, weights=path, arch_kwargs=SMALL)
+    clip = np.random.default_rng(0).integers(0, 255, (1, spec.frames, 64, 64, 3), dtype=np.uint8)
+    out = enc(clip)
+    with torch.inference_mode():
+        hidden = ref(pixel_values=enc.preprocess(clip)).last_hidden_state
+    prefix = spec.extra["prefix_tokens"]
+    want = hidden[:, 0] if spec.extra["pooling"] == "cls" else hidden[:, prefix:].mean(1)
+    torch.testing.assert_close(out.global_, want, atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(out.tokens, hidden[:, prefix:], atol=1e-4, rtol=1e-4)
+    with pytest.raises(ValueError, match=f"takes clips \\[B, {spec.frames}, H, W, 3\\]"):
+        enc(clip[:, :2])
+
+
+@pytest.fixture(scope="module")
+def tiny_video_pvr():
+    base = encoders.get_spec("videomae-b16")
+    spec = dataclasses.replace(
+        base,
+        name="test-tiny-videomae",
+        random_weights=True,
+        weights=None,
+        frames=3,
+        global_dim=32,
+        token_dim=32,
+        extra={**base.extra, "config_kwargs": {**SMALL, "num_frames": 3, "tubelet_size": 1}},
+    )
+    encoders.register_pvr(spec, overwrite=True)
+    return spec
+
+
+def test_wrapper_feeds_the_last_t_frames(tiny_video_pvr):
+    from pvr_gym.envs import MetaWorldPixelEnv
+
+    env = gym.make("PVR-DrawerOpen-v0", pvr=tiny_video_pvr.name, **FAST)
+    pixel = MetaWorldPixelEnv("DrawerOpen", **FAST)
+    from pvr_gym.factory import _cached_encoder
+
+    encoder = _cached_encoder(tiny_video_pvr.name, "cpu", "fp32", None, False)
+    obs, _ = env.reset(seed=0)
+    frames = [pixel.reset(seed=0)[0]["image"]]
+    clip = np.stack([frames[0]] * 3)[None]
+    np.testing.assert_allclose(obs["pvr"], encoder(clip).global_[0].numpy(), atol=1e-5)
+    actions = np.random.default_rng(1).uniform(-1, 1, (4, 4)).astype(np.float32)
+    for act in actions:
+        obs, *_ = env.step(act)
+        frames.append(pixel.step(act)[0]["image"])
+    clip = np.stack(frames[-3:])[None]
+    np.testing.assert_allclose(obs["pvr"], encoder(clip).global_[0].numpy(), atol=1e-5)
+    env.close()
+    pixel.close()
+
+
+def test_vector_env_matches_single_env_for_video_pvrs(tiny_video_pvr):
+    opts = dict(**FAST, horizon=2, pvr=tiny_video_pvr.name)
+    vec = gym.make_vec("PVR-DrawerOpen-v0", num_envs=2, **opts)
+    singles = [gym.make("PVR-DrawerOpen-v0", **opts) for _ in range(2)]
+    vobs, _ = vec.reset(seed=0)
+    sobs = [e.reset(seed=i)[0] for i, e in enumerate(singles)]
+    done = np.zeros(2, bool)
+    for step in range(4):
+        for i in range(2):
+            np.testing.assert_allclose(vobs["pvr"][i], sobs[i]["pvr"], atol=1e-4, err_msg=f"step {step} env {i}")
+        act = np.zeros((2, 4), np.float32)
+        vobs, _, term, trunc, _ = vec.step(act)
+        for i, e in enumerate(singles):
+            sobs[i] = e.reset()[0] if done[i] else e.step(act[i])[0]
+        done = term | trunc
+    vec.close()
+    for e in singles:
+        e.close()
