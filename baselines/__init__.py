@@ -1,6 +1,36 @@
-"""pvr_gym.baselines: policy heads and training on PVR observations.
+"""pvr_gym.baselines: policy heads (SB3 feature extractors), BC through imitation, the causal transformer.
 
-Today stable-baselines3's ``MultiInputPolicy`` (its ``CombinedExtractor``) and ``imitation``'s BC
-run on the ``PVR-*`` envs as they are (see the README). The paper's heads (global MLP, AFA,
-Spatial SoftMax, TokenLearner, causal transformer) are not implemented yet.
+Example:
+    >>> from pvr_gym.baselines import AFAExtractor, SpatialSoftmaxExtractor, TokenLearnerExtractor, train_bc
+    >>> model = PPO("MultiInputPolicy", env, policy_kwargs=dict(features_extractor_class=AFAExtractor))
 """
+
+from .bc import FeatureTransitions, MSELossCalculator, TrainConfig, load_policy, save_policy, train_bc
+from .evaluate import EpisodeRecord, evaluate
+from .heads import (
+    HEADS,
+    AFAExtractor,
+    AttentiveFeatureAggregation,
+    GlobalExtractor,
+    SpatialSoftmaxExtractor,
+    TokenLearnerExtractor,
+    get_head,
+)
+
+__all__ = [
+    "HEADS",
+    "AFAExtractor",
+    "AttentiveFeatureAggregation",
+    "EpisodeRecord",
+    "FeatureTransitions",
+    "GlobalExtractor",
+    "MSELossCalculator",
+    "SpatialSoftmaxExtractor",
+    "TokenLearnerExtractor",
+    "TrainConfig",
+    "evaluate",
+    "get_head",
+    "load_policy",
+    "save_policy",
+    "train_bc",
+]

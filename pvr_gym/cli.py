@@ -12,7 +12,11 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from pathlib import Path
+
+import numpy as np
 
 
 def _add_throughput_args(p: argparse.ArgumentParser) -> None:
@@ -75,11 +79,52 @@ def _envs(args: argparse.Namespace) -> None:
 def _pvr_list(args: argparse.Namespace) -> None:
     from . import encoders
 
-    print("| name | family | architecture | global | tokens | weights present | licence |")
-    print("|---|---|---|---:|---|:---:|---|")
+    print("| name | paper name | family | global dim | token dim | frames | weights here | licence |")
+    print("|---|---|---|---:|---:|---:|:---:|---|")
     for s in encoders.list():
         present = "random" if s.random_weights else ("yes" if encoders.weights_available(s.name) else "no")
-        print(f"| {s.name} | {s.family} | {s.architecture} | {s.global_dim} | {s.tokens} | {present} | {s.license} |")
+        print(
+            f"| {s.name} | {s.paper_name or '-'} | {s.family} | {s.global_dim} | {s.token_dim} | {s.frames} "
+            f"| {present} | {s.license} |"
+        )
+
+
+def _pvr_download(args: argparse.Namespace) -> None:
+    from .encoders import get_spec
+    from .encoders.weights import download
+
+    spec = get_spec(args.name)
+    if spec.weights is None:
+        raise ValueError(f"{args.name!r} has random weights; there is nothing to download")
+    path, digest, status = download(args.name, spec.weights)
+    print(f"{args.name}: {path} (sha256 {digest}, {status})")
+
+
+def _pvr_import(args: argparse.Namespace) -> None:
+    from .encoders import get_spec
+    from .encoders.weights import import_file
+
+    spec = get_spec(args.name)
+    if spec.weights is None:
+        raise ValueError(f"{args.name!r} has random weights; there is nothing to import")
+    path, digest, status = import_file(args.name, spec.weights, args.file)
+    print(f"{args.name}: imported {args.file} -> {path} (sha256 {digest}, {status})")
+
+
+def _pvr_bench(args: argparse.Namespace) -> None:
+    from .encoders.bench import bench, format_rows
+
+    rows = []
+    for name in args.names:
+        print(f"  measuring {name} ...", file=sys.stderr, flush=True)
+        rows += bench(
+            name,
+            batches=(1, args.batch),
+            dtypes=tuple(args.dtypes.split(",")),
+            seconds=args.seconds,
+            device=args.device,
+        )
+    print(format_rows(rows))
 
 
 def _gallery(args: argparse.Namespace) -> None:
@@ -99,6 +144,107 @@ def _gallery(args: argparse.Namespace) -> None:
     print("|---|---:|---:|")
     for name, ms in costs.items():
         print(f"| {name} | {ms:.1f} | {ms - clean:+.1f} |")
+
+
+def _say(msg: str) -> None:
+    print(f"  {msg}", file=sys.stderr, flush=True)
+
+
+def _demo_set(args: argparse.Namespace):
+    from .data import collect_demos
+
+    return collect_demos(
+        args.task, n=args.n, camera=args.camera, image_size=args.size, render_profile=args.render_profile,
+        stop=args.stop, root=args.root, progress=_say,
+    )  # fmt: skip
+
+
+def _demos_collect(args: argparse.Namespace) -> None:
+    import time
+
+    start = time.perf_counter()
+    demos = _demo_set(args)
+    steps = [e["steps"] for e in demos.manifest["episodes"]]
+    print(
+        f"{demos.folder}: {len(demos)} successful demos ({demos.manifest.get('dropped', 0)} expert failures dropped), "
+        f"{sum(steps)} steps, mean length {np.mean(steps):.0f}, in {time.perf_counter() - start:.1f} s"
+    )
+
+
+def _features_extract(args: argparse.Namespace) -> None:
+    import time
+
+    from . import encoders
+    from .data import extract_features
+
+    demos = _demo_set(args)
+    enc = encoders.load(args.pvr, device=args.device, dtype=args.dtype)
+    frames = demos.episode(0)["frames"][: args.batch]
+    # The encoder alone on the same frames and batch size, for comparison.
+    enc(frames, tokens=args.tokens)
+    t0, n = time.perf_counter(), 0
+    while time.perf_counter() - t0 < 3:
+        enc(frames, tokens=args.tokens)
+        n += len(frames)
+    alone = n / (time.perf_counter() - t0)
+    start = time.perf_counter()
+    cache = extract_features(demos, enc, tokens=args.tokens, batch=args.batch, progress=_say)
+    took = time.perf_counter() - start
+    idx = cache.index
+    print(f"{cache.folder}: {idx['frames']} frames, global {cache.global_.shape}, tokens "
+          f"{None if cache.tokens is None else cache.tokens.shape}")  # fmt: skip
+    if took < 0.5 * idx["extract_seconds"]:
+        print(f"reused the cache (built earlier at {idx['extract_img_per_s']:.1f} img/s); loaded in {took:.2f} s")
+    else:
+        print(
+            f"extraction {idx['extract_img_per_s']:.1f} img/s vs encoder alone {alone:.1f} img/s "
+            f"({idx['extract_img_per_s'] / alone:.0%}; target >= 90%)"
+        )
+
+
+def _train(args: argparse.Namespace) -> None:
+    import json
+
+    from . import encoders
+    from .baselines import TrainConfig, evaluate, save_policy, train_bc
+    from .baselines.heads import needs_tokens
+    from .data import extract_features
+    from .envs.tasks import get_task
+
+    temporal = "te" if args.te else args.temporal
+    horizon = get_task(args.task).horizon
+    cfg = TrainConfig(head=args.head, temporal=temporal, loss=args.loss, n_batches=args.batches, seed=args.seed,
+                      horizon=horizon, batch_size=args.batch_size, lr=args.lr)  # fmt: skip
+    cfg.validate()
+    demos = _demo_set(args)
+    enc = encoders.load(args.pvr, device=args.device)
+    cache = extract_features(demos, enc, tokens=needs_tokens(args.head), progress=_say)
+    policy, stats = train_bc(demos, cache, cfg)
+    out = Path(args.out or f"runs/{demos.config['task']}-{args.pvr}-{args.head}-{temporal}-s{args.seed}")
+    env_kwargs = {"task": args.task, "pvr": args.pvr, "camera": demos.config["camera"],
+                  "image_size": demos.config["image_size"], "render_profile": demos.config["render_profile"],
+                  **cfg.env_kwargs()}  # fmt: skip
+    save_policy(out, policy, cfg, {"env": env_kwargs, "stats": stats, "demos": str(demos.folder)})
+    print(f"trained {args.head} ({temporal}) on {stats['transitions']} transitions, {stats['batches']} batches "
+          f"in {stats['train_seconds']:.1f} s; loss {stats['loss_first']:.4f} -> {stats['loss_last']:.4f}; saved {out}")  # fmt: skip
+    if args.episodes:
+        seeds = list(range(args.eval_seed, args.eval_seed + args.episodes))
+        records, secs = evaluate(
+            policy, env_kwargs | {"perturbation": args.perturbation}, seeds, num_envs=args.num_envs
+        )
+        rate = np.mean([r.success for r in records])
+        print(f"evaluated {len(records)} episodes (seeds {seeds[0]}..{seeds[-1]}) in {secs:.1f} s: success {rate:.0%}")
+        (out / "eval.json").write_text(json.dumps([r.__dict__ for r in records], indent=1))
+
+
+def _add_demo_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--task", default="BinPicking")
+    p.add_argument("--n", type=int, default=25, help="successful demos")
+    p.add_argument("--camera", default=None)
+    p.add_argument("--size", type=int, default=None, help="image size (default: the task table's)")
+    p.add_argument("--render-profile", default="benchmark")
+    p.add_argument("--stop", default="success", help="success (end at first success) or horizon")
+    p.add_argument("--root", default=None, help="demo root (default $PVR_GYM_HOME/demos)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,11 +280,61 @@ def build_parser() -> argparse.ArgumentParser:
     gal.add_argument("--render-profile", default="benchmark")
     gal.set_defaults(func=_gallery)
 
+    demos = sub.add_parser("demos", help="scripted-expert demonstrations")
+    demos_sub = demos.add_subparsers(dest="demos_command", required=True)
+    dc = demos_sub.add_parser("collect", help="collect (or complete) successful demos; resumable")
+    _add_demo_args(dc)
+    dc.set_defaults(func=_demos_collect)
+
+    feats = sub.add_parser("features", help="the feature cache")
+    feats_sub = feats.add_subparsers(dest="features_command", required=True)
+    fe = feats_sub.add_parser("extract", help="encode a demo set once (cached, verified)")
+    _add_demo_args(fe)
+    fe.add_argument("--pvr", default="efficientnet-lite2")
+    fe.add_argument("--tokens", action="store_true", help="also cache local tokens")
+    fe.add_argument("--device", default="cpu")
+    fe.add_argument("--dtype", default="fp32")
+    fe.add_argument("--batch", type=int, default=32)
+    fe.set_defaults(func=_features_extract)
+
+    tr = sub.add_parser("train", help="BC on cached features (imitation), save, and evaluate in the env")
+    _add_demo_args(tr)
+    tr.add_argument("--pvr", default="efficientnet-lite2")
+    tr.add_argument("--head", default="global", help="global, afa, spatial-softmax or tokenlearner")
+    tr.add_argument("--te", action="store_true", help="add the temporal encoding (same as --temporal te)")
+    tr.add_argument("--temporal", default="none", help="none, te, flare or stack")
+    tr.add_argument("--loss", default="mse", help="mse (the paper's L2) or nll (imitation's default)")
+    tr.add_argument("--batches", type=int, default=2000)
+    tr.add_argument("--batch-size", type=int, default=256)
+    tr.add_argument("--lr", type=float, default=1e-4)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--device", default="cpu")
+    tr.add_argument("--out", default=None)
+    tr.add_argument("--episodes", type=int, default=10, help="evaluation episodes after training (0: none)")
+    tr.add_argument("--eval-seed", type=int, default=0, help="first evaluation reset seed (demos use >= 1e6)")
+    tr.add_argument("--num-envs", type=int, default=2)
+    tr.add_argument("--perturbation", default=None, help="evaluate in perturbed scenes, e.g. texture")
+    tr.set_defaults(func=_train)
+
     pvr = sub.add_parser("pvr", help="the PVR zoo")
     pvr_sub = pvr.add_subparsers(dest="pvr_command", required=True)
     pvr_sub.add_parser("list", help="registered PVRs and whether their weights are present").set_defaults(
         func=_pvr_list
     )
+    dl = pvr_sub.add_parser("download", help="fetch a PVR's weights, verify its sha256, put it in the cache")
+    dl.add_argument("name")
+    dl.set_defaults(func=_pvr_download)
+    imp = pvr_sub.add_parser("import", help="register a weights file you already have (verified, then copied)")
+    imp.add_argument("name")
+    imp.add_argument("file")
+    imp.set_defaults(func=_pvr_import)
+    bn = pvr_sub.add_parser("bench", help="img/s at batch 1 and N, fp32 / bf16, vs a plain forward")
+    bn.add_argument("names", nargs="+")
+    bn.add_argument("--batch", type=int, default=8)
+    bn.add_argument("--dtypes", default="fp32,bf16")
+    bn.add_argument("--seconds", type=float, default=3.0)
+    bn.add_argument("--device", default="cpu")
+    bn.set_defaults(func=_pvr_bench)
     return parser
 
 
@@ -146,8 +342,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         args.func(args)
-    except (ValueError, TypeError, FileNotFoundError) as exc:
-        # Bad input: say what was wrong and what is valid, without a traceback.
+    except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError, RuntimeError) as exc:
+        # Bad input: say what was wrong and what is valid, without a traceback (PVR_GYM_DEBUG=1 shows it).
+        if os.environ.get("PVR_GYM_DEBUG"):
+            raise
         print(f"pvr-gym: error: {exc}", file=sys.stderr)
         return 2
     return 0

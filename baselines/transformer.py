@@ -1,0 +1,225 @@
+"""The causal transformer of the paper's Table 2: context 12, action chunks of 12, rotary positions.
+
+Input tokens are the per-step observation vectors ``[pvr, proprio, te?]`` (one token per step);
+rotary embeddings encode the position *inside the context window*, while TE (when on) encodes the
+position in the rollout -- the distinction the paper draws. Every position predicts the chunk of the
+next ``chunk`` actions; the loss is L2 over the valid (within-episode) actions. Trained multitask
+over several tasks' demos (the task is not given: the features must tell).
+
+Execution (the paper does not say): each predicted chunk is executed open-loop for
+``execute_steps`` actions (default: the whole chunk, 12), then the model re-plans from the latest
+context; ``execute_steps=1`` is receding-horizon control.
+
+Example:
+    >>> model, stats = train_transformer([(demos_a, cache_a), (demos_b, cache_b)], CTConfig(temporal="te"))
+    >>> agent = ChunkingAgent(model, num_envs=4); actions = agent.act(obs)   # obs from a PVR vector env
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .bc import TrainConfig, episode_observations
+
+OBS_KEYS = ("pvr", "proprio", "te", "progress")
+
+
+@dataclasses.dataclass(frozen=True)
+class CTConfig:
+    temporal: str = "te"
+    te_frequencies: int = 8
+    te_scale: float = 4.0
+    progress: bool = False
+    horizon: int = 175
+    context: int = 12
+    chunk: int = 12
+    d_model: int = 256
+    depth: int = 4
+    heads: int = 4
+    lr: float = 1e-4
+    batch_size: int = 64
+    n_batches: int = 2000
+    seed: int = 0
+
+    def obs_config(self) -> TrainConfig:
+        return TrainConfig(
+            temporal=self.temporal,
+            te_frequencies=self.te_frequencies,
+            te_scale=self.te_scale,
+            progress=self.progress,
+            horizon=self.horizon,
+        )
+
+    def env_kwargs(self) -> dict:
+        return self.obs_config().env_kwargs() | {"tokens": False}
+
+
+def _rotate_half(x: torch.Tensor) -> torch.Tensor:
+    x1, x2 = x.chunk(2, dim=-1)
+    return torch.cat([-x2, x1], dim=-1)
+
+
+class Rotary(nn.Module):
+    """Rotary position embedding (RoFormer) for positions 0..L-1 of the context window."""
+
+    def __init__(self, head_dim: int, base: float = 10000.0):
+        super().__init__()
+        inv = 1.0 / (base ** (torch.arange(0, head_dim, 2).float() / head_dim))
+        self.register_buffer("inv_freq", inv, persistent=False)
+
+    def forward(self, q: torch.Tensor, k: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        pos = torch.arange(q.shape[-2], device=q.device, dtype=self.inv_freq.dtype)
+        angles = torch.outer(pos, self.inv_freq)
+        cos, sin = torch.cat([angles, angles], -1).cos(), torch.cat([angles, angles], -1).sin()
+        return q * cos + _rotate_half(q) * sin, k * cos + _rotate_half(k) * sin
+
+
+class Block(nn.Module):
+    def __init__(self, d: int, heads: int):
+        super().__init__()
+        self.heads = heads
+        self.norm1, self.norm2 = nn.LayerNorm(d), nn.LayerNorm(d)
+        self.qkv, self.proj = nn.Linear(d, 3 * d), nn.Linear(d, d)
+        self.rotary = Rotary(d // heads)
+        self.mlp = nn.Sequential(nn.Linear(d, 4 * d), nn.GELU(), nn.Linear(4 * d, d))
+
+    def forward(self, x: torch.Tensor, key_padding: torch.Tensor | None) -> torch.Tensor:
+        b, L, d = x.shape
+        q, k, v = self.qkv(self.norm1(x)).view(b, L, 3, self.heads, d // self.heads).permute(2, 0, 3, 1, 4)
+        q, k = self.rotary(q, k)
+        mask = torch.ones(L, L, dtype=torch.bool, device=x.device).tril()
+        if key_padding is not None:  # padded (pre-episode) positions are never attended to
+            mask = mask & ~key_padding[:, None, None, :]
+            mask = mask | torch.eye(L, dtype=torch.bool, device=x.device)  # keep rows non-empty
+        att = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
+        x = x + self.proj(att.transpose(1, 2).reshape(b, L, d))
+        return x + self.mlp(self.norm2(x))
+
+
+class CausalTransformer(nn.Module):
+    """``[B, L, obs_dim] -> [B, L, chunk, action_dim]``, causal over the L steps of the context."""
+
+    def __init__(self, obs_dim: int, cfg: CTConfig, action_dim: int = 4):
+        super().__init__()
+        self.cfg = cfg
+        self.obs_dim, self.action_dim = obs_dim, action_dim
+        self.inp = nn.Sequential(nn.LayerNorm(obs_dim), nn.Linear(obs_dim, cfg.d_model))
+        self.blocks = nn.ModuleList(Block(cfg.d_model, cfg.heads) for _ in range(cfg.depth))
+        self.norm = nn.LayerNorm(cfg.d_model)
+        self.out = nn.Linear(cfg.d_model, cfg.chunk * action_dim)
+
+    def forward(self, obs: torch.Tensor, key_padding: torch.Tensor | None = None) -> torch.Tensor:
+        x = self.inp(obs)
+        for block in self.blocks:
+            x = block(x, key_padding)
+        b, L, _ = x.shape
+        return self.out(self.norm(x)).view(b, L, self.cfg.chunk, self.action_dim)
+
+
+def flatten_obs(obs: dict[str, np.ndarray]) -> np.ndarray:
+    return np.concatenate([np.asarray(obs[k], np.float32) for k in OBS_KEYS if k in obs], axis=-1)
+
+
+class _Windows:
+    """Training windows: for each step t, the observations t-L+1..t and the action chunks of each."""
+
+    def __init__(self, sources, cfg: CTConfig):
+        self.cfg = cfg
+        ocfg = cfg.obs_config()
+        self.episodes = []
+        for demos, cache in sources:
+            for i, ep in enumerate(demos.episodes()):
+                T = len(ep["actions"])
+                obs = flatten_obs(episode_observations(cache.global_[cache.episode_slice(i)], ep["proprio"], ocfg))[:T]
+                self.episodes.append((obs, ep["actions"].astype(np.float32)))
+        self.index = [(e, t) for e, (o, _) in enumerate(self.episodes) for t in range(len(o))]
+        self.obs_dim = self.episodes[0][0].shape[1]
+
+    def batch(self, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+        L, C = self.cfg.context, self.cfg.chunk
+        picks = rng.integers(len(self.index), size=self.cfg.batch_size)
+        obs = np.zeros((len(picks), L, self.obs_dim), np.float32)
+        pad = np.ones((len(picks), L), bool)
+        acts = np.zeros((len(picks), L, C, 4), np.float32)
+        valid = np.zeros((len(picks), L, C), bool)
+        for b, p in enumerate(picks):
+            e, t = self.index[p]
+            o, a = self.episodes[e]
+            for j in range(L):
+                s = t - L + 1 + j
+                if s < 0:
+                    continue
+                obs[b, j], pad[b, j] = o[s], False
+                n = min(C, len(a) - s)
+                acts[b, j, :n], valid[b, j, :n] = a[s : s + n], True
+        return tuple(map(torch.from_numpy, (obs, pad, acts, valid)))
+
+
+def train_transformer(sources, cfg: CTConfig) -> tuple[CausalTransformer, dict]:
+    """Train on ``[(demos, cache), ...]`` (several tasks: multitask). Returns the model and stats."""
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    data = _Windows(sources, cfg)
+    model = CausalTransformer(data.obs_dim, cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    losses, start = [], time.perf_counter()
+    for _ in range(cfg.n_batches):
+        obs, pad, acts, valid = data.batch(rng)
+        pred = model(obs, pad)
+        err = ((pred - acts) ** 2).mean(-1)
+        loss = (err * valid).sum() / valid.sum().clamp(min=1)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss))
+    stats = {
+        "train_seconds": time.perf_counter() - start,
+        "windows": len(data.index),
+        "loss_first": float(np.mean(losses[:20])),
+        "loss_last": float(np.mean(losses[-20:])),
+    }
+    return model.eval(), stats
+
+
+class ChunkingAgent:
+    """Runs a :class:`CausalTransformer` in a vector env: keeps each env's context, executes chunks.
+
+    Call :meth:`reset` with the reset mask (all at the start), then :meth:`act` each step.
+    """
+
+    def __init__(self, model: CausalTransformer, num_envs: int, execute_steps: int | None = None):
+        self.model = model
+        self.n = num_envs
+        self.execute = execute_steps or model.cfg.chunk
+        if not 1 <= self.execute <= model.cfg.chunk:
+            raise ValueError(f"execute_steps must be in 1..{model.cfg.chunk}, got {execute_steps}")
+        L = model.cfg.context
+        self.ctx = np.zeros((num_envs, L, model.obs_dim), np.float32)
+        self.pad = np.ones((num_envs, L), bool)
+        self.plan = np.zeros((num_envs, model.cfg.chunk, 4), np.float32)
+        self.cursor = np.full(num_envs, self.execute)
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        mask = np.ones(self.n, bool) if mask is None else mask
+        self.pad[mask] = True
+        self.cursor[mask] = self.execute
+
+    @torch.inference_mode()
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        flat = flatten_obs(obs)
+        self.ctx = np.concatenate([self.ctx[:, 1:], flat[:, None]], axis=1)
+        self.pad = np.concatenate([self.pad[:, 1:], np.zeros((self.n, 1), bool)], axis=1)
+        replan = self.cursor >= self.execute
+        if replan.any():
+            pred = self.model(torch.from_numpy(self.ctx[replan]), torch.from_numpy(self.pad[replan]))
+            self.plan[replan] = pred[:, -1].numpy()
+            self.cursor[replan] = 0
+        actions = self.plan[np.arange(self.n), self.cursor]
+        self.cursor += 1
+        return np.clip(actions, -1, 1)

@@ -1,0 +1,281 @@
+"""Scripted-expert demonstrations: collected once, stored losslessly, resumable, verifiable.
+
+Layout of a demo set (one folder per task, camera, resolution and render profile)::
+
+    <root>/<Task>/<camera>-<size>px-<profile>/
+        manifest.json            config, package versions, every attempted seed, kept episodes + sha256
+        episode-00000.npz        frames uint8 [T+1, H, W, 3], actions [T, 4], proprio [T+1, 4],
+                                 states [T+1, 39], success [T] (np.savez_compressed: lossless)
+
+Demo episodes use reset seeds ``DEMO_SEED_BASE + i``; evaluation uses seeds below
+``DEMO_SEED_BASE``, so evaluation starts never coincide with demonstration starts. Failed expert
+episodes are dropped, counted and replaced. Re-running continues where it stopped: finished episodes
+are verified by hash and kept, a missing or corrupt file is collected again, nothing is duplicated.
+
+Example:
+    >>> demos = collect_demos("BinPicking", n=25)           # or `pvr-gym demos collect --task BinPicking --n 25`
+    >>> len(demos), demos.episode(0)["frames"].shape
+    (25, (110, 224, 224, 3))
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import platform
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEMO_SEED_BASE = 1_000_000
+MANIFEST_VERSION = 1
+STOP_MODES = ("success", "horizon")
+
+
+def package_versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for name in ("pvr-gym", "metaworld", "mujoco", "gymnasium", "numpy", "torch", "timm", "stable-baselines3"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(1 << 20):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _atomic_write_json(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+def default_root() -> Path:
+    from ..encoders.weights import pvr_gym_home
+
+    return pvr_gym_home() / "demos"
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoConfig:
+    """What makes a demo set: everything that changes its frames or its length."""
+
+    task: str
+    camera: str
+    image_size: int
+    render_profile: str
+    horizon: int
+    stop: str = "success"
+
+    def folder(self, root: Path) -> Path:
+        return root / self.task / f"{self.camera}-{self.image_size}px-{self.render_profile}-{self.stop}"
+
+
+class DemoSet:
+    """A folder of demo episodes with its manifest (see module docstring)."""
+
+    def __init__(self, folder: Path, manifest: dict):
+        self.folder = Path(folder)
+        self.manifest = manifest
+
+    def __len__(self) -> int:
+        return len(self.manifest["episodes"])
+
+    @property
+    def config(self) -> dict:
+        return self.manifest["config"]
+
+    @property
+    def content_hash(self) -> str:
+        """A hash of the config and every episode file: the feature cache is keyed by it."""
+        payload = json.dumps([self.config, [e["sha256"] for e in self.manifest["episodes"]]], sort_keys=True)
+        return hashlib.sha256(payload.encode()).hexdigest()
+
+    def episode(self, i: int) -> dict[str, np.ndarray]:
+        entry = self.manifest["episodes"][i]
+        with np.load(self.folder / entry["file"]) as data:
+            return {k: data[k] for k in data.files}
+
+    def episodes(self):
+        for i in range(len(self)):
+            yield self.episode(i)
+
+    def to_trajectories(self) -> list:
+        """The demos as ``imitation`` trajectories (Dict observations: image + proprio)."""
+        from imitation.data.types import DictObs, Trajectory
+
+        return [
+            Trajectory(
+                obs=DictObs({"image": ep["frames"], "proprio": ep["proprio"]}),
+                acts=ep["actions"],
+                infos=None,
+                terminal=True,
+            )
+            for ep in self.episodes()
+        ]
+
+
+def _verify(folder: Path, entry: dict) -> bool:
+    path = folder / entry["file"]
+    return path.is_file() and _sha256(path) == entry["sha256"]
+
+
+def load_demo_set(folder: str | Path, verify: bool = True) -> DemoSet:
+    """Open a demo set; with ``verify`` every episode file is checked against its recorded sha256."""
+    folder = Path(folder)
+    try:
+        manifest = json.loads((folder / "manifest.json").read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no demo set at {folder} (collect it with `pvr-gym demos collect`)") from None
+    except ValueError as exc:
+        raise ValueError(f"{folder / 'manifest.json'} is not valid JSON ({exc}); delete it and collect again") from None
+    if verify:
+        bad = [e["file"] for e in manifest["episodes"] if not _verify(folder, e)]
+        if bad:
+            raise ValueError(f"demo files missing or corrupt in {folder}: {bad}; rerun collection to repair them")
+    return DemoSet(folder, manifest)
+
+
+def _record_episode(env, policy, seed: int, stop: str) -> dict[str, np.ndarray] | None:
+    obs, info = env.reset(seed=seed)
+    frames, proprio, states = [obs["image"]], [obs["proprio"]], [info["state"]]
+    actions, successes = [], []
+    success_step = None
+    for _ in range(env.horizon):
+        action = np.clip(policy.get_action(info["state"]), -1, 1).astype(np.float32)
+        obs, _, _, truncated, info = env.step(action)
+        actions.append(action)
+        successes.append(info["success"] > 0)
+        frames.append(obs["image"])
+        proprio.append(obs["proprio"])
+        states.append(info["state"])
+        if info["success"] and success_step is None:
+            success_step = len(actions)
+            if stop == "success":
+                break
+        if truncated:
+            break
+    if success_step is None:
+        return None
+    return {
+        "frames": np.stack(frames),
+        "actions": np.stack(actions),
+        "proprio": np.stack(proprio),
+        "states": np.stack(states),
+        "success": np.array(successes),
+        "seed": np.array(seed),
+        "success_step": np.array(success_step),
+    }
+
+
+def collect_demos(
+    task: str,
+    n: int = 25,
+    camera: str | None = None,
+    image_size: int | None = None,
+    render_profile: str = "benchmark",
+    horizon: int | None = None,
+    stop: str = "success",
+    root: str | Path | None = None,
+    max_attempts: int | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> DemoSet:
+    """Collect (or complete) ``n`` successful scripted-expert demos; returns the verified set.
+
+    Args:
+        task: display or MetaWorld name.
+        n: successful episodes wanted (failures are dropped, counted and replaced).
+        stop: ``success`` (end at the first success) or ``horizon`` (record the full horizon).
+        root: demo root folder (default ``$PVR_GYM_HOME/demos``).
+        max_attempts: give up after this many expert episodes (default ``4 * n``).
+    """
+    from metaworld.policies import ENV_POLICY_MAP
+
+    from ..envs.pixel_env import MetaWorldPixelEnv
+    from ..envs.tasks import get_task
+
+    if stop not in STOP_MODES:
+        raise ValueError(f"unknown stop mode {stop!r}; valid: {', '.join(STOP_MODES)}")
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n}")
+    spec = get_task(task)
+    env = MetaWorldPixelEnv(spec, camera=camera, image_size=image_size, horizon=horizon, render_profile=render_profile)
+    cfg = DemoConfig(spec.display_name, env.camera, env.height, env.render_profile.name, env.horizon, stop)
+    folder = cfg.folder(Path(root) if root else default_root())
+    folder.mkdir(parents=True, exist_ok=True)
+    manifest_path = folder / "manifest.json"
+    config = dataclasses.asdict(cfg) | {"seed_base": DEMO_SEED_BASE, "manifest_version": MANIFEST_VERSION}
+    manifest: dict[str, Any] = {"config": config, "versions": package_versions(), "episodes": [], "attempted": {}}
+    if manifest_path.exists():
+        try:
+            old = json.loads(manifest_path.read_text())
+        except ValueError:
+            old = None
+            warnings.warn(f"{manifest_path} was corrupt; verifying episode files again", stacklevel=2)
+        if old is not None:
+            if old.get("config") != config:
+                raise ValueError(
+                    f"{folder} holds demos made with {old.get('config')}, not {config}; use another --root"
+                )
+            manifest["attempted"] = old.get("attempted", {})
+            for entry in old.get("episodes", []):
+                if _verify(folder, entry):
+                    manifest["episodes"].append(entry)
+                else:  # collect that seed again
+                    manifest["attempted"].pop(str(entry["seed"]), None)
+    policy = ENV_POLICY_MAP[spec.env_name]()
+    say = progress or (lambda _m: None)
+    max_attempts = max_attempts or 4 * n
+    kept = {e["seed"] for e in manifest["episodes"]}
+    i = 0
+    while len(manifest["episodes"]) < n:
+        seed = DEMO_SEED_BASE + i
+        i += 1
+        if seed in kept or manifest["attempted"].get(str(seed)) == "failed":
+            continue  # done before: kept and verified, or a known expert failure
+        if len(manifest["attempted"]) >= max_attempts:
+            raise RuntimeError(
+                f"only {len(manifest['episodes'])} of {n} expert episodes succeeded after {max_attempts} attempts"
+            )
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Constant.*may be too high")
+            episode = _record_episode(env, policy, seed, stop)
+        if episode is None:
+            manifest["attempted"][str(seed)] = "failed"
+            say(f"seed {seed}: expert failed, dropped")
+        else:
+            name = f"episode-{seed - DEMO_SEED_BASE:05d}.npz"
+            tmp = folder / (name + ".partial.npz")
+            np.savez_compressed(tmp, **episode)
+            os.replace(tmp, folder / name)
+            entry = {
+                "file": name,
+                "seed": seed,
+                "steps": int(len(episode["actions"])),
+                "success_step": int(episode["success_step"]),
+                "sha256": _sha256(folder / name),
+            }
+            manifest["episodes"].append(entry)
+            manifest["attempted"][str(seed)] = "kept"
+            kept.add(seed)
+            say(f"seed {seed}: kept ({entry['steps']} steps, success at {entry['success_step']})")
+        manifest["dropped"] = sum(v == "failed" for v in manifest["attempted"].values())
+        _atomic_write_json(manifest_path, manifest)
+    env.close()
+    manifest["episodes"].sort(key=lambda e: e["seed"])
+    manifest["dropped"] = sum(v == "failed" for v in manifest["attempted"].values())
+    _atomic_write_json(manifest_path, manifest)
+    return DemoSet(folder, {**manifest, "episodes": manifest["episodes"][:n]})

@@ -1,0 +1,154 @@
+"""The feature cache: PVR features of a demo set, computed once, verified, memory-mapped.
+
+Keyed by (encoder name, weights sha256, dtype, tokens or not, demo set content hash -- which covers
+task, camera, resolution, render profile and every episode file). Stored as float16 ``.npy`` files
+(opened with ``mmap_mode="r"``, so ViT-B tokens never have to fit in memory) with an index that records
+their shapes and sha256. A truncated or corrupt file fails verification and the cache is rebuilt.
+
+Example:
+    >>> cache = extract_features(demos, encoders.load("efficientnet-lite2"), tokens=True)
+    >>> cache.global_.shape, cache.tokens.shape          # [frames, 1280], [frames, 49, 1280]
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .demos import DemoSet
+
+CACHE_VERSION = 1
+
+
+def cache_key(demos: DemoSet, encoder, tokens: bool) -> str:
+    payload = {
+        "version": CACHE_VERSION,
+        "pvr": encoder.name,
+        "weights_sha256": encoder.weights_sha256,
+        "dtype": encoder.dtype_name,
+        "tokens": bool(tokens),
+        "demos": demos.content_hash,
+    }
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:24]
+
+
+def _file_sha256(path: Path) -> str:
+    from ..encoders.weights import sha256_file
+
+    return sha256_file(path)
+
+
+class FeatureCache:
+    """Verified, memory-mapped features of one demo set for one encoder (see module docstring)."""
+
+    def __init__(self, folder: Path, index: dict):
+        self.folder = folder
+        self.index = index
+        self.global_ = np.load(folder / "global.npy", mmap_mode="r")
+        self.tokens = np.load(folder / "tokens.npy", mmap_mode="r") if index["tokens"] else None
+        self.offsets = np.array(index["offsets"])
+
+    def episode_slice(self, i: int) -> slice:
+        return slice(int(self.offsets[i]), int(self.offsets[i + 1]))
+
+    @classmethod
+    def open(cls, folder: Path) -> FeatureCache | None:
+        """The cache in ``folder`` if it is complete and every file matches its recorded hash, else None."""
+        try:
+            index = json.loads((folder / "index.json").read_text())
+            if not index.get("complete"):
+                return None
+            for name, meta in index["files"].items():
+                path = folder / name
+                if not path.is_file() or path.stat().st_size != meta["bytes"] or _file_sha256(path) != meta["sha256"]:
+                    return None
+            return cls(folder, index)
+        except (OSError, ValueError, KeyError):
+            return None
+
+
+def default_cache_root() -> Path:
+    from ..encoders.weights import pvr_gym_home
+
+    return pvr_gym_home() / "features"
+
+
+def extract_features(
+    demos: DemoSet,
+    encoder,
+    tokens: bool = False,
+    root: str | Path | None = None,
+    batch: int = 32,
+    progress: Callable[[str], None] | None = None,
+) -> FeatureCache:
+    """Return the cached features of ``demos`` for ``encoder``, computing them if missing or corrupt."""
+    if encoder.is_video:
+        raise ValueError(f"the feature cache does not support video PVRs ({encoder.name}); use the envs directly")
+    folder = Path(root or default_cache_root()) / cache_key(demos, encoder, tokens)
+    cached = FeatureCache.open(folder)
+    if cached is not None:
+        return cached
+    say = progress or (lambda _m: None)
+    if folder.exists():
+        say(f"rebuilding {folder} (incomplete or corrupt)")
+        shutil.rmtree(folder)
+    tmp = folder.with_name(folder.name + f".{os.getpid()}.partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    lengths = [e["steps"] + 1 for e in demos.manifest["episodes"]]
+    total = int(sum(lengths))
+    g = np.lib.format.open_memmap(tmp / "global.npy", mode="w+", dtype=np.float16, shape=(total, encoder.global_dim))
+    t = None
+    if tokens:
+        t = np.lib.format.open_memmap(
+            tmp / "tokens.npy", mode="w+", dtype=np.float16, shape=(total, encoder.num_tokens, encoder.token_dim)
+        )
+    start, pos, encode_s = time.perf_counter(), 0, 0.0
+    for i, episode in enumerate(demos.episodes()):
+        frames = episode["frames"]
+        for b in range(0, len(frames), batch):
+            t0 = time.perf_counter()
+            out = encoder(frames[b : b + batch], tokens=tokens)
+            encode_s += time.perf_counter() - t0
+            n = len(out.global_)
+            g[pos : pos + n] = out.global_.cpu().numpy()
+            if t is not None:
+                t[pos : pos + n] = out.tokens.cpu().numpy()
+            pos += n
+        say(f"episode {i + 1}/{len(demos)}: {pos} frames")
+    elapsed = time.perf_counter() - start
+    g.flush()
+    del g
+    if t is not None:
+        t.flush()
+        del t
+    files = {}
+    for name in ["global.npy"] + (["tokens.npy"] if tokens else []):
+        path = tmp / name
+        files[name] = {"bytes": path.stat().st_size, "sha256": _file_sha256(path)}
+    index = {
+        "version": CACHE_VERSION,
+        "pvr": encoder.name,
+        "weights_sha256": encoder.weights_sha256,
+        "dtype": encoder.dtype_name,
+        "tokens": bool(tokens),
+        "demos": str(demos.folder),
+        "demos_hash": demos.content_hash,
+        "offsets": np.cumsum([0, *lengths]).tolist(),
+        "files": files,
+        "frames": total,
+        "extract_seconds": elapsed,
+        "extract_img_per_s": total / elapsed,
+        "encoder_img_per_s_during_extract": total / max(encode_s, 1e-9),
+        "complete": True,
+    }
+    (tmp / "index.json").write_text(json.dumps(index, indent=1))
+    os.replace(tmp, folder)
+    return FeatureCache(folder, index)

@@ -1,0 +1,316 @@
+"""Demos, the feature cache, the heads, BC through imitation and the causal transformer."""
+
+import dataclasses
+import types
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from pvr_gym.baselines import (
+    AFAExtractor,
+    AttentiveFeatureAggregation,
+    GlobalExtractor,
+    SpatialSoftmaxExtractor,
+    TokenLearnerExtractor,
+    TrainConfig,
+    evaluate,
+    load_policy,
+    save_policy,
+    train_bc,
+)
+from pvr_gym.baselines.transformer import ChunkingAgent, CTConfig, train_transformer
+
+from pvr_gym.data import DEMO_SEED_BASE, collect_demos, extract_features, load_demo_set
+
+pytest.importorskip("imitation", reason="install with scripts/setup.sh")
+
+DEMO = dict(task="DrawerOpen", render_profile="fast", image_size=64)
+
+
+@pytest.fixture(scope="module")
+def demo_root(tmp_path_factory):
+    return tmp_path_factory.mktemp("demos")
+
+
+@pytest.fixture(scope="module")
+def demos(demo_root):
+    return collect_demos(n=2, root=demo_root, **DEMO)
+
+
+def test_demos_are_successful_seeded_and_recorded(demos):
+    assert len(demos) == 2
+    m = demos.manifest
+    assert m["config"]["camera"] == "corner4" and m["config"]["render_profile"] == "fast"
+    assert {"metaworld", "mujoco", "gymnasium"} <= set(m["versions"])
+    for entry in m["episodes"]:
+        assert entry["seed"] >= DEMO_SEED_BASE  # never an evaluation start
+    ep = demos.episode(0)
+    T = len(ep["actions"])
+    assert ep["frames"].shape == (T + 1, 64, 64, 3) and ep["frames"].dtype == np.uint8
+    assert ep["success"][-1] and int(ep["success_step"]) == T  # stops at the first success
+    trajs = demos.to_trajectories()
+    assert len(trajs[0]) == T and trajs[0].obs.get("proprio").shape == (T + 1, 4)
+
+
+def test_collection_resumes_repairs_and_never_duplicates(tmp_path):
+    one = collect_demos(n=1, root=tmp_path, **DEMO)
+    first = one.folder / one.manifest["episodes"][0]["file"]
+    mtime = first.stat().st_mtime_ns
+    two = collect_demos(n=2, root=tmp_path, **DEMO)
+    assert first.stat().st_mtime_ns == mtime  # kept, not redone
+    assert len({e["seed"] for e in two.manifest["episodes"]}) == 2
+    # A corrupt file is detected and that episode collected again, identically (deterministic seeds).
+    sha = two.manifest["episodes"][1]["sha256"]
+    path = two.folder / two.manifest["episodes"][1]["file"]
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(ValueError, match="missing or corrupt"):
+        load_demo_set(two.folder)
+    again = collect_demos(n=2, root=tmp_path, **DEMO)
+    assert [e["sha256"] for e in again.manifest["episodes"]][1] == sha
+    assert load_demo_set(again.folder).content_hash == two.content_hash
+
+
+def test_interrupted_collection_resumes(tmp_path):
+    calls = []
+
+    def interrupt(msg):
+        calls.append(msg)
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        collect_demos(n=2, root=tmp_path, progress=interrupt, **DEMO)
+    done = collect_demos(n=2, root=tmp_path, **DEMO)
+    assert len(done) == 2 and not list(done.folder.glob("*.partial*"))
+
+
+def test_other_settings_in_the_same_folder_are_refused(tmp_path, demos):
+    import json
+
+    folder = demos.folder
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest["config"]["horizon"] = 999
+    (tmp_path / "m.json").write_text(json.dumps(manifest))
+    bad = tmp_path / folder.relative_to(folder.parents[1])
+    bad.mkdir(parents=True)
+    (bad / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match="holds demos made with"):
+        collect_demos(n=1, root=tmp_path, **DEMO)
+
+
+@pytest.fixture(scope="module")
+def cache_root(tmp_path_factory):
+    return tmp_path_factory.mktemp("features")
+
+
+def test_feature_cache_reuses_rebuilds_and_detects_corruption(demos, encoder, cache_root):
+    cache = extract_features(demos, encoder, tokens=True, root=cache_root)
+    frames = sum(e["steps"] + 1 for e in demos.manifest["episodes"])
+    assert cache.global_.shape == (frames, 1280) and cache.tokens.shape == (frames, 49, 1280)
+    assert cache.global_.dtype == np.float16
+    want = encoder(demos.episode(0)["frames"][:3]).global_.numpy()
+    np.testing.assert_allclose(cache.global_[:3].astype(np.float32), want, rtol=2e-2, atol=2e-2)
+    original = np.array(cache.global_)
+    built_at = (cache.folder / "global.npy").stat().st_mtime_ns
+
+    again = extract_features(demos, encoder, tokens=True, root=cache_root)  # reused, not recomputed
+    assert again.folder == cache.folder and (again.folder / "global.npy").stat().st_mtime_ns == built_at
+
+    g = cache.folder / "global.npy"  # a flipped byte, same size: caught by the hash, rebuilt
+    data = bytearray(g.read_bytes())
+    data[-1] ^= 0xFF
+    g.write_bytes(bytes(data))
+    rebuilt = extract_features(demos, encoder, tokens=True, root=cache_root)
+    np.testing.assert_array_equal(np.asarray(rebuilt.global_), original)
+
+    t = rebuilt.folder / "tokens.npy"  # a truncated file: caught by its size, rebuilt
+    with open(t, "r+b") as f:
+        f.truncate(t.stat().st_size // 2)
+    rebuilt2 = extract_features(demos, encoder, tokens=True, root=cache_root)
+    assert rebuilt2.tokens.shape == (frames, 49, 1280)
+    np.testing.assert_array_equal(np.asarray(rebuilt2.global_), original)
+    # A different key part (no tokens) is a different cache entry.
+    assert extract_features(demos, encoder, tokens=False, root=cache_root).folder != cache.folder
+
+
+def _space(tokens=(16, 32), pvr=32, te=16):
+    return gym.spaces.Dict(
+        {
+            "pvr": gym.spaces.Box(-np.inf, np.inf, (pvr,), np.float32),
+            "tokens": gym.spaces.Box(-np.inf, np.inf, tokens, np.float32),
+            "proprio": gym.spaces.Box(-np.inf, np.inf, (4,), np.float32),
+            "te": gym.spaces.Box(-1, 1, (te,), np.float32),
+        }
+    )
+
+
+@pytest.mark.parametrize(
+    "head, kwargs, dim",
+    [
+        (GlobalExtractor, {}, 32 + 4 + 16),
+        (AFAExtractor, {"embed_dim": 64, "num_heads": 4}, 64 + 20),
+        (SpatialSoftmaxExtractor, {"num_keypoints": 8}, 16 + 20),
+        (TokenLearnerExtractor, {"num_output_tokens": 4, "token_proj": 8}, 32 + 20),
+    ],
+)
+def test_heads_shapes_and_gradients(head, kwargs, dim):
+    space = _space()
+    ext = head(space, **kwargs)
+    obs = {k: torch.randn(5, *v.shape) for k, v in space.spaces.items()}
+    obs["tokens"].requires_grad_(True)
+    out = ext(obs)
+    assert out.shape == (5, dim) == (5, ext.features_dim)
+    out.sum().backward()
+    assert all(p.grad is not None for p in ext.parameters() if p.requires_grad)
+
+
+def test_token_heads_explain_missing_tokens():
+    space = gym.spaces.Dict({"pvr": gym.spaces.Box(-1, 1, (8,)), "proprio": gym.spaces.Box(-1, 1, (4,))})
+    with pytest.raises(ValueError, match="tokens=True"):
+        AFAExtractor(space)
+
+
+def test_afa_attends_to_the_planted_informative_token():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    n, c = 16, 16
+    key = torch.randn(c)  # the marker that tells where the information is
+    afa = AttentiveFeatureAggregation(c, embed_dim=32, num_heads=1)
+    readout = torch.nn.Linear(32, 1)
+    opt = torch.optim.Adam([*afa.parameters(), *readout.parameters()], lr=3e-3)
+
+    def batch(b=64):
+        tokens = torch.randn(b, n, c)
+        where = torch.from_numpy(rng.integers(n, size=b))
+        label = torch.from_numpy(rng.choice([-1.0, 1.0], size=b)).float()
+        tokens[torch.arange(b), where] = 2 * key + label[:, None] * 1.5 * torch.eye(c)[0]
+        return tokens, where, label
+
+    for _ in range(400):
+        tokens, _, label = batch()
+        loss = ((readout(afa(tokens)).squeeze(-1) - label) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    tokens, where, label = batch(256)
+    with torch.no_grad():
+        pred = readout(afa(tokens)).squeeze(-1)
+    attn = afa.last_attention[:, 0, 0]  # [B, N]
+    assert (torch.sign(pred) == label).float().mean() > 0.95
+    assert attn[torch.arange(256), where].mean() > 0.5
+
+
+def _fake_data(n_eps=4, T=40, dim=16, tokens=False, seed=0):
+    """An in-memory demo set + feature cache whose actions are a fixed linear map of the features."""
+    rng = np.random.default_rng(seed)
+    W = rng.normal(size=(dim, 4)) / np.sqrt(dim)
+    episodes, feats = [], []
+    for _ in range(n_eps):
+        f = rng.normal(size=(T + 1, dim)).astype(np.float32)
+        episodes.append({"actions": np.tanh(f[:T] @ W).astype(np.float32), "proprio": np.zeros((T + 1, 4), np.float32)})
+        feats.append(f)
+    offsets = np.cumsum([0] + [T + 1] * n_eps)
+    g = np.concatenate(feats).astype(np.float16)
+    cache = types.SimpleNamespace(
+        global_=g,
+        tokens=np.repeat(g[:, None, :], 4, axis=1) if tokens else None,
+        episode_slice=lambda i: slice(int(offsets[i]), int(offsets[i + 1])),
+    )
+    demos = types.SimpleNamespace(episodes=lambda: iter(episodes))
+    return demos, cache
+
+
+def test_bc_learns_a_synthetic_task_to_near_zero_loss():
+    demos, cache = _fake_data()
+    cfg = TrainConfig(head="global", loss="mse", n_batches=600, batch_size=64, lr=1e-3, net_arch=(64, 64))
+    policy, stats = train_bc(demos, cache, cfg)
+    assert stats["loss_last"] < 0.1 * stats["loss_first"] and stats["loss_last"] < 0.01
+
+
+def test_bc_nll_loss_and_seeding():
+    demos, cache = _fake_data()
+    cfg = TrainConfig(head="global", loss="nll", n_batches=20, batch_size=32, net_arch=(32,))
+    p1, s1 = train_bc(demos, cache, cfg)
+    p2, s2 = train_bc(demos, cache, cfg)
+    assert s1["loss_last"] == s2["loss_last"]  # same seed, same result
+    with pytest.raises(ValueError, match="unknown loss 'l1'"):
+        train_bc(demos, cache, dataclasses.replace(cfg, loss="l1"))
+
+
+def test_policy_save_load_roundtrip(tmp_path):
+    demos, cache = _fake_data(tokens=True)
+    cfg = TrainConfig(
+        head="afa", temporal="te", n_batches=5, batch_size=32, net_arch=(32,), head_kwargs={"embed_dim": 16}
+    )
+    policy, _ = train_bc(demos, cache, cfg)
+    save_policy(tmp_path / "p", policy, cfg, {"note": "x"})
+    loaded, cfg2, meta = load_policy(tmp_path / "p")
+    assert cfg2 == cfg and meta["note"] == "x"
+    obs = {
+        k: np.random.default_rng(0).normal(size=(3, *v.shape)).astype(np.float32)
+        for k, v in policy.observation_space.spaces.items()
+    }
+    np.testing.assert_allclose(
+        policy.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0], atol=1e-6
+    )
+
+
+@pytest.mark.parametrize("head, temporal", [("global", "te"), ("afa", "none"), ("global", "flare")])
+def test_end_to_end_collect_extract_train_rollout(demos, encoder, cache_root, head, temporal, tmp_path):
+    from pvr_gym.baselines.heads import needs_tokens
+
+    cache = extract_features(demos, encoder, tokens=needs_tokens(head), root=cache_root)
+    cfg = TrainConfig(head=head, temporal=temporal, n_batches=30, batch_size=32, horizon=20, net_arch=(64,),
+                      head_kwargs={"embed_dim": 32} if head == "afa" else {})  # fmt: skip
+    frozen = {k: v.clone() for k, v in encoder.state_dict().items()}
+    trained, stats = train_bc(demos, cache, cfg)
+    assert all(torch.equal(v, encoder.state_dict()[k]) for k, v in frozen.items())  # the PVR stays frozen
+    save_policy(tmp_path / "policy", trained, cfg)
+    policy, _, _ = load_policy(tmp_path / "policy")
+    env_kwargs = {**DEMO, **cfg.env_kwargs(), "pvr": "efficientnet-lite2"}
+    # The training observations are exactly what the env produces (same keys and shapes).
+    env = gym.make("PVR-DrawerOpen-v0", **env_kwargs)
+    assert env.observation_space.spaces.keys() == policy.observation_space.spaces.keys()
+    env.close()
+    records, _ = evaluate(policy, env_kwargs, seeds=[0, 1], num_envs=2)
+    assert [r.episode_seed for r in records] == [0, 1] and all(isinstance(r.success, bool) for r in records)
+
+
+def test_training_obs_match_the_env_replaying_a_demo(demos, encoder, cache_root):
+    from pvr_gym.baselines.bc import episode_observations
+
+    cache = extract_features(demos, encoder, tokens=False, root=cache_root)
+    cfg = TrainConfig(temporal="flare", horizon=125)
+    ep = demos.episode(0)
+    built = episode_observations(cache.global_[cache.episode_slice(0)], ep["proprio"], cfg)
+    env = gym.make("PVR-DrawerOpen-FLARE-v0", render_profile="fast", image_size=64)
+    obs, _ = env.reset(seed=demos.manifest["episodes"][0]["seed"])
+    for t in range(4):
+        np.testing.assert_allclose(obs["pvr"], built["pvr"][t], atol=0.05)
+        np.testing.assert_allclose(obs["proprio"], built["proprio"][t], atol=1e-6)
+        obs, *_ = env.step(ep["actions"][t])
+    env.close()
+
+
+def test_causal_transformer_learns_and_executes_chunks():
+    demos, cache = _fake_data(n_eps=3, T=30)
+    cfg = CTConfig(
+        temporal="te", context=4, chunk=3, d_model=32, depth=1, heads=2, n_batches=150, batch_size=16, lr=1e-3
+    )
+    model, stats = train_transformer([(demos, cache), (demos, cache)], cfg)
+    assert stats["loss_last"] < 0.5 * stats["loss_first"]
+    agent = ChunkingAgent(model, num_envs=2)
+    obs = {
+        "pvr": np.zeros((2, 16), np.float32),
+        "proprio": np.zeros((2, 4), np.float32),
+        "te": np.zeros((2, 16), np.float32),
+    }
+    replans = []
+    for _ in range(7):
+        before = agent.cursor.copy()
+        a = agent.act(obs)
+        replans.append(bool((agent.cursor == 1).all() and (before >= cfg.chunk).all()))
+        assert a.shape == (2, 4) and np.abs(a).max() <= 1
+    assert replans == [True, False, False, True, False, False, True]  # a new chunk every 3 steps
+    with pytest.raises(ValueError, match="execute_steps"):
+        ChunkingAgent(model, 1, execute_steps=9)
