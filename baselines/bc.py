@@ -178,7 +178,7 @@ def make_policy(observation_space: gym.spaces.Dict, cfg: TrainConfig):
     )
 
 
-def train_bc(demos, cache, cfg: TrainConfig, progress=None) -> tuple[Any, dict[str, Any]]:
+def train_bc(demos, cache, cfg: TrainConfig, progress=None, device: str = "cpu") -> tuple[Any, dict[str, Any]]:
     """Train a BC policy on cached features with ``imitation``; returns the policy and timing/loss stats."""
     try:
         from imitation.algorithms import bc
@@ -192,7 +192,10 @@ def train_bc(demos, cache, cfg: TrainConfig, progress=None) -> tuple[Any, dict[s
     data = FeatureTransitions(demos, cache, cfg)
     space = data.observation_space()
     policy = make_policy(space, cfg)
+    from imitation.util import logger as imit_logger
+
     trainer = bc.BC(
+        custom_logger=imit_logger.configure(folder=None, format_strs=[]),
         observation_space=space,
         action_space=policy.action_space,
         policy=policy,
@@ -200,7 +203,7 @@ def train_bc(demos, cache, cfg: TrainConfig, progress=None) -> tuple[Any, dict[s
         rng=np.random.default_rng(cfg.seed),
         batch_size=cfg.batch_size,
         optimizer_kwargs={"lr": cfg.lr},
-        device="cpu",
+        device=device,
     )
     if cfg.loss == "mse":
         trainer.loss_calculator = MSELossCalculator()

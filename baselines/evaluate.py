@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -19,12 +20,17 @@ class EpisodeRecord:
 
 
 def evaluate(
-    policy, env_kwargs: dict[str, Any], seeds: list[int], num_envs: int = 2
+    policy,
+    env_kwargs: dict[str, Any],
+    seeds: list[int],
+    num_envs: int = 2,
+    on_records: Callable[[list[EpisodeRecord]], None] | None = None,
 ) -> tuple[list[EpisodeRecord], float]:
     """Run one episode per seed in a batched vector env; returns per-episode records and wall seconds.
 
     ``env_kwargs`` are ``gym.make`` options (task, pvr, temporal, tokens, horizon, perturbation, ...);
-    episodes end at the first success.
+    episodes end at the first success. ``on_records`` receives each finished batch of records at
+    once (so a caller can log them before the next batch starts).
     """
     from pvr_gym.config import PVREnvConfig
     from pvr_gym.vector import PVRVectorEnv
@@ -38,8 +44,8 @@ def evaluate(
         for b in range(0, len(seeds), n):
             batch = list(seeds[b : b + n])
             batch += [batch[-1]] * (n - len(batch))  # pad the last batch; extra episodes are discarded
-            obs, info = vec.reset(seed=batch)
-            perts = info.get("perturbation")
+            obs, _ = vec.reset(seed=batch)
+            perts = vec.pixel_envs.get_attr("_perturbation_info")  # per sub-env: the sampled scene
             done = np.zeros(n, bool)
             success = np.zeros(n, bool)
             steps = np.full(n, cfg.resolved_horizon)
@@ -53,9 +59,13 @@ def evaluate(
                 success |= hit
                 steps[hit] = t
                 done |= newly
+            finished = []
             for i, seed in enumerate(batch[: len(seeds) - b]):
-                pert = None if perts is None else perts[i]
-                records.append(EpisodeRecord(cfg.task, int(seed), bool(success[i]), int(steps[i]), pert))
+                pert = perts[i]
+                finished.append(EpisodeRecord(cfg.task, int(seed), bool(success[i]), int(steps[i]), pert))
+            records += finished
+            if on_records is not None:
+                on_records(finished)
     finally:
         vec.close()
     return records, time.perf_counter() - start

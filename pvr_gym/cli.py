@@ -2,6 +2,9 @@
 
 Examples::
 
+    pvr-gym bench                      # the main job: the quick suite on the offline default PVR
+    pvr-gym bench --suite paper --pvr dinov2-vitb14 --device cuda
+    pvr-gym report results/quick-efficientnet-lite2
     pvr-gym demo                       # scripted expert in PVR-BinPicking-TE-v0 + throughput table
     pvr-gym throughput --num-envs 4 --render-profile fast
     pvr-gym envs                       # the registered env ids
@@ -12,6 +15,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
@@ -237,6 +241,63 @@ def _train(args: argparse.Namespace) -> None:
         (out / "eval.json").write_text(json.dumps([r.__dict__ for r in records], indent=1))
 
 
+def _bench(args: argparse.Namespace) -> None:
+    from .bench import get_suite, plots, run_suite, tables
+
+    suite = get_suite(args.suite)
+    out = Path(args.out or f"results/{suite.name}-{args.pvr}")
+    print(f"suite {suite.name} v{suite.version} ({suite.hash[:12]}): {suite.description}", flush=True)
+    print(
+        f"  {len(suite.tasks)} task(s), {len(suite.methods)} method(s), {len(suite.seeds)} seed(s), "
+        f"{len(suite.conditions)} condition(s), {suite.episodes} episodes each; PVR {args.pvr}; results in {out}",
+        flush=True,
+    )
+    summary = run_suite(suite, out, pvr=args.pvr, device=args.device, ray_address=args.ray, progress=_say)
+    print(tables(summary))
+    runs = json.loads((out / "timings.json").read_text())["runs"]
+    print("\nwall time per stage (this run): " + ", ".join(f"{k} {v:.0f} s" for k, v in runs[-1].items()))
+    for path in plots(summary, out):
+        print(f"wrote {path}")
+    print(f"wrote {out / 'summary.json'}")
+
+
+def _report(args: argparse.Namespace) -> None:
+    from .bench import report
+
+    text, paths = report(args.folder)
+    print(text)
+    for path in paths:
+        print(f"wrote {path}")
+
+
+def _lb_validate(args: argparse.Namespace) -> None:
+    from .leaderboard import SubmissionError, validate
+
+    bad = 0
+    for path in args.files:
+        problems = validate(path)
+        if problems:
+            bad += 1
+            print(SubmissionError(path, problems), file=sys.stderr)
+        else:
+            print(f"{path}: valid")
+    if bad:
+        raise ValueError(f"{bad} of {len(args.files)} submission(s) refused")
+
+
+def _lb_submit(args: argparse.Namespace) -> None:
+    from .leaderboard import submit
+
+    print(f"submitted: {submit(args.file)}; now run `pvr-gym leaderboard build`")
+
+
+def _lb_build(args: argparse.Namespace) -> None:
+    from .leaderboard import build
+
+    for path in build(check=args.check):
+        print(f"{'up to date' if args.check else 'wrote'}: {path}")
+
+
 def _add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", default="BinPicking")
     p.add_argument("--n", type=int, default=25, help="successful demos")
@@ -315,6 +376,32 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--num-envs", type=int, default=2)
     tr.add_argument("--perturbation", default=None, help="evaluate in perturbed scenes, e.g. texture")
     tr.set_defaults(func=_train)
+
+    bench = sub.add_parser("bench", help="run a benchmark suite (resumable) and print results with CIs")
+    bench.add_argument("--suite", default="quick", help="smoke, quick or paper")
+    bench.add_argument("--pvr", default="efficientnet-lite2")
+    bench.add_argument("--device", default="cpu")
+    bench.add_argument("--out", default=None, help="results folder (default results/<suite>-<pvr>)")
+    bench.add_argument(
+        "--ray", default=None, help="run jobs on Ray: 'local' for a local instance, or an address ('auto')"
+    )
+    bench.set_defaults(func=_bench)
+
+    rep = sub.add_parser("report", help="tables and plots from a results folder")
+    rep.add_argument("folder")
+    rep.set_defaults(func=_report)
+
+    lb = sub.add_parser("leaderboard", help="validate, submit and build the leaderboard")
+    lb_sub = lb.add_subparsers(dest="lb_command", required=True)
+    v = lb_sub.add_parser("validate", help="schema, recomputed aggregates, protocol coverage, provenance")
+    v.add_argument("files", nargs="+")
+    v.set_defaults(func=_lb_validate)
+    sbm = lb_sub.add_parser("submit", help="validate and copy into leaderboard/submissions/")
+    sbm.add_argument("file")
+    sbm.set_defaults(func=_lb_submit)
+    b = lb_sub.add_parser("build", help="write leaderboard/README.md and index.html")
+    b.add_argument("--check", action="store_true", help="only check that the built board is up to date")
+    b.set_defaults(func=_lb_build)
 
     pvr = sub.add_parser("pvr", help="the PVR zoo")
     pvr_sub = pvr.add_subparsers(dest="pvr_command", required=True)

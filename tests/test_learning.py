@@ -129,8 +129,13 @@ def test_feature_cache_reuses_rebuilds_and_detects_corruption(demos, encoder, ca
     rebuilt2 = extract_features(demos, encoder, tokens=True, root=cache_root)
     assert rebuilt2.tokens.shape == (frames, 49, 1280)
     np.testing.assert_array_equal(np.asarray(rebuilt2.global_), original)
-    # A different key part (no tokens) is a different cache entry.
-    assert extract_features(demos, encoder, tokens=False, root=cache_root).folder != cache.folder
+    # Global-only requests reuse a token cache (it holds the global features too) ...
+    assert extract_features(demos, encoder, tokens=False, root=cache_root).folder == cache.folder
+    # ... while another key part (the encoder and its weights) is another entry.
+    from pvr_gym import encoders
+
+    lite0 = extract_features(demos, encoders.load("efficientnet-lite0"), tokens=False, root=cache_root)
+    assert lite0.folder != cache.folder
 
 
 def _space(tokens=(16, 32), pvr=32, te=16):

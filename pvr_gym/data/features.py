@@ -91,7 +91,12 @@ def extract_features(
     """Return the cached features of ``demos`` for ``encoder``, computing them if missing or corrupt."""
     if encoder.is_video:
         raise ValueError(f"the feature cache does not support video PVRs ({encoder.name}); use the envs directly")
-    folder = Path(root or default_cache_root()) / cache_key(demos, encoder, tokens)
+    base = Path(root or default_cache_root())
+    if not tokens:  # a cache with tokens has the global features too
+        with_tokens = FeatureCache.open(base / cache_key(demos, encoder, True))
+        if with_tokens is not None:
+            return with_tokens
+    folder = base / cache_key(demos, encoder, tokens)
     cached = FeatureCache.open(folder)
     if cached is not None:
         return cached

@@ -1,0 +1,25 @@
+"""The benchmark: protocol suites, running them (locally or on Ray), statistics, reports."""
+
+from .report import plots, report, tables
+from .runner import finalize, read_records, run_job, run_suite
+from .stats import ScoreTable, iqm, prob_improvement, summarize
+from .suites import SUITES, Condition, Method, Suite, get_suite
+
+__all__ = [
+    "SUITES",
+    "Condition",
+    "Method",
+    "ScoreTable",
+    "Suite",
+    "finalize",
+    "get_suite",
+    "iqm",
+    "plots",
+    "prob_improvement",
+    "read_records",
+    "report",
+    "run_job",
+    "run_suite",
+    "summarize",
+    "tables",
+]

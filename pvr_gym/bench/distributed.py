@@ -1,0 +1,77 @@
+"""Sweeps on Ray: independent (task, method, seed) jobs as Ray tasks, merged into one results folder.
+
+Stage 1 prepares each task once (demos and feature caches, so no two jobs race to write them);
+stage 2 runs every job as a Ray task that appends its episodes to its own ``jobs/<job>.jsonl``.
+``address="local"`` starts a local instance; any other value is passed to ``ray.init(address=...)``
+(``"auto"`` joins the cluster this machine belongs to).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from .suites import Method, Suite
+
+
+def _prepare(suite: Suite, task: str, pvr: str, device: str) -> float:
+    from .. import encoders
+    from ..baselines.heads import needs_tokens
+    from ..data import collect_demos, extract_features
+    from ..envs.tasks import get_task
+
+    t0 = time.perf_counter()
+    horizon = suite.horizon or get_task(task).horizon
+    demos = collect_demos(task, n=suite.demos, camera=suite.camera, image_size=suite.image_size,
+                          render_profile=suite.render_profile, horizon=horizon)  # fmt: skip
+    enc = encoders.load(pvr, device=device)
+    for tokens in sorted({needs_tokens(m.head) for m in suite.methods}):
+        extract_features(demos, enc, tokens=tokens)
+    return time.perf_counter() - t0
+
+
+def _job(suite: Suite, task: str, method: Method, seed: int, out: str, pvr: str, device: str) -> dict[str, float]:
+    from .runner import run_job
+
+    timings: dict[str, float] = {}
+    run_job(suite, task, method, seed, out, pvr, device, timings, log_name=f"{task}-{method.name}-s{seed}")
+    return timings
+
+
+def run_jobs_on_ray(
+    suite: Suite,
+    jobs: list[tuple[str, Method, int]],
+    out: str | Path,
+    pvr: str,
+    device: str,
+    address: str,
+    progress: Callable[[str], None] | None = None,
+    num_cpus: int | None = None,
+) -> dict[str, float]:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError("Ray sweeps need ray: pip install 'pvr-gym[ray]'") from exc
+    say = progress or (lambda _m: None)
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address == "local":
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+    try:
+        prepare = ray.remote(_prepare)
+        job = ray.remote(_job)
+        t0 = time.perf_counter()
+        ray.get([prepare.remote(suite, t, pvr, device) for t in suite.tasks])
+        timings = {"prepare (collect + extract)": time.perf_counter() - t0}
+        say(f"prepared {len(suite.tasks)} task(s); running {len(jobs)} jobs on Ray")
+        pending = [job.remote(suite, t, m, s, str(out), pvr, device) for t, m, s in jobs]
+        for part in ray.get(pending):
+            for stage, secs in part.items():
+                timings[f"{stage} (sum over jobs)"] = timings.get(f"{stage} (sum over jobs)", 0.0) + secs
+        return timings
+    finally:
+        if started_here:
+            ray.shutdown()

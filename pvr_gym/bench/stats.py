@@ -1,0 +1,143 @@
+"""Statistics from per-episode records: success rates, the paper's mean, IQM, bootstrap CIs, drops,
+paired differences and probability of improvement.
+
+Scores: one success rate per run (task x training seed), the mean of its evaluation episodes.
+Confidence intervals come from a *stratified, hierarchical* bootstrap: within each task, resample
+the training seeds, and within each seed its evaluation episodes (with one seed -- the quick suite --
+only episode noise remains, and the intervals say so by being wide). The same resampling indices
+are used for every method and condition, so differences are paired: every method was evaluated on
+the same episode seeds. IQM and probability of improvement follow rliable (Agarwal et al. 2021).
+
+Example:
+    >>> table = ScoreTable.from_records(records)
+    >>> table.aggregate("afa+te", "texture")["iqm"]          # (estimate, low, high)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+from scipy.stats import trim_mean
+
+
+def iqm(scores: np.ndarray) -> float | np.ndarray:
+    """Interquartile mean of run scores ``[..., tasks, seeds]`` (or any array): the mean of the middle
+    50% of all runs (rliable's ``aggregate_iqm``); leading axes are kept (bootstrap replicates)."""
+    scores = np.asarray(scores, float)
+    if scores.ndim <= 2:
+        return float(trim_mean(scores.reshape(-1), proportiontocut=0.25))
+    return trim_mean(scores.reshape(*scores.shape[:-2], -1), proportiontocut=0.25, axis=-1)
+
+
+def prob_improvement(x: np.ndarray, y: np.ndarray) -> float | np.ndarray:
+    """P(X > Y) over ``[..., tasks, seeds]`` run scores: per task, the chance a random run of X beats
+    one of Y (ties count half), averaged over tasks (rliable's ``probability_of_improvement``)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    gt = (x[..., :, None] > y[..., None, :]).mean(axis=(-1, -2))
+    eq = (x[..., :, None] == y[..., None, :]).mean(axis=(-1, -2))
+    out = (gt + 0.5 * eq).mean(axis=-1)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+@dataclasses.dataclass
+class ScoreTable:
+    """Successes as ``[tasks, seeds, episodes]`` arrays per (method, condition), aligned by episode seed."""
+
+    tasks: list[str]
+    seeds: list[int]
+    episodes: int
+    data: dict[tuple[str, str], np.ndarray]
+
+    @classmethod
+    def from_records(cls, records: list[dict[str, Any]]) -> ScoreTable:
+        tasks = sorted({r["task"] for r in records})
+        seeds = sorted({r["seed"] for r in records})
+        cells: dict[tuple, dict[int, float]] = defaultdict(dict)
+        for r in records:
+            cells[(r["method"], r["condition"], r["task"], r["seed"])][r["episode_seed"]] = float(r["success"])
+        counts = {len(v) for v in cells.values()}
+        if len(counts) != 1:
+            raise ValueError(f"uneven episode counts per cell: {sorted(counts)}; the run is incomplete")
+        episodes = counts.pop()
+        data = {}
+        for method, condition in sorted({(k[0], k[1]) for k in cells}):
+            arr = np.full((len(tasks), len(seeds), episodes), np.nan)
+            for ti, t in enumerate(tasks):
+                for si, s in enumerate(seeds):
+                    cell = cells.get((method, condition, t, s))
+                    if cell is None:
+                        raise ValueError(f"no records for {method} / {condition} / {t} / seed {s}")
+                    arr[ti, si] = [cell[k] for k in sorted(cell)]
+            data[(method, condition)] = arr
+        return cls(tasks, seeds, episodes, data)
+
+    def merge_conditions(self, conditions: list[str], name: str) -> None:
+        """Add a pseudo-condition ``name`` pooling the episodes of ``conditions`` (e.g. all perturbed scenes)."""
+        if not conditions:
+            return
+        for method in self.methods:
+            self.data[(method, name)] = np.concatenate([self.data[(method, c)] for c in conditions], axis=-1)
+
+    @property
+    def methods(self) -> list[str]:
+        return sorted({m for m, _ in self.data})
+
+    @property
+    def conditions(self) -> list[str]:
+        return sorted({c for _, c in self.data}, key=lambda c: (c != "clean", c))
+
+    def _resampled(self, arr: np.ndarray, reps: int, seed: int) -> np.ndarray:
+        """``[reps, tasks, seeds]`` bootstrap run scores. Indices depend only on (reps, seed, shape), so
+        arrays of one shape get the same resampling: paired across methods and conditions."""
+        rng = np.random.default_rng(seed)
+        T, S, E = arr.shape
+        s_idx = rng.integers(S, size=(reps, T, S))
+        e_idx = rng.integers(E, size=(reps, T, S, E))
+        t = np.arange(T)[None, :, None, None]
+        return arr[t, s_idx[..., None], e_idx].mean(-1)
+
+    def _ci(self, stat, arrays: list[np.ndarray], reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+        point = float(stat(*[a.mean(-1) for a in arrays]))
+        boots = np.asarray(stat(*[self._resampled(a, reps, seed) for a in arrays]))
+        lo, hi = np.percentile(boots, [2.5, 97.5])
+        return point, float(lo), float(hi)
+
+    def aggregate(self, method: str, condition: str, reps: int = 2000) -> dict[str, Any]:
+        arr = self.data[(method, condition)]
+        return {
+            "mean": self._ci(lambda x: x.mean(axis=(-1, -2)), [arr], reps),
+            "iqm": self._ci(iqm, [arr], reps),
+            "per_task": {t: float(arr[i].mean()) for i, t in enumerate(self.tasks)},
+            "runs": int(arr.shape[0] * arr.shape[1]),
+            "episodes": int(arr.size),
+        }
+
+    def difference(self, a: tuple[str, str], b: tuple[str, str], reps: int = 2000) -> dict[str, Any]:
+        """Paired ``a - b`` of mean success (e.g. TE minus plain, or clean minus perturbed)."""
+        xa, xb = self.data[a], self.data[b]
+        return {
+            "mean_diff": self._ci(lambda x, y: x.mean(axis=(-1, -2)) - y.mean(axis=(-1, -2)), [xa, xb], reps),
+            "prob_improvement": self._ci(prob_improvement, [xa, xb], reps),
+        }
+
+
+def summarize(records: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
+    """Every aggregate the report and the leaderboard use, computed from the records alone."""
+    table = ScoreTable.from_records(records)
+    out: dict[str, Any] = {"tasks": table.tasks, "seeds": table.seeds, "episodes_per_run": table.episodes}
+    out["aggregates"] = {m: {c: table.aggregate(m, c, reps) for c in table.conditions} for m in table.methods}
+    out["drops"] = {
+        m: {c: table.difference((m, "clean"), (m, c), reps)["mean_diff"] for c in table.conditions if c != "clean"}
+        for m in table.methods
+        if (m, "clean") in table.data
+    }
+    out["differences"] = [
+        {"a": a, "b": b, "condition": c, **table.difference((a, c), (b, c), reps)}
+        for c in table.conditions
+        for i, a in enumerate(table.methods)
+        for b in table.methods[i + 1 :]
+    ]
+    return out

@@ -1,0 +1,142 @@
+"""Protocol suites: versioned, declarative, hashed.
+
+A suite fixes everything a benchmark number depends on: tasks, demos, training seeds, evaluation
+episodes (and their seeds), horizon, camera, resolution, render profile, methods, perturbation
+conditions and the training budget. Its ``hash`` goes into every results file; a results folder made
+with another hash is refused, never mixed.
+
+Example:
+    >>> suite = get_suite("quick"); suite.hash[:12]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+
+from ..envs.tasks import PAPER_TASKS
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    """A policy recipe: head + temporal input (e.g. ``afa`` + ``te``)."""
+
+    head: str = "global"
+    temporal: str = "none"
+
+    @property
+    def name(self) -> str:
+        return self.head if self.temporal == "none" else f"{self.head}+{self.temporal}"
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """An evaluation scene: clean, or a perturbation from a split at a level."""
+
+    name: str = "clean"
+    perturbation: str | None = None
+    split: str = "eval"
+    level: str = "medium"
+
+
+@dataclasses.dataclass(frozen=True)
+class Suite:
+    name: str
+    version: int
+    tasks: tuple[str, ...]
+    demos: int
+    seeds: tuple[int, ...]
+    episodes: int
+    methods: tuple[Method, ...]
+    conditions: tuple[Condition, ...]
+    camera: str = "corner4"
+    image_size: int = 224
+    render_profile: str = "benchmark"
+    horizon: int | None = None  # None: the task table's horizon
+    n_batches: int = 2000
+    batch_size: int = 256
+    num_envs: int = 2
+    description: str = ""
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @property
+    def hash(self) -> str:
+        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+
+    def episode_seeds(self, seed: int) -> list[int]:
+        """The evaluation starts for training seed ``seed``: the same for every method and condition
+        (paired comparisons), all below the demo seeds (>= 1,000,000)."""
+        return [10_000 * seed + e for e in range(self.episodes)]
+
+    def method(self, name: str) -> Method:
+        for m in self.methods:
+            if m.name == name:
+                return m
+        raise ValueError(
+            f"suite {self.name!r} has no method {name!r}; valid: {', '.join(m.name for m in self.methods)}"
+        )
+
+
+CLEAN = Condition("clean")
+TEXTURE = Condition("texture", "texture")
+LIGHT = Condition("light", "light")
+
+SUITES: dict[str, Suite] = {
+    "smoke": Suite(
+        name="smoke",
+        version=1,
+        tasks=("DrawerOpen",),
+        demos=2,
+        seeds=(0,),
+        episodes=2,
+        methods=(Method("global", "none"), Method("global", "te")),
+        conditions=(CLEAN, TEXTURE),
+        image_size=64,
+        render_profile="fast",
+        n_batches=20,
+        batch_size=32,
+        description="CI-sized: one task, two demos, two methods, seconds to minutes",
+    ),
+    "quick": Suite(
+        name="quick",
+        version=1,
+        tasks=("BinPicking", "PegInsertSide"),
+        demos=10,
+        seeds=(0,),
+        episodes=6,
+        methods=(Method("global", "none"), Method("global", "te"), Method("afa", "te")),
+        conditions=(CLEAN, TEXTURE),
+        render_profile="fast",
+        n_batches=1000,
+        batch_size=64,
+        description="the main job: two tasks, TE on/off, AFA vs global, clean and texture; ~10-15 min on 2 CPU cores",
+    ),
+    "paper": Suite(
+        name="paper",
+        version=1,
+        tasks=tuple(t.display_name for t in PAPER_TASKS),
+        demos=25,
+        seeds=(0, 1, 2, 3, 4),
+        episodes=20,
+        methods=(
+            Method("global", "none"),
+            Method("global", "flare"),
+            Method("global", "te"),
+            Method("afa", "te"),
+            Method("spatial-softmax", "te"),
+            Method("tokenlearner", "te"),
+        ),
+        conditions=(CLEAN, TEXTURE, LIGHT),
+        description="the paper's protocol: 10 tasks, 25 demos, 5 seeds, clean + texture + light, every method",
+    ),
+}
+
+
+def get_suite(name: str) -> Suite:
+    try:
+        return SUITES[name]
+    except KeyError:
+        raise ValueError(f"unknown suite {name!r}; valid suites: {', '.join(SUITES)}") from None

@@ -1,0 +1,343 @@
+"""The leaderboard: validate submissions (trusting nothing that can be recomputed), store them, build the board.
+
+A submission is the ``summary.json`` that ``pvr-gym bench`` writes. Validation checks, in order: the
+file (exists, not huge, valid JSON -- a truncated file gets a clear message); the JSON Schema in
+``leaderboard/schema.json`` (errors name the JSON path); the suite (a known suite, same version and
+hash); the protocol (every task x method x seed x condition x episode seed exactly once: missing,
+unexpected, duplicate and contradictory records are each reported); and the aggregates, recomputed
+from the records and compared with the claimed ones.
+
+Example:
+    >>> problems = validate("results/quick-efficientnet-lite2/summary.json")
+    >>> problems        # [] when the submission is valid
+"""
+
+from __future__ import annotations
+
+import hashlib
+import html
+import json
+import math
+import shutil
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+MAX_BYTES = 64 * 1024 * 1024
+ROOT = Path(__file__).resolve().parents[1] / "leaderboard"
+
+
+class SubmissionError(ValueError):
+    """A submission was refused; ``problems`` lists every reason."""
+
+    def __init__(self, path: str | Path, problems: list[str]):
+        self.problems = problems
+        super().__init__(f"{path}: refused:\n  - " + "\n  - ".join(problems))
+
+
+def leaderboard_dir() -> Path:
+    return ROOT
+
+
+def _load(path: Path) -> tuple[Any, list[str]]:
+    if not path.is_file():
+        return None, [f"no such file: {path}"]
+    size = path.stat().st_size
+    if size > MAX_BYTES:
+        return None, [f"file is {size / 2**20:.0f} MiB; submissions are limited to {MAX_BYTES // 2**20} MiB"]
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        return None, [f"not UTF-8 text ({exc.reason} at byte {exc.start})"]
+    try:
+        return json.loads(text), []
+    except json.JSONDecodeError as exc:
+        hint = " (the file looks truncated)" if exc.pos >= len(text.rstrip()) - 1 else ""
+        return None, [f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}{hint}"]
+
+
+def _schema_problems(data: Any) -> list[str]:
+    import jsonschema
+
+    schema = json.loads((ROOT / "schema.json").read_text())
+    validator = jsonschema.Draft202012Validator(schema)
+    errors = sorted(validator.iter_errors(data), key=lambda e: list(e.absolute_path))
+    out = [f"schema: at {e.json_path}: {e.message}" for e in errors[:20]]
+    if len(errors) > 20:
+        out.append(f"schema: ... and {len(errors) - 20} more errors")
+    return out
+
+
+def _protocol_problems(data: dict) -> list[str]:
+    from .bench import get_suite
+
+    name, version, digest = (data["suite"][k] for k in ("name", "version", "hash"))
+    try:
+        suite = get_suite(name)
+    except ValueError as exc:
+        return [f"suite: {exc}"]
+    if suite.version != version or suite.hash != digest:
+        return [
+            f"suite: {name!r} v{version} with hash {digest[:12]} is not this pvr-gym's {name!r} v{suite.version} "
+            f"(hash {suite.hash[:12]}); rerun with the current suite"
+        ]
+    if data["suite"]["definition"] != json.loads(json.dumps(suite.to_dict())):
+        return ["suite: the definition does not match its hash"]
+    problems = []
+    keys = [(r["task"], r["method"], r["seed"], r["condition"], r["episode_seed"]) for r in data["records"]]
+    outcome: dict[tuple, set] = {}
+    for key, r in zip(keys, data["records"], strict=True):
+        outcome.setdefault(key, set()).add((r["success"], r["steps"]))
+    contradictory = [k for k, v in outcome.items() if len(v) > 1]
+    duplicates = [k for k, n in Counter(keys).items() if n > 1 and k not in contradictory]
+    if contradictory:
+        problems.append(
+            f"records: {len(contradictory)} contradictory (same episode, different outcome), e.g. {contradictory[0]}"
+        )
+    if duplicates:
+        problems.append(f"records: {len(duplicates)} duplicated, e.g. {duplicates[0]}")
+    expected = {
+        (t, m.name, s, c.name, e)
+        for t in suite.tasks
+        for m in suite.methods
+        for s in suite.seeds
+        for c in suite.conditions
+        for e in suite.episode_seeds(s)
+    }
+    missing, extra = expected - set(keys), set(keys) - expected
+    if missing:
+        cells = sorted({k[:4] for k in missing})
+        problems.append(
+            f"records: {len(missing)} missing episodes in {len(cells)} (task, method, seed, condition) cells, e.g. {cells[0]}"
+        )
+    if extra:
+        problems.append(f"records: {len(extra)} not in the {name!r} protocol, e.g. {sorted(extra)[0]}")
+    return problems
+
+
+def _compare(claimed: Any, actual: Any, path: str, out: list[str]) -> None:
+    if len(out) >= 10:
+        return
+    if isinstance(actual, dict):
+        if not isinstance(claimed, dict) or set(claimed) != set(actual):
+            out.append(f"aggregates: at {path}: keys differ from the recomputed ones")
+            return
+        for k in actual:
+            _compare(claimed[k], actual[k], f"{path}.{k}", out)
+    elif isinstance(actual, (list, tuple)):
+        if not isinstance(claimed, (list, tuple)) or len(claimed) != len(actual):
+            out.append(f"aggregates: at {path}: claimed {claimed!r}, recomputed {actual!r}")
+            return
+        for i, (c, a) in enumerate(zip(claimed, actual, strict=True)):
+            _compare(c, a, f"{path}[{i}]", out)
+    elif isinstance(actual, float):
+        if not isinstance(claimed, (int, float)) or not math.isclose(claimed, actual, rel_tol=1e-9, abs_tol=1e-9):
+            out.append(f"aggregates: at {path}: claimed {claimed!r}, recomputed {actual!r}")
+    elif claimed != actual:
+        out.append(f"aggregates: at {path}: claimed {claimed!r}, recomputed {actual!r}")
+
+
+def validate(path: str | Path) -> list[str]:
+    """Every reason to refuse the submission at ``path`` (empty: valid)."""
+    from .bench.stats import summarize
+
+    data, problems = _load(Path(path))
+    if problems:
+        return problems
+    problems = _schema_problems(data)
+    if problems:
+        return problems
+    problems = _protocol_problems(data)
+    if problems:
+        return problems
+    recomputed = json.loads(json.dumps(summarize(data["records"])))
+    for key in ("tasks", "seeds", "episodes_per_run", "aggregates", "drops", "differences"):
+        _compare(data[key], recomputed[key], f"$.{key}", problems)
+    return problems
+
+
+def submission_name(data: dict, raw: bytes) -> str:
+    safe = "".join(ch if ch.isalnum() or ch in "-_." else "-" for ch in data["pvr"]["name"])
+    return f"{safe}-{data['suite']['name']}-{hashlib.sha256(raw).hexdigest()[:12]}.json"
+
+
+def submit(path: str | Path, root: Path | None = None) -> Path:
+    """Validate, then copy into ``leaderboard/submissions/<pvr>-<suite>-<hash>.json``."""
+    path = Path(path)
+    problems = validate(path)
+    if problems:
+        raise SubmissionError(path, problems)
+    raw = path.read_bytes()
+    dest = (root or ROOT) / "submissions" / submission_name(json.loads(raw), raw)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_suffix(".partial")
+    shutil.copyfile(path, tmp)
+    tmp.replace(dest)
+    return dest
+
+
+def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
+    """One ranked row per submission: clean / perturbed success, drop, TE and AFA gains, with CIs."""
+    from .bench.stats import ScoreTable
+
+    rows = []
+    for path, data in submissions:
+        table = ScoreTable.from_records(data["records"])
+        perturbed = [c for c in table.conditions if c != "clean"]
+        methods = table.methods
+        te = "global+te" if "global+te" in methods else methods[0]
+        afa = "afa+te" if "afa+te" in methods else None
+        table.merge_conditions(perturbed, "perturbed")
+        row = {
+            "file": path.name,
+            "pvr": data["pvr"]["name"],
+            "weights": (data["pvr"]["weights_sha256"] or "random")[:12],
+            "suite": f"{data['suite']['name']} v{data['suite']['version']}",
+            "device": data["machine"].get("device", "?"),
+            "episodes": len(data["records"]),
+            "clean": table.aggregate(te, "clean")["mean"],
+            "perturbed": table.aggregate(afa or te, "perturbed")["mean"] if perturbed else None,
+            "drop": table.difference((afa or te, "clean"), (afa or te, "perturbed"))["mean_diff"]
+            if perturbed
+            else None,
+            "te_gain": table.difference((te, "clean"), ("global", "clean"))["mean_diff"]
+            if "global" in methods
+            else None,
+            "afa_gain": table.difference((afa, "perturbed"), (te, "perturbed"))["mean_diff"]
+            if afa and perturbed
+            else None,
+            "methods": {"clean": te, "perturbed": afa or te},
+        }
+        rows.append(row)
+    return sorted(rows, key=lambda r: (r["suite"], -r["clean"][0]))
+
+
+def _pct(ci) -> str:
+    return "-" if ci is None else f"{100 * ci[0]:.1f}% [{100 * ci[1]:.1f}, {100 * ci[2]:.1f}]"
+
+
+def render_markdown(rows: list[dict], paper: dict) -> str:
+    lines = [
+        "# pvr-gym leaderboard",
+        "",
+        "Built by `pvr-gym leaderboard build` from the validated files in `submissions/`; every number is",
+        "recomputed from the per-episode records (95% stratified bootstrap intervals). Do not edit by hand.",
+        "Clean = the `global+te` method in clean scenes; perturbed = `afa+te` (or `global+te`) in the suite's",
+        "perturbed scenes; drop = clean minus perturbed for that method; TE gain = `global+te` minus `global`",
+        "(clean); AFA gain = `afa+te` minus `global+te` (perturbed).",
+        "",
+        "| rank | PVR | suite | clean | perturbed | drop | TE gain | AFA gain | episodes | weights | device |",
+        "|---:|---|---|---:|---:|---:|---:|---:|---:|---|---|",
+    ]
+    if not rows:
+        lines.append("| - | no submissions yet | | | | | | | | | |")
+    rank, last_suite = 0, None
+    for r in rows:
+        rank = 1 if r["suite"] != last_suite else rank + 1
+        last_suite = r["suite"]
+        lines.append(
+            f"| {rank} | {r['pvr']} | {r['suite']} | {_pct(r['clean'])} | {_pct(r['perturbed'])} | {_pct(r['drop'])} "
+            f"| {_pct(r['te_gain'])} | {_pct(r['afa_gain'])} | {r['episodes']} | `{r['weights']}` | {r['device']} |"
+        )
+    lines += [
+        "",
+        "## Reported by the paper (not reproduced here)",
+        "",
+        paper["note"],
+        "",
+        "| PVR | clean, plain | clean, FLARE | clean, TE | perturbed, TE | perturbed, TE + AFA |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for p in paper["rows"]:
+        lines.append(
+            f"| {p['pvr']} | {p['clean_plain']}% | {p['clean_flare']}% | {p['clean_te']}% | {p['perturbed_te']}% | {p['perturbed_te_afa']}% |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def render_html(rows: list[dict], paper: dict) -> str:
+    def cell(ci):
+        if ci is None:
+            return '<td data-v="-1">-</td>'
+        return f'<td data-v="{ci[0]:.6f}">{html.escape(_pct(ci))}</td>'
+
+    body = []
+    for i, r in enumerate(rows, 1):
+        body.append(
+            "<tr>"
+            f'<td data-v="{i}">{i}</td><td>{html.escape(r["pvr"])}</td><td>{html.escape(r["suite"])}</td>'
+            + cell(r["clean"]) + cell(r["perturbed"]) + cell(r["drop"]) + cell(r["te_gain"]) + cell(r["afa_gain"])
+            + f'<td data-v="{r["episodes"]}">{r["episodes"]}</td><td><code>{html.escape(r["weights"])}</code></td>'
+            f"<td>{html.escape(r['device'])}</td></tr>"
+        )  # fmt: skip
+    paper_rows = "".join(
+        f"<tr><td>{html.escape(p['pvr'])}</td>" + "".join(f"<td>{p[k]}%</td>" for k in paper["columns"]) + "</tr>"
+        for p in paper["rows"]
+    )
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>pvr-gym leaderboard</title>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 2em; color: #222; }}
+table {{ border-collapse: collapse; margin: 1em 0; }}
+th, td {{ border: 1px solid #ccc; padding: 4px 8px; text-align: right; }}
+th {{ background: #eee; cursor: pointer; }} td:nth-child(2), td:nth-child(3) {{ text-align: left; }}
+.note {{ color: #666; max-width: 60em; }}
+</style></head><body>
+<h1>pvr-gym leaderboard</h1>
+<p class="note">Every number is recomputed from the submitted per-episode records (95% stratified bootstrap
+intervals). Click a column header to sort.</p>
+<table id="board"><thead><tr><th>rank</th><th>PVR</th><th>suite</th><th>clean</th><th>perturbed</th><th>drop</th>
+<th>TE gain</th><th>AFA gain</th><th>episodes</th><th>weights</th><th>device</th></tr></thead>
+<tbody>{"".join(body) or '<tr><td colspan="11">no submissions yet</td></tr>'}</tbody></table>
+<h2>Reported by the paper (not reproduced here)</h2>
+<p class="note">{html.escape(paper["note"])}</p>
+<table id="paper"><thead><tr><th>PVR</th>{"".join(f"<th>{html.escape(v)}</th>" for v in paper["columns"].values())}</tr></thead>
+<tbody>{paper_rows}</tbody></table>
+<script>
+document.querySelectorAll("table#board th").forEach((th, col) => {{
+  let asc = false;
+  th.addEventListener("click", () => {{
+    const tbody = th.closest("table").querySelector("tbody");
+    const rows = Array.from(tbody.querySelectorAll("tr"));
+    asc = !asc;
+    rows.sort((a, b) => {{
+      const x = a.children[col], y = b.children[col];
+      const vx = x.dataset.v !== undefined ? parseFloat(x.dataset.v) : x.textContent;
+      const vy = y.dataset.v !== undefined ? parseFloat(y.dataset.v) : y.textContent;
+      return (vx > vy ? 1 : vx < vy ? -1 : 0) * (asc ? 1 : -1);
+    }});
+    rows.forEach(r => tbody.appendChild(r));
+  }});
+}});
+document.body.dataset.rows = document.querySelectorAll("table#board tbody tr").length;
+</script>
+</body></html>
+"""
+
+
+def load_submissions(root: Path | None = None) -> list[tuple[Path, dict]]:
+    """Every submission under ``root/submissions``, validated; raises if any is invalid."""
+    root = root or ROOT
+    out = []
+    for path in sorted((root / "submissions").glob("*.json")):
+        problems = validate(path)
+        if problems:
+            raise SubmissionError(path, problems)
+        out.append((path, json.loads(path.read_text())))
+    return out
+
+
+def build(root: Path | None = None, check: bool = False) -> list[Path]:
+    """Write ``README.md`` and ``index.html`` from the submissions; with ``check``, only verify they are current."""
+    root = root or ROOT
+    paper = json.loads((ROOT / "paper_reported.json").read_text())
+    rows = _rows(load_submissions(root))
+    outputs = {root / "README.md": render_markdown(rows, paper), root / "index.html": render_html(rows, paper)}
+    if check:
+        stale = [p for p, text in outputs.items() if not p.exists() or p.read_text() != text]
+        if stale:
+            raise SubmissionError(root, [f"{p} is out of date; run `pvr-gym leaderboard build`" for p in stale])
+        return list(outputs)
+    for p, text in outputs.items():
+        p.write_text(text)
+    return list(outputs)

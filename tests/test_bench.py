@@ -1,0 +1,162 @@
+"""The benchmark: suites, statistics, running and resuming, reports, Ray sweeps."""
+
+import json
+
+import numpy as np
+import pytest
+
+from pvr_gym.bench import ScoreTable, get_suite, iqm, prob_improvement, summarize
+from pvr_gym.bench.runner import read_records
+from pvr_gym.data import DEMO_SEED_BASE
+
+pytest.importorskip("imitation", reason="install with scripts/setup.sh")
+
+
+def _records(rates, episodes=10, seeds=(0, 1, 2), tasks=("A", "B"), condition="clean"):
+    """Synthetic records: method -> success rate; episode e succeeds iff e < rate * episodes."""
+    out = []
+    for method, rate in rates.items():
+        for t in tasks:
+            for s in seeds:
+                for e in range(episodes):
+                    out.append({"task": t, "method": method, "seed": s, "condition": condition,
+                                "episode_seed": 10_000 * s + e, "success": e < round(rate * episodes), "steps": 10})  # fmt: skip
+    return out
+
+
+def test_iqm_and_probability_of_improvement_by_hand():
+    assert iqm(np.arange(8)) == pytest.approx(3.5)  # mean of 2, 3, 4, 5
+    assert iqm([0, 0, 0, 1, 1, 1, 100, -100]) == pytest.approx(0.5)
+    ones, zeros = np.ones((2, 3)), np.zeros((2, 3))
+    assert prob_improvement(ones, zeros) == 1.0 and prob_improvement(zeros, ones) == 0.0
+    assert prob_improvement(ones, ones) == 0.5
+
+
+def test_score_table_means_intervals_and_paired_differences():
+    records = _records({"plain": 0.5, "te": 0.8}) + _records({"plain": 0.3, "te": 0.8}, condition="texture")
+    table = ScoreTable.from_records(records)
+    agg = table.aggregate("te", "clean", reps=300)
+    est, lo, hi = agg["mean"]
+    assert est == pytest.approx(0.8) and lo <= est <= hi
+    assert agg["per_task"] == {"A": pytest.approx(0.8), "B": pytest.approx(0.8)}
+    diff = table.difference(("te", "clean"), ("plain", "clean"), reps=300)
+    assert diff["mean_diff"][0] == pytest.approx(0.3) and diff["mean_diff"][1] > 0  # paired: a clear gain
+    same = table.difference(("te", "clean"), ("te", "clean"), reps=100)
+    assert same["mean_diff"] == (0.0, 0.0, 0.0)
+    summary = summarize(records, reps=200)
+    assert summary["drops"]["plain"]["texture"][0] == pytest.approx(0.2)
+    assert summary["aggregates"]["te"]["texture"]["mean"][0] == pytest.approx(0.8)
+
+
+def test_incomplete_records_are_refused():
+    records = _records({"plain": 0.5})
+    with pytest.raises(ValueError, match="uneven episode counts"):
+        ScoreTable.from_records(records[:-1])
+
+
+def test_suites_are_hashed_paired_and_validated():
+    quick = get_suite("quick")
+    assert quick.hash == get_suite("quick").hash
+    import dataclasses
+
+    assert dataclasses.replace(quick, episodes=7).hash != quick.hash
+    seeds = quick.episode_seeds(0)
+    assert len(seeds) == quick.episodes and max(seeds) < DEMO_SEED_BASE
+    paper = get_suite("paper")
+    assert len(paper.tasks) == 10 and paper.demos == 25 and len(paper.seeds) == 5
+    assert {c.name for c in paper.conditions} == {"clean", "texture", "light"}
+    with pytest.raises(ValueError, match="unknown suite 'fast'; valid suites: smoke, quick, paper"):
+        get_suite("fast")
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    from pvr_gym.bench import run_suite
+
+    home = tmp_path_factory.mktemp("home")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("PVR_GYM_HOME", str(home))
+    out = tmp_path_factory.mktemp("results") / "smoke"
+    summary = run_suite(get_suite("smoke"), out)
+    yield out, summary, mp
+    mp.undo()
+
+
+def test_smoke_suite_runs_end_to_end(smoke_run):
+    out, summary, _ = smoke_run
+    suite = get_suite("smoke")
+    expected = len(suite.tasks) * len(suite.methods) * len(suite.seeds) * len(suite.conditions) * suite.episodes
+    assert len(summary["records"]) == expected
+    assert summary["suite"]["hash"] == suite.hash and summary["pvr"]["weights_sha256"]
+    assert set(summary["aggregates"]) == {m.name for m in suite.methods}
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["aggregates"] == json.loads(json.dumps(summary["aggregates"]))
+    # Every method was evaluated on the same episode seeds (paired), none of them a demo seed.
+    seeds_by_method = {}
+    for r in summary["records"]:
+        seeds_by_method.setdefault((r["method"], r["condition"]), set()).add(r["episode_seed"])
+        assert r["episode_seed"] < DEMO_SEED_BASE
+    assert len({frozenset(v) for v in seeds_by_method.values()}) == 1
+    texture = [r for r in summary["records"] if r["condition"] == "texture"]
+    assert all(r["perturbation"]["values"]["texture"]["seed"] % 2 == 1 for r in texture)  # eval split
+
+
+def test_killed_run_resumes_without_loss_or_duplicates(smoke_run):
+    from pvr_gym.bench import run_job
+
+    out, summary, _ = smoke_run
+    suite = get_suite("smoke")
+    log = out / "results.jsonl"
+    lines = log.read_text().splitlines()
+    log.write_text("\n".join(lines[:-3]) + "\n" + lines[-3][: len(lines[-3]) // 2])  # a kill mid-write
+    task, method, seed = suite.tasks[0], suite.methods[-1], suite.seeds[0]
+    evaluated = run_job(suite, task, method, seed, out)
+    assert evaluated == 3  # only what was lost; the trained policy is reused, not retrained
+    records = read_records(log)
+    keys = [(r["task"], r["method"], r["seed"], r["condition"], r["episode_seed"]) for r in records]
+    assert len(keys) == len(set(keys)) == len(summary["records"])
+    assert run_job(suite, task, method, seed, out) == 0  # finished parts are never recomputed
+
+
+def test_results_folder_from_another_suite_is_refused(smoke_run):
+    import dataclasses
+
+    from pvr_gym.bench.runner import ResultsFolder
+
+    out, _, _ = smoke_run
+    other = dataclasses.replace(get_suite("smoke"), episodes=3)
+    with pytest.raises(ValueError, match="holds results of suite 'smoke'.*use another --out"):
+        ResultsFolder(out, other, "efficientnet-lite2", None, "cpu")
+
+
+def test_report_writes_tables_and_plots(smoke_run):
+    from pvr_gym.bench import report
+
+    out, _, _ = smoke_run
+    text, paths = report(out)
+    assert "| method | condition | mean success | IQM |" in text and "DrawerOpen" in text
+    for p in paths:
+        assert p.stat().st_size > 5000 and p.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_bad_names_fail_before_any_work(tmp_path):
+    from pvr_gym.cli import main
+
+    assert main(["bench", "--suite", "nope", "--out", str(tmp_path / "x")]) == 2
+    assert main(["bench", "--suite", "smoke", "--pvr", "dinov9", "--out", str(tmp_path / "y")]) == 2
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_sweep_on_a_local_ray_instance(smoke_run, tmp_path):
+    pytest.importorskip("ray")
+    from pvr_gym.bench import run_suite
+
+    summary = run_suite(get_suite("smoke"), tmp_path / "ray", ray_address="local")
+    assert len(summary["records"]) == len(smoke_run[1]["records"])
+    assert sorted(p.name for p in (tmp_path / "ray" / "jobs").glob("*.jsonl")) == [
+        "DrawerOpen-global+te-s0.jsonl",
+        "DrawerOpen-global-s0.jsonl",
+    ]
+    # Same seeds, same policies' inputs: the distributed run reproduces the local one.
+    key = lambda r: (r["method"], r["condition"], r["episode_seed"])  # noqa: E731
+    assert sorted(map(key, summary["records"])) == sorted(map(key, smoke_run[1]["records"]))

@@ -1,0 +1,179 @@
+"""Leaderboard: valid submissions pass; tampering, wrong suites, gaps, bad types, truncation and
+duplicates are refused with their reason; the built board shows every submission."""
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from pvr_gym import leaderboard
+from pvr_gym.bench import get_suite, summarize
+from pvr_gym.bench.runner import RESULTS_SCHEMA, RESULTS_SCHEMA_VERSION
+
+pytest.importorskip("jsonschema")
+
+
+def _submission(success=lambda m, c, e: e % 2 == 0):
+    """A complete smoke-suite submission with synthetic outcomes, aggregates computed as bench does."""
+    suite = get_suite("smoke")
+    records = [
+        {
+            "task": t,
+            "method": m.name,
+            "seed": s,
+            "condition": c.name,
+            "episode_seed": e,
+            "success": bool(success(m.name, c.name, e)),
+            "steps": 50,
+            "perturbation": None,
+        }  # fmt: skip
+        for t in suite.tasks
+        for m in suite.methods
+        for s in suite.seeds
+        for c in suite.conditions
+        for e in suite.episode_seeds(s)
+    ]
+    data = {
+        "schema": RESULTS_SCHEMA,
+        "schema_version": RESULTS_SCHEMA_VERSION,
+        "suite": {"name": suite.name, "version": suite.version, "hash": suite.hash, "definition": suite.to_dict()},
+        "pvr": {"name": "my-pvr", "weights_sha256": "a" * 64},
+        "versions": {"pvr-gym": "0.1.0"},
+        "machine": {"device": "cpu"},
+        "created": "2026-12-12T00:00:00Z",
+        **summarize(records),
+        "records": records,
+    }
+    return json.loads(json.dumps(data))
+
+
+def _write(tmp_path, data, name="sub.json"):
+    path = tmp_path / name
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_valid_submission_passes(tmp_path):
+    assert leaderboard.validate(_write(tmp_path, _submission())) == []
+
+
+@pytest.mark.parametrize(
+    "tamper, reason",
+    [
+        (
+            lambda d: d["aggregates"]["global"]["clean"]["mean"].__setitem__(0, 0.99),
+            r"aggregates: at \$\.aggregates\.global\.clean\.mean\[0\]",
+        ),
+        (lambda d: d["suite"].__setitem__("hash", "0" * 64), "is not this pvr-gym's 'smoke'"),
+        (lambda d: d["suite"].__setitem__("name", "tiny"), "unknown suite 'tiny'"),
+        (
+            lambda d: d.__setitem__("records", [r for r in d["records"] if r["seed"] != 0 or r["episode_seed"] != 1]),
+            "missing episodes",
+        ),
+        (
+            lambda d: d["records"][0].__setitem__("success", "yes"),
+            r"schema: at \$\.records\[0\]\.success: 'yes' is not of type 'boolean'",
+        ),
+        (lambda d: d["records"].append(dict(d["records"][0])), "duplicated"),
+        (
+            lambda d: d["records"].append({**d["records"][0], "success": not d["records"][0]["success"]}),
+            "contradictory",
+        ),
+        (lambda d: d["records"].append({**d["records"][0], "episode_seed": 777}), "not in the 'smoke' protocol"),
+        (lambda d: d["pvr"].__setitem__("weights_sha256", "abc"), r"schema: at \$\.pvr\.weights_sha256"),
+        (lambda d: d.pop("machine"), "'machine' is a required property"),
+    ],
+)
+def test_refusals_name_their_reason(tmp_path, tamper, reason):
+    data = _submission()
+    tamper(data)
+    problems = leaderboard.validate(_write(tmp_path, data))
+    assert problems and any(re.search(reason, p) for p in problems), problems
+
+
+def test_truncated_huge_and_non_json_files(tmp_path, monkeypatch):
+    text = json.dumps(_submission())
+    (tmp_path / "trunc.json").write_text(text[: len(text) // 2])
+    assert "looks truncated" in leaderboard.validate(tmp_path / "trunc.json")[0]
+    (tmp_path / "junk.json").write_bytes(b"\xff\xfe not json")
+    assert "not UTF-8" in leaderboard.validate(tmp_path / "junk.json")[0]
+    (tmp_path / "text.json").write_text("hello")
+    assert "not valid JSON" in leaderboard.validate(tmp_path / "text.json")[0]
+    monkeypatch.setattr(leaderboard, "MAX_BYTES", 100)
+    assert "limited to" in leaderboard.validate(_write(tmp_path, _submission()))[0]
+    assert "no such file" in leaderboard.validate(tmp_path / "missing.json")[0]
+
+
+def test_cli_refusal_is_a_clear_error_not_a_traceback(tmp_path, capsys):
+    from pvr_gym.cli import main
+
+    data = _submission()
+    data["aggregates"]["global"]["clean"]["mean"][0] = 0.123
+    assert main(["leaderboard", "validate", str(_write(tmp_path, data))]) == 2
+    err = capsys.readouterr().err
+    assert "refused" in err and "Traceback" not in err
+
+
+@pytest.fixture
+def board(tmp_path, monkeypatch):
+    root = tmp_path / "lb"
+    (root / "submissions").mkdir(parents=True)
+    return root
+
+
+def test_submit_and_build_show_every_submission(tmp_path, board):
+    a = _submission()
+    b = _submission(success=lambda m, c, e: m == "global+te" or e == 0)
+    b["pvr"]["name"] = "other-pvr"
+    b = json.loads(json.dumps({**b, **summarize(b["records"])}))
+    for i, d in enumerate((a, b)):
+        dest = leaderboard.submit(_write(tmp_path, d, f"s{i}.json"), root=board)
+        assert dest.parent == board / "submissions"
+    with pytest.raises(leaderboard.SubmissionError, match="out of date"):
+        leaderboard.build(root=board, check=True)
+    leaderboard.build(root=board)
+    leaderboard.build(root=board, check=True)
+    md = (board / "README.md").read_text()
+    assert "my-pvr" in md and "other-pvr" in md and "Reported by the paper (not reproduced here)" in md
+    ranked = [line for line in md.splitlines() if line.startswith("| 1 |") or line.startswith("| 2 |")]
+    assert "other-pvr" in ranked[0]  # higher clean success ranks first
+    page = (board / "index.html").read_text()
+    assert page.count("<tr><td data-v=") == 2
+    bad = _submission()
+    bad["records"] = bad["records"][:-1]
+    with pytest.raises(leaderboard.SubmissionError, match="missing episodes"):
+        leaderboard.submit(_write(tmp_path, bad, "bad.json"), root=board)
+
+
+def test_committed_submissions_validate_and_board_is_current():
+    root = Path(leaderboard.__file__).resolve().parents[1] / "leaderboard"
+    for path in sorted((root / "submissions").glob("*.json")):
+        assert leaderboard.validate(path) == [], path
+    leaderboard.build(check=True)
+
+
+def test_page_in_a_headless_browser(tmp_path, board):
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    leaderboard.submit(_write(tmp_path, _submission()), root=board)
+    leaderboard.build(root=board)
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={tmp_path / 'profile'}", "--enable-logging=stderr", "--v=0"]  # fmt: skip
+    url = (board / "index.html").as_uri()
+    dom = subprocess.run([chromium, *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120)
+    assert 'data-rows="1"' in dom.stdout, dom.stderr[-2000:]  # the page's script ran and counted the rows
+    assert "my-pvr" in dom.stdout
+    console_errors = [
+        line for line in dom.stderr.splitlines() if "CONSOLE" in line and ("Error" in line or "Uncaught" in line)
+    ]
+    assert not console_errors, console_errors
+    shot = tmp_path / "board.png"
+    subprocess.run(
+        [chromium, *flags, f"--screenshot={shot}", "--window-size=1200,900", url], capture_output=True, timeout=120
+    )
+    assert shot.exists() and shot.stat().st_size > 10_000
