@@ -28,6 +28,9 @@ def evaluate(
 ) -> tuple[list[EpisodeRecord], float]:
     """Run one episode per seed in a batched vector env; returns per-episode records and wall seconds.
 
+    ``policy`` is anything with an SB3-style ``predict(obs, deterministic=True)`` (an SB3 policy, or a
+    :class:`~pvr_gym.baselines.transformer.ChunkingAgent` built for ``num_envs`` envs).
+
     ``env_kwargs`` are ``gym.make`` options (task, pvr, temporal, tokens, horizon, perturbation, ...);
     episodes end at the first success. ``on_records`` receives each finished batch of records at
     once (so a caller can log them before the next batch starts).
@@ -45,6 +48,8 @@ def evaluate(
             batch = list(seeds[b : b + n])
             batch += [batch[-1]] * (n - len(batch))  # pad the last batch; extra episodes are discarded
             obs, _ = vec.reset(seed=batch)
+            if hasattr(policy, "reset"):  # stateful agents (the chunking transformer) start afresh
+                policy.reset()
             perts = vec.pixel_envs.get_attr("_perturbation_info")  # per sub-env: the sampled scene
             done = np.zeros(n, bool)
             success = np.zeros(n, bool)

@@ -210,6 +210,10 @@ class ChunkingAgent:
         self.pad[mask] = True
         self.cursor[mask] = self.execute
 
+    def predict(self, obs: dict[str, np.ndarray], deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """SB3-style ``predict``, so :func:`pvr_gym.baselines.evaluate` can roll the agent out."""
+        return self.act(obs), None
+
     @torch.inference_mode()
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         flat = flatten_obs(obs)

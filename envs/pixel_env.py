@@ -99,6 +99,10 @@ class MetaWorldPixelEnv(gym.Env):
         self._mw = ALL_V3_ENVIRONMENTS[self.task.env_name]()
         self._mw._set_task_called = True
         self._mw._partially_observable = False  # the goal is part of info["state"]
+        # MetaWorld caches its observation space (and clips every state to it) at construction, when
+        # the goal is still hidden (bounds 0); drop the cache so the goal is not clipped to zero --
+        # scripted experts that read the goal (peg-insert-side, ...) fail otherwise.
+        self._mw.__dict__.pop("sawyer_observation_space", None)
         self._mw._freeze_rand_vec = False
         self._mw.seeded_rand_vec = True  # draw reset vectors from self._mw.np_random, which we seed
         self._mw.max_path_length = self.horizon

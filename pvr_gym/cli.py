@@ -180,30 +180,30 @@ def _features_extract(args: argparse.Namespace) -> None:
 
     from . import encoders
     from .data import extract_features
+    from .data.features import find_cache
 
     demos = _demo_set(args)
     enc = encoders.load(args.pvr, device=args.device, dtype=args.dtype)
+    cached = find_cache(demos, enc, args.tokens)
+    if cached is not None:
+        print(f"{cached.folder}: reused ({cached.index['frames']} frames, verified; built at "
+              f"{cached.index['extract_img_per_s']:.1f} img/s)")  # fmt: skip
+        return
     frames = demos.episode(0)["frames"][: args.batch]
-    # The encoder alone on the same frames and batch size, for comparison.
-    enc(frames, tokens=args.tokens)
+    enc(frames, tokens=args.tokens)  # the encoder alone on the same frames and batch size, for comparison
     t0, n = time.perf_counter(), 0
     while time.perf_counter() - t0 < 3:
         enc(frames, tokens=args.tokens)
         n += len(frames)
     alone = n / (time.perf_counter() - t0)
-    start = time.perf_counter()
     cache = extract_features(demos, enc, tokens=args.tokens, batch=args.batch, progress=_say)
-    took = time.perf_counter() - start
     idx = cache.index
-    print(f"{cache.folder}: {idx['frames']} frames, global {cache.global_.shape}, tokens "
-          f"{None if cache.tokens is None else cache.tokens.shape}")  # fmt: skip
-    if took < 0.5 * idx["extract_seconds"]:
-        print(f"reused the cache (built earlier at {idx['extract_img_per_s']:.1f} img/s); loaded in {took:.2f} s")
-    else:
-        print(
-            f"extraction {idx['extract_img_per_s']:.1f} img/s vs encoder alone {alone:.1f} img/s "
-            f"({idx['extract_img_per_s'] / alone:.0%}; target >= 90%)"
-        )
+    tokens = None if cache.tokens is None else cache.tokens.shape
+    print(f"{cache.folder}: {idx['frames']} frames, global {cache.global_.shape}, tokens {tokens}")
+    print(
+        f"extraction {idx['extract_img_per_s']:.1f} img/s vs encoder alone {alone:.1f} img/s "
+        f"({idx['extract_img_per_s'] / alone:.0%}; target >= 90%)"
+    )
 
 
 def _train(args: argparse.Namespace) -> None:

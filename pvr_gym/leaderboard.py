@@ -280,7 +280,8 @@ def render_html(rows: list[dict], paper: dict) -> str:
 body {{ font-family: system-ui, sans-serif; margin: 2em; color: #222; }}
 table {{ border-collapse: collapse; margin: 1em 0; }}
 th, td {{ border: 1px solid #ccc; padding: 4px 8px; text-align: right; }}
-th {{ background: #eee; cursor: pointer; }} td:nth-child(2), td:nth-child(3) {{ text-align: left; }}
+th {{ background: #eee; cursor: pointer; }}
+#board td:nth-child(2), #board td:nth-child(3), #paper td:first-child {{ text-align: left; }}
 .note {{ color: #666; max-width: 60em; }}
 </style></head><body>
 <h1>pvr-gym leaderboard</h1>

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import tempfile
 
 import numpy as np
 import pytest
 
-os.environ.setdefault("PVR_GYM_HOME", os.path.join(os.path.dirname(__file__), ".pvr_gym_home"))
+# Tests never touch the user's cache (~/.cache/pvr_gym or $PVR_GYM_HOME): a fresh home per session.
+os.environ["PVR_GYM_HOME"] = tempfile.mkdtemp(prefix="pvr_gym_tests_")
 
 import pvr_gym  # noqa: E402,F401  (registers envs, picks the GL backend)
 

@@ -319,3 +319,13 @@ def test_causal_transformer_learns_and_executes_chunks():
     assert replans == [True, False, False, True, False, False, True]  # a new chunk every 3 steps
     with pytest.raises(ValueError, match="execute_steps"):
         ChunkingAgent(model, 1, execute_steps=9)
+
+
+def test_causal_transformer_rolls_out_in_the_env_multitask(demos, encoder, cache_root):
+    cache = extract_features(demos, encoder, tokens=False, root=cache_root)
+    cfg = CTConfig(temporal="te", horizon=30, d_model=32, depth=1, heads=2, n_batches=20, batch_size=8)
+    model, _ = train_transformer([(demos, cache), (demos, cache)], cfg)
+    agent = ChunkingAgent(model, num_envs=2)
+    env_kwargs = {**DEMO, **cfg.env_kwargs(), "pvr": "efficientnet-lite2"}
+    records, _ = evaluate(agent, env_kwargs, seeds=[0, 1], num_envs=2)
+    assert len(records) == 2 and all(r.steps <= 30 for r in records)

@@ -179,3 +179,27 @@ def test_torch_imports_after_software_gl_without_crashing():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
+
+
+@pytest.mark.parametrize("task", ["Assembly", "CoffeePull", "ButtonPressWall", "PickPlaceWall", "BinPicking",
+                                  "DrawerOpen", "PegInsertSide", "ShelfPlace", "Disassemble", "BoxClose"])  # fmt: skip
+def test_scripted_expert_succeeds_on_every_paper_task(task):
+    # Regression: MetaWorld clips states to an observation space cached while the goal was hidden,
+    # which zeroed the goal and made goal-reading experts (peg-insert-side) fail every episode.
+    import warnings
+
+    from metaworld.policies import ENV_POLICY_MAP
+
+    env = MetaWorldPixelEnv(task, render_profile="fast", image_size=32, terminate_on_success=True)
+    policy = ENV_POLICY_MAP[env.task.env_name]()
+    _, info = env.reset(seed=1_000_000)
+    assert np.abs(info["state"][36:39]).sum() > 0, "the goal is missing from the state"
+    done = False
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        while not done:
+            _, _, terminated, truncated, info = env.step(np.clip(policy.get_action(info["state"]), -1, 1))
+            assert np.abs(info["state"][36:39]).sum() > 0
+            done = terminated or truncated
+    env.close()
+    assert terminated, f"the {task} expert did not succeed within {env.horizon} steps"

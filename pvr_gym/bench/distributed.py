@@ -26,8 +26,7 @@ def _prepare(suite: Suite, task: str, pvr: str, device: str) -> float:
     demos = collect_demos(task, n=suite.demos, camera=suite.camera, image_size=suite.image_size,
                           render_profile=suite.render_profile, horizon=horizon)  # fmt: skip
     enc = encoders.load(pvr, device=device)
-    for tokens in sorted({needs_tokens(m.head) for m in suite.methods}):
-        extract_features(demos, enc, tokens=tokens)
+    extract_features(demos, enc, tokens=any(needs_tokens(m.head) for m in suite.methods))
     return time.perf_counter() - t0
 
 

@@ -113,7 +113,14 @@ class ResultsFolder:
         self.done = {_record_key(r) for r in all_records(self.path)}
 
     def append(self, records: list[dict[str, Any]]) -> None:
+        torn = False
+        if self.log.exists() and self.log.stat().st_size:
+            with open(self.log, "rb") as f:  # a run killed mid-write leaves a line without its newline
+                f.seek(-1, os.SEEK_END)
+                torn = f.read(1) != b"\n"
         with open(self.log, "a") as f:
+            if torn:
+                f.write("\n")  # end the torn line (ignored when read) so this record stays whole
             for r in records:
                 f.write(json.dumps(r) + "\n")
             f.flush()
@@ -167,7 +174,10 @@ def run_job(
 
     demos = timed("collect", lambda: collect_demos(task, n=suite.demos, camera=suite.camera, image_size=suite.image_size,
                                                    render_profile=suite.render_profile, horizon=horizon))  # fmt: skip
-    cache = timed("extract", lambda: extract_features(demos, enc, tokens=needs_tokens(method.head)))
+    # One extraction per task: with tokens if any of the suite's methods reads them (that cache
+    # serves the global-only methods too).
+    tokens = any(needs_tokens(m.head) for m in suite.methods)
+    cache = timed("extract", lambda: extract_features(demos, enc, tokens=tokens))
     cfg = TrainConfig(head=method.head, temporal=method.temporal, horizon=horizon, n_batches=suite.n_batches,
                       batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])), seed=seed)  # fmt: skip
     pdir = _policy_dir(results, task, method, seed)

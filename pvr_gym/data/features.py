@@ -80,6 +80,16 @@ def default_cache_root() -> Path:
     return pvr_gym_home() / "features"
 
 
+def find_cache(demos: DemoSet, encoder, tokens: bool, root: str | Path | None = None) -> FeatureCache | None:
+    """A complete, verified cache for this request, if there is one (a token cache serves global-only requests)."""
+    base = Path(root or default_cache_root())
+    for with_tokens in (True,) if tokens else (False, True):
+        cache = FeatureCache.open(base / cache_key(demos, encoder, with_tokens))
+        if cache is not None:
+            return cache
+    return None
+
+
 def extract_features(
     demos: DemoSet,
     encoder,
@@ -91,15 +101,10 @@ def extract_features(
     """Return the cached features of ``demos`` for ``encoder``, computing them if missing or corrupt."""
     if encoder.is_video:
         raise ValueError(f"the feature cache does not support video PVRs ({encoder.name}); use the envs directly")
-    base = Path(root or default_cache_root())
-    if not tokens:  # a cache with tokens has the global features too
-        with_tokens = FeatureCache.open(base / cache_key(demos, encoder, True))
-        if with_tokens is not None:
-            return with_tokens
-    folder = base / cache_key(demos, encoder, tokens)
-    cached = FeatureCache.open(folder)
+    cached = find_cache(demos, encoder, tokens, root)
     if cached is not None:
         return cached
+    folder = Path(root or default_cache_root()) / cache_key(demos, encoder, tokens)
     say = progress or (lambda _m: None)
     if folder.exists():
         say(f"rebuilding {folder} (incomplete or corrupt)")
