@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -210,7 +211,9 @@ def train_bc(demos, cache, cfg: TrainConfig, progress=None, device: str = "cpu")
     losses: list[float] = []
     trainer.loss_calculator = _Recording(trainer.loss_calculator, losses)
     start = time.perf_counter()
-    trainer.train(n_batches=cfg.n_batches, progress_bar=progress is not None, log_interval=10**9)
+    with warnings.catch_warnings():  # imitation's logger converts the loss tensors with float(); harmless
+        warnings.filterwarnings("ignore", message="Converting a tensor with requires_grad")
+        trainer.train(n_batches=cfg.n_batches, progress_bar=progress is not None, log_interval=10**9)
     seconds = time.perf_counter() - start
     return trainer.policy, {
         "train_seconds": seconds,
