@@ -50,11 +50,11 @@ def package_versions() -> dict[str, str]:
 
 
 def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(1 << 20):
-            h.update(block)
-    return h.hexdigest()
+    # The weights' hasher, memoised by path, size and mtime: every benchmark job verifies its demo set,
+    # and re-reading every episode file each time would dominate short jobs.
+    from ..encoders.weights import sha256_file
+
+    return sha256_file(path)
 
 
 def _atomic_write_json(path: Path, data: dict) -> None:
