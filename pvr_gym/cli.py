@@ -80,6 +80,12 @@ def _envs(args: argparse.Namespace) -> None:
         print(f"({len(ids)} ids for the paper's 10 tasks; --all lists every MetaWorld v3 task)")
 
 
+_UNSAFE_PICKLE_HELP = (
+    "fully unpickle an unverified checkpoint that holds more than tensors (runs any code it contains: "
+    "only for files you trust); its hash is then pinned"
+)
+
+
 def _pvr_list(args: argparse.Namespace) -> None:
     from . import encoders
 
@@ -93,25 +99,45 @@ def _pvr_list(args: argparse.Namespace) -> None:
         )
 
 
-def _pvr_download(args: argparse.Namespace) -> None:
-    from .encoders import get_spec
-    from .encoders.weights import download
+def _pvr_sources(args: argparse.Namespace) -> None:
+    from . import encoders
 
-    spec = get_spec(args.name)
-    if spec.weights is None:
-        raise ValueError(f"{args.name!r} has random weights; there is nothing to download")
-    path, digest, status = download(args.name, spec.weights)
+    print("| name | paper name | upstream file | source | hash | known differences / notes |")
+    print("|---|---|---|---|---|---|")
+    for s in encoders.list():
+        w = s.weights
+        if s.random_weights or w is None:
+            continue
+        if w.package:
+            where = f"PyPI `{w.package}`"
+        elif w.urls:
+            where = " ; ".join(w.urls)
+        elif w.hf_repo:
+            where = f"HF `{w.hf_repo}`"
+        else:
+            where = w.where or "-"
+        if w.hf_repo and w.urls:
+            where += f" ; HF `{w.hf_repo}`"
+        if w.sha256:
+            status = f"registered `{w.sha256[:12]}...`" + (f", {w.size:,} B" if w.size else "")
+        elif w.sha256_prefix or w.md5_prefix:
+            status = f"prefix ({'sha256' if w.sha256_prefix else 'md5'} `{w.sha256_prefix or w.md5_prefix}`)"
+        else:
+            status = "trust on first use"
+        print(f"| {s.name} | {s.paper_name or '-'} | `{w.filename}` | {where} | {status} | {w.notes or '-'} |")
+
+
+def _pvr_download(args: argparse.Namespace) -> None:
+    from .encoders import download_weights
+
+    path, digest, status = download_weights(args.name, allow_unsafe_pickle=args.allow_unsafe_pickle)
     print(f"{args.name}: {path} (sha256 {digest}, {status})")
 
 
 def _pvr_import(args: argparse.Namespace) -> None:
-    from .encoders import get_spec
-    from .encoders.weights import import_file
+    from .encoders import import_weights
 
-    spec = get_spec(args.name)
-    if spec.weights is None:
-        raise ValueError(f"{args.name!r} has random weights; there is nothing to import")
-    path, digest, status = import_file(args.name, spec.weights, args.file)
+    path, digest, status = import_weights(args.name, args.file, allow_unsafe_pickle=args.allow_unsafe_pickle)
     print(f"{args.name}: imported {args.file} -> {path} (sha256 {digest}, {status})")
 
 
@@ -408,12 +434,17 @@ def build_parser() -> argparse.ArgumentParser:
     pvr_sub.add_parser("list", help="registered PVRs and whether their weights are present").set_defaults(
         func=_pvr_list
     )
+    pvr_sub.add_parser("sources", help="where each PVR's weights come from and how they are verified").set_defaults(
+        func=_pvr_sources
+    )
     dl = pvr_sub.add_parser("download", help="fetch a PVR's weights, verify its sha256, put it in the cache")
     dl.add_argument("name")
+    dl.add_argument("--allow-unsafe-pickle", action="store_true", help=_UNSAFE_PICKLE_HELP)
     dl.set_defaults(func=_pvr_download)
     imp = pvr_sub.add_parser("import", help="register a weights file you already have (verified, then copied)")
     imp.add_argument("name")
     imp.add_argument("file")
+    imp.add_argument("--allow-unsafe-pickle", action="store_true", help=_UNSAFE_PICKLE_HELP)
     imp.set_defaults(func=_pvr_import)
     bn = pvr_sub.add_parser("bench", help="img/s at batch 1 and N, fp32 / bf16, vs a plain forward")
     bn.add_argument("names", nargs="+")

@@ -31,21 +31,45 @@ UPSTREAM = {  # the HF repos' layouts: the base model under a prefix, plus the t
 }
 
 
+# MCG-NJU/videomae-base config.json, as published (a VideoMAEForPreTraining checkpoint).
+VIDEOMAE_BASE_JSON = """{"architectures": ["VideoMAEForPreTraining"], "attention_probs_dropout_prob": 0.0,
+ "decoder_hidden_size": 384, "decoder_intermediate_size": 1536, "decoder_num_attention_heads": 6,
+ "decoder_num_hidden_layers": 4, "hidden_act": "gelu", "hidden_dropout_prob": 0.0, "hidden_size": 768,
+ "image_size": 224, "initializer_range": 0.02, "intermediate_size": 3072, "layer_norm_eps": 1e-12,
+ "model_type": "videomae", "norm_pix_loss": true, "num_attention_heads": 12, "num_channels": 3,
+ "num_frames": 16, "num_hidden_layers": 12, "patch_size": 16, "qkv_bias": true, "tubelet_size": 2,
+ "use_mean_pooling": false}"""
+
+
+def _upstream_config(spec):
+    if spec.name == "videomae-b16":
+        import json
+
+        return transformers.VideoMAEConfig(**{**json.loads(VIDEOMAE_BASE_JSON), **SMALL})
+    return getattr(transformers, spec.extra["config"])(**{**spec.extra["config_kwargs"], **SMALL})
+
+
 @pytest.mark.parametrize("spec", VIDEO_SPECS, ids=lambda s: s.name)
 def test_video_checkpoint_loads_strictly_and_computes_the_same(spec, tmp_path, pvr_home):
-    config = getattr(transformers, spec.extra["config"])(**{**spec.extra["config_kwargs"], **SMALL})
+    config = _upstream_config(spec)
     kwargs = {"add_pooling_layer": False} if spec.extra["model"] == "VivitModel" else {}
     torch.manual_seed(0)
     ref = getattr(transformers, spec.extra["model"])(config, **kwargs).eval()
     path = tmp_path / spec.weights.filename
-    torch.save(UPSTREAM[spec.name](ref.state_dict()), path)
-    enc = encoders.load(spec.name, weights=path, arch_kwargs=SMALL)
+    state = UPSTREAM[spec.name](ref.state_dict())
+    if spec.name == "videomae-b16":  # use_mean_pooling=false: the final layernorm is in the file
+        assert "videomae.layernorm.weight" in state
+    torch.save(state, path)
+    registered = spec.weights.sha256 is not None  # a test file cannot have the real file's hash
+    enc = encoders.load(spec.name, weights=path, arch_kwargs=SMALL, allow_custom_weights=registered)
     clip = np.random.default_rng(0).integers(0, 255, (1, spec.frames, 64, 64, 3), dtype=np.uint8)
     out = enc(clip)
     with torch.inference_mode():
         hidden = ref(pixel_values=enc.preprocess(clip)).last_hidden_state
     prefix = spec.extra["prefix_tokens"]
     want = hidden[:, 0] if spec.extra["pooling"] == "cls" else hidden[:, prefix:].mean(1)
+    if spec.name == "videomae-b16":  # the mean is over layer-normed tokens
+        assert ref.layernorm is not None
     torch.testing.assert_close(out.global_, want, atol=1e-4, rtol=1e-4)
     torch.testing.assert_close(out.tokens, hidden[:, prefix:], atol=1e-4, rtol=1e-4)
     with pytest.raises(ValueError, match=f"takes clips \\[B, {spec.frames}, H, W, 3\\]"):
@@ -109,3 +133,22 @@ def test_vector_env_matches_single_env_for_video_pvrs(tiny_video_pvr):
     vec.close()
     for e in singles:
         e.close()
+
+
+def test_vivit_pixels_span_minus_one_to_one_as_in_scenic():
+    base = encoders.get_spec("vivit-b16")
+    tiny = dataclasses.replace(
+        base,
+        name="test-tiny-vivit",
+        random_weights=True,
+        weights=None,
+        frames=2,
+        extra={**base.extra, "config_kwargs": {**SMALL, "num_frames": 2, "image_size": 224}},
+    )
+    encoders.register_pvr(tiny, overwrite=True)
+    enc = encoders.load("test-tiny-vivit")
+    clip = np.zeros((1, 2, 224, 224, 3), np.uint8)
+    clip[..., 1] = 255
+    x = enc.preprocess(clip)  # [B, T, 3, S, S]
+    torch.testing.assert_close(x[:, :, 0].min(), torch.tensor(-1.0)) and None
+    torch.testing.assert_close(x[:, :, 1].max(), torch.tensor(1.0))  # not the HF processor's [-3, 1]

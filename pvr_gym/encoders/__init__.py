@@ -15,8 +15,17 @@ from pathlib import Path
 
 from . import efficientnet, video, zoo  # noqa: F401  (register the built-in PVRs)
 from .base import DTYPES, EncoderOutput, Preprocessing, PVREncoder
+from .checkpoints import UnsafePickleError, trusted_pickle
 from .registry import ENTRY_POINT_GROUP, PVRSpec, get_spec, register_pvr, registered, reload_entry_points
-from .weights import WeightsChecksumError, WeightsNotFoundError, WeightsSource, check, resolve
+from .weights import (
+    VERIFIED_STATUSES,
+    WeightsChecksumError,
+    WeightsLayoutError,
+    WeightsNotFoundError,
+    WeightsSource,
+    check,
+    resolve,
+)
 
 DEFAULT_PVR = "efficientnet-lite2"
 
@@ -47,6 +56,7 @@ def load(
     channels_last: bool = True,
     seed: int = 0,
     arch_kwargs: dict | None = None,
+    allow_unsafe_pickle: bool = False,
 ) -> PVREncoder:
     """Build a frozen PVR by name with its weights, verified by sha256.
 
@@ -60,6 +70,9 @@ def load(
         seed: initialisation seed for random-weight PVRs.
         arch_kwargs: overrides for the architecture constructor (smaller test models, custom variants);
             the checkpoint must then match the changed architecture, still with strict keys.
+        allow_unsafe_pickle: fully unpickle a checkpoint that is not verified (no registered hash,
+            prefix or pin matched it) if it needs more than tensors. Pickles can run arbitrary code:
+            only for files you trust. Verified files never need it.
     """
     import torch
 
@@ -70,7 +83,8 @@ def load(
     if not spec.random_weights and spec.weights is not None:
         path = resolve(name, spec.weights, weights)
         sha, status = check(path, spec.weights, name, allow_mismatch=allow_custom_weights)
-    with torch.random.fork_rng(devices=[]):
+    trusted = [path] if path is not None and (status in VERIFIED_STATUSES or allow_unsafe_pickle) else []
+    with torch.random.fork_rng(devices=[]), trusted_pickle(*trusted):
         torch.manual_seed(seed)
         backbone = spec.build(spec, path, arch_kwargs)
     global_dim, token_dim = spec.global_dim, spec.token_dim
@@ -92,6 +106,54 @@ def load(
     return encoder
 
 
+def verify_layout(
+    name: str, path: str | Path, arch_kwargs: dict | None = None, allow_unsafe_pickle: bool = False
+) -> None:
+    """Raise :class:`WeightsLayoutError` unless ``path`` loads (safely, unless allowed) into ``name``'s
+    architecture with strict keys and the right shapes."""
+    import torch
+
+    spec = get_spec(name)
+    path = Path(path)
+    try:
+        with torch.random.fork_rng(devices=[]), trusted_pickle(*([path] if allow_unsafe_pickle else [])):
+            spec.build(spec, path, arch_kwargs)
+    except UnsafePickleError as exc:
+        raise WeightsLayoutError(f"refusing {path} as weights for {name!r}: {exc}") from None
+    except Exception as exc:  # not a checkpoint at all, another PVR's, wrong shapes, missing keys
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise WeightsLayoutError(
+            f"refusing {path} as weights for {name!r}: it is not a checkpoint of {spec.architecture} in the "
+            f"upstream layout ({type(exc).__name__}: {reason[:400]}). Check that it is the file "
+            f"{spec.weights.filename if spec.weights else ''!r} of this PVR."
+        ) from None
+
+
+def import_weights(
+    name: str, file: str | Path, arch_kwargs: dict | None = None, allow_unsafe_pickle: bool = False
+) -> tuple[Path, str, str]:
+    """Verify ``file`` as ``name``'s weights, copy it into the cache and pin its hash if it has no
+    registered one; returns ``(path, sha256, status)`` (what ``pvr-gym pvr import`` runs)."""
+    from . import weights as _weights
+
+    spec = get_spec(name)
+    if spec.random_weights or spec.weights is None:
+        raise ValueError(f"{name!r} has random weights; there is nothing to import")
+    return _weights.import_file(
+        name, spec.weights, file, verify=lambda p: verify_layout(name, p, arch_kwargs, allow_unsafe_pickle)
+    )
+
+
+def download_weights(name: str, allow_unsafe_pickle: bool = False) -> tuple[Path, str, str]:
+    """Download ``name``'s weights, verified like :func:`import_weights` (``pvr-gym pvr download``)."""
+    from . import weights as _weights
+
+    spec = get_spec(name)
+    if spec.random_weights or spec.weights is None:
+        raise ValueError(f"{name!r} has random weights; there is nothing to download")
+    return _weights.download(name, spec.weights, verify=lambda p: verify_layout(name, p, None, allow_unsafe_pickle))
+
+
 def _probe_dims(backbone, spec: PVRSpec) -> tuple[int, int]:
     import torch
 
@@ -109,13 +171,18 @@ __all__ = [
     "PVREncoder",
     "PVRSpec",
     "Preprocessing",
+    "UnsafePickleError",
     "WeightsChecksumError",
+    "WeightsLayoutError",
     "WeightsNotFoundError",
     "WeightsSource",
+    "download_weights",
     "get_spec",
+    "import_weights",
     "list",
     "load",
     "register_pvr",
     "reload_entry_points",
+    "verify_layout",
     "weights_available",
 ]

@@ -8,9 +8,11 @@ architecture's state dict, which is then loaded with **strict** key matching.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import torch
@@ -35,8 +37,33 @@ class CheckpointFormat:
     file_type: str = "torch"
 
 
+class UnsafePickleError(ValueError):
+    """A checkpoint needs full unpickling (arbitrary code) but its file was not verified."""
+
+
+# Files whose hash was verified (registered / prefix / pinned) or that the user opted into explicitly:
+# only these may be fully unpickled. A context variable, so that builders keep their signature.
+_PICKLE_TRUSTED: contextvars.ContextVar[frozenset[str]] = contextvars.ContextVar("pickle_trusted", default=frozenset())
+
+
+@contextlib.contextmanager
+def trusted_pickle(*paths: str | Path) -> Iterator[None]:
+    """Allow :func:`read_file` to fully unpickle ``paths`` inside this block (and nothing else)."""
+    token = _PICKLE_TRUSTED.set(_PICKLE_TRUSTED.get() | {str(Path(p).resolve()) for p in paths})
+    try:
+        yield
+    finally:
+        _PICKLE_TRUSTED.reset(token)
+
+
 def read_file(path: str | Path, file_type: str = "torch") -> dict:
-    """Load a checkpoint file without executing pickled code where the format allows it."""
+    """Load a checkpoint file without executing pickled code unless the file is trusted.
+
+    ``torch.load(weights_only=True)`` is tried first; old checkpoints that pickle more than tensors
+    (argparse Namespaces, numpy scalars) are unpickled in full only for a file inside
+    :func:`trusted_pickle` (its sha256 matched the registry, the upstream prefix or the local pin,
+    or the user passed ``allow_unsafe_pickle``); otherwise :class:`UnsafePickleError`.
+    """
     path = Path(path)
     if file_type == "safetensors":
         from safetensors.torch import load_file
@@ -46,13 +73,21 @@ def read_file(path: str | Path, file_type: str = "torch") -> dict:
         try:
             return torch.jit.load(str(path), map_location="cpu").state_dict()
         except RuntimeError:  # a plain state dict saved under the JIT archive's name
-            return torch.load(path, map_location="cpu", weights_only=True)
+            pass
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # old checkpoints pickle argparse Namespaces etc. next to the weights
-        if "weights_only" not in str(exc) and "Unsupported global" not in str(exc):
-            raise
-        # The file's sha256 was verified against the registry before we got here.
+        if "Unsupported global" not in str(exc):  # not a pickle of objects: not a checkpoint at all
+            detail = next((ln.strip() for ln in str(exc).splitlines() if "Unsupported" in ln), type(exc).__name__)
+            raise ValueError(f"{path} is not a readable PyTorch checkpoint ({detail})") from None
+        if str(path.resolve()) not in _PICKLE_TRUSTED.get():
+            raise UnsafePickleError(
+                f"{path} holds pickled Python objects besides tensors, and its sha256 matches no registered, "
+                "upstream-prefix or locally pinned hash. Unpickling it would run whatever code it contains. "
+                "If you trust where it came from, opt in explicitly: allow_unsafe_pickle=True "
+                "(CLI: --allow-unsafe-pickle), e.g. `pvr-gym pvr import NAME FILE --allow-unsafe-pickle`, "
+                "which pins its hash so later loads are verified."
+            ) from None
         return torch.load(path, map_location="cpu", weights_only=False)
 
 

@@ -17,6 +17,28 @@ from .checkpoints import CheckpointFormat, extract_state_dict, load_strict, read
 from .registry import PVRSpec, register_pvr
 from .weights import WeightsSource
 
+# MCG-NJU/videomae-base's config.json (a VideoMAEForPreTraining checkpoint). use_mean_pooling=false
+# gives the model a final `layernorm` over all tokens (videomae.layernorm.* in the file); transformers'
+# default (true) has none and strict loading fails.
+VIDEOMAE_BASE_CONFIG = {
+    "image_size": 224,
+    "patch_size": 16,
+    "num_channels": 3,
+    "num_frames": 16,
+    "tubelet_size": 2,
+    "hidden_size": 768,
+    "num_hidden_layers": 12,
+    "num_attention_heads": 12,
+    "intermediate_size": 3072,
+    "hidden_act": "gelu",
+    "qkv_bias": True,
+    "layer_norm_eps": 1e-12,
+    "use_mean_pooling": False,
+    "norm_pix_loss": True,
+}
+
+# ViViT: the original Scenic code feeds [-1, 1] pixels (what the weights were trained on), so mean/std
+# 0.5 on [0, 1]; the HF image processor's offset + normalise would give [-3, 1].
 KINETICS = Preprocessing(interpolation="bilinear", mean=(0.45, 0.45, 0.45), std=(0.225, 0.225, 0.225))
 IMAGENET_VIDEO = Preprocessing(interpolation="bilinear")
 HALF_VIDEO = Preprocessing(interpolation="bilinear", mean=(0.5, 0.5, 0.5), std=(0.5, 0.5, 0.5))
@@ -91,16 +113,22 @@ VIDEO_SPECS = [
         name="videomae-b16",
         paper_name="VideoMAE",
         architecture="transformers.VideoMAEModel (ViT-B, tubelet 2 x 16^2, 16 x 224^2)",
-        global_feature="mean of the tokens (VideoMAE's own pooling)",
+        global_feature="mean of the tokens after the final layernorm (use_mean_pooling=false in the repo's config)",
         tokens="tubelet tokens (8 x 196)",
         preprocessing=IMAGENET_VIDEO,
         frames=16,
-        weights=WeightsSource(filename="pytorch_model.bin", sha256=None, hf_repo="MCG-NJU/videomae-base"),
+        weights=WeightsSource(
+            filename="pytorch_model.bin",
+            sha256="2e0c3f4bc73c6d287b96c30975b43d60c9fc004c548150f252278f1becd89a7d",
+            hf_repo="MCG-NJU/videomae-base",
+            notes="built from the repo's config (use_mean_pooling=false: a final layernorm, in the file); "
+            "no CLS token, so global = mean of the normed tokens; decoder keys dropped",
+        ),
         checkpoint=CheckpointFormat(prefix="videomae.", drop=(r"^encoder_to_decoder", r"^decoder", r"^mask_token")),
         extra={
             "model": "VideoMAEModel",
             "config": "VideoMAEConfig",
-            "config_kwargs": {"num_frames": 16},
+            "config_kwargs": VIDEOMAE_BASE_CONFIG,
             "pooling": "mean",
             "prefix_tokens": 0,
         },  # fmt: skip
@@ -115,7 +143,13 @@ VIDEO_SPECS = [
         tokens="tubelet tokens (16 x 196)",
         preprocessing=HALF_VIDEO,
         frames=32,
-        weights=WeightsSource(filename="pytorch_model.bin", sha256=None, hf_repo="google/vivit-b-16x2-kinetics400"),
+        weights=WeightsSource(
+            filename="pytorch_model.bin",
+            sha256="160c79526e796d6101c4d9d0fe4000e26a6098a4d8e97f4cb8935fa6deb060d0",
+            hf_repo="google/vivit-b-16x2-kinetics400",
+            notes="pixels are scaled to [-1, 1] as in the original Scenic code; the HF image processor maps them "
+            "to [-3, 1] (rescale with offset, then mean/std 0.5 a second time)",
+        ),
         checkpoint=CheckpointFormat(prefix="vivit.", drop=(r"^classifier\.",)),
         extra={
             "model": "VivitModel",

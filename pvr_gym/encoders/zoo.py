@@ -21,6 +21,8 @@ CLIP_PREPROCESSING = Preprocessing(
     mean=(0.48145466, 0.4578275, 0.40821073),
     std=(0.26862954, 0.26130258, 0.27577711),
 )
+# eai-vc's load_mae_encoder drops every key containing "decoder" or "mask_token" before its strict load.
+MAE_DECODER_KEYS = (r"decoder", r"mask_token")
 HALF = Preprocessing(interpolation="bicubic", mean=(0.5, 0.5, 0.5), std=(0.5, 0.5, 0.5))
 
 _VIT = dict(
@@ -50,12 +52,16 @@ VIT_SPECS = [
         preprocessing=IMAGENET_BICUBIC,
         weights=WeightsSource(
             filename="dinov2_vitb14_pretrain.pth",
-            sha256=None,
+            sha256="0b8b82f85de91b424aded121c7e1dcc2b7bc6d0adeea651bf73a13307fad8c73",
+            size=346_378_731,
             urls=("https://dl.fbaipublicfiles.com/dinov2/dinov2_vitb14/dinov2_vitb14_pretrain.pth",),
             torch_hub="facebookresearch/dinov2:dinov2_vitb14",
+            notes="upstream interpolates its 37x37 position grid at run time (bicubic, no antialias, 0.1 offset); "
+            "done here the same way, once at load (timm's default resampling is antialiased and differs)",
         ),
         license="Apache-2.0",
-        description="DINOv2 ViT-B/14 (torch hub backbone; position embeddings resampled from 518 to 224 px)",
+        description="DINOv2 ViT-B/14 (torch hub backbone; 37x37 position grid resampled to 16x16 the upstream way)",
+        extra={"pos_embed_resample": "dinov2"},
         **_VIT,
     ),
     PVRSpec(
@@ -65,7 +71,8 @@ VIT_SPECS = [
         preprocessing=IMAGENET_BICUBIC,
         weights=WeightsSource(
             filename="dino_vitbase16_pretrain.pth",
-            sha256=None,
+            sha256="bf34ad0f424b9029b593e8dc3ed553bf26e88bcba0d32bf3e62a6209cb64c85e",
+            size=343_242_485,
             urls=("https://dl.fbaipublicfiles.com/dino/dino_vitbase16_pretrain/dino_vitbase16_pretrain.pth",),
         ),
         license="Apache-2.0",
@@ -79,10 +86,11 @@ VIT_SPECS = [
         preprocessing=IMAGENET_BICUBIC,
         weights=WeightsSource(
             filename="mae_pretrain_vit_base.pth",
-            sha256=None,
+            sha256="aec5f0b68e5f3193a00b07bc65a37440db549c15b36b8bea242606cc40c4bc5d",
+            size=343_249_461,
             urls=("https://dl.fbaipublicfiles.com/mae/pretrain/mae_pretrain_vit_base.pth",),
         ),
-        checkpoint=CheckpointFormat(container=("model",)),
+        checkpoint=CheckpointFormat(container=("model",), drop=MAE_DECODER_KEYS),
         license="CC-BY-NC-4.0",
         description="MAE ViT-B/16 encoder ({'model': ...})",
         **_VIT,
@@ -90,7 +98,7 @@ VIT_SPECS = [
     PVRSpec(
         name="clip-vitb16",
         paper_name="CLIP",
-        architecture="vit_base_patch16_clip_224",
+        architecture="vit_base_patch16_clip_quickgelu_224",  # OpenAI's blocks use QuickGELU, not GELU
         preprocessing=CLIP_PREPROCESSING,
         weights=WeightsSource(
             filename="ViT-B-16.pt",
@@ -99,6 +107,8 @@ VIT_SPECS = [
                 "https://openaipublic.azureedge.net/clip/models/"
                 "5806e77cd80f8b59890b7e101eabd078d9fb84e6937f9e85e4ecb61988df416f/ViT-B-16.pt",
             ),
+            notes="built as timm's vit_base_patch16_clip_quickgelu_224: OpenAI's blocks use QuickGELU "
+            "(checked against a re-implementation of OpenAI's forward); global = CLS after ln_post, before proj",
         ),
         checkpoint=CheckpointFormat(file_type="jit"),
         license="MIT",
@@ -148,10 +158,12 @@ VIT_SPECS = [
             filename="vc1_vitb.pth",
             sha256=None,
             urls=("https://dl.fbaipublicfiles.com/eai-vc/vc1_vitb.pth",),
+            notes="the released file holds the MAE decoder too (~448 MB); its decoder and mask-token keys are "
+            "dropped, as eai-vc's load_mae_encoder does",
         ),
-        checkpoint=CheckpointFormat(container=("model",)),
+        checkpoint=CheckpointFormat(container=("model",), drop=MAE_DECODER_KEYS),
         license="CC-BY-NC-4.0",
-        description="VC-1 ViT-B/16 (MAE on Ego4D + manipulation / navigation data; {'model': ...})",
+        description="VC-1 ViT-B/16 (MAE on Ego4D + manipulation / navigation data; {'model': ...}, decoder dropped)",
         **_VIT,
     ),
 ]
@@ -163,6 +175,7 @@ RN50_SPECS = [
         weights=WeightsSource(
             filename="moco_v2_800ep_pretrain.pth.tar",
             sha256=None,
+            md5_prefix="a04e12f8",  # the MoCo README's published md5 prefix
             urls=("https://dl.fbaipublicfiles.com/moco/moco_checkpoints/moco_v2_800ep/moco_v2_800ep_pretrain.pth.tar",),
         ),
         checkpoint=CheckpointFormat(container=("state_dict",), prefix="module.encoder_q.", drop=(r"^fc\.",)),
@@ -190,6 +203,9 @@ RN50_SPECS = [
             filename="densecl_r50_imagenet_200ep.pth",
             sha256=None,
             where="the DenseCL release (github.com/WXinlong/DenseCL, ImageNet 200-epoch ResNet-50 backbone)",
+            notes="the DenseCL README's download link (CloudStor) is dead since that service closed; ask the "
+            "authors or a colleague for the file (or take it from the PVM-Robotics release of Hu et al. 2023, "
+            "whose checkpoint names the paper's match) and register it with `pvr-gym pvr import densecl-rn50 FILE`",
         ),
         checkpoint=CheckpointFormat(container=("state_dict",), drop=(r"^fc\.",)),
         license="GPL-3.0",
@@ -216,6 +232,10 @@ RN50_SPECS = [
             filename="r50_nc_sgd_cos_100e_r5_1xNx2_k400-d7ce3ad0.pth",
             sha256=None,
             sha256_prefix="d7ce3ad0",
+            urls=(
+                "https://github.com/xvjiarui/VFS/releases/download/v0.1-rc1/"
+                "r50_nc_sgd_cos_100e_r5_1xNx2_k400-d7ce3ad0.pth",
+            ),
             where="the VFS release (github.com/xvjiarui/VFS, ResNet-50 non-contrastive model)",
         ),
         checkpoint=CheckpointFormat(
@@ -231,7 +251,12 @@ RN50_SPECS = [
         weights=WeightsSource(
             filename="original_r3m.pt",
             sha256=None,
-            where="the R3M release (github.com/facebookresearch/r3m, ResNet-50 model link)",
+            urls=("https://pytorch.s3.amazonaws.com/models/rl/r3m/r3m_50.pt",),
+            where="the R3M release (github.com/facebookresearch/r3m): original_r3m.pt is what "
+            "load_r3m_reproduce('r3m') fetches (Google Drive)",
+            notes="the paper's R3M is taken to be original_r3m.pt (the file name of the PVM-Robotics release the "
+            "paper's checkpoints match); the direct URL serves r3m_50.pt (load_r3m('resnet50')), same layout, "
+            "possibly other weights: results record the file's sha256, so the two stay distinguishable",
         ),
         checkpoint=CheckpointFormat(container=("r3m",), prefix="module.convnet.", drop=(r"^fc\.",)),
         license="MIT",
@@ -244,7 +269,9 @@ RN50_SPECS = [
         weights=WeightsSource(
             filename="vip.pt",
             sha256=None,
-            where="the VIP release (github.com/facebookresearch/vip, ResNet-50 model link)",
+            urls=("https://pytorch.s3.amazonaws.com/models/rl/vip/model.pt",),
+            where="the VIP release (github.com/facebookresearch/vip; load_vip() saves it as model.pt)",
+            notes="upstream names the file model.pt; PVM-Robotics renamed it vip.pt",
         ),
         checkpoint=CheckpointFormat(container=("vip",), prefix="module.convnet."),
         license="CC-BY-NC-4.0",
