@@ -26,11 +26,12 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from pvr_gym.wrappers.history import FeatureHistory
-from pvr_gym.wrappers.temporal import progress as progress_of
-from pvr_gym.wrappers.temporal import temporal_encoding
+from pvr_gym.config import PVREnvConfig
+from pvr_gym.observation import ObservationBuilder
 
 from .heads import get_head, needs_tokens
+
+_ENV_DEFAULTS = PVREnvConfig()
 
 LOSSES = ("mse", "nll")
 
@@ -41,11 +42,11 @@ class TrainConfig:
 
     head: str = "global"
     temporal: str = "none"
-    te_frequencies: int = 8
-    te_scale: float = 4.0
-    te_mode: str = "paper"
+    te_frequencies: int = _ENV_DEFAULTS.te_frequencies
+    te_scale: float = _ENV_DEFAULTS.te_scale
+    te_mode: str = _ENV_DEFAULTS.te_mode
     progress: bool = False
-    history: int = 3
+    history: int = _ENV_DEFAULTS.history
     horizon: int = 175
     loss: str = "mse"
     lr: float = 1e-4
@@ -75,23 +76,25 @@ class TrainConfig:
             horizon=self.horizon,
         )
 
+    def env_config(self, **options: Any) -> PVREnvConfig:
+        """The env config whose observation matches this training config (``options``: task, pvr, ...)."""
+        return PVREnvConfig.from_kwargs(**{**options, **self.env_kwargs()})
+
+
+def observation_builder(cfg: TrainConfig, global_dim: int, token_shape: tuple[int, int] | None = None):
+    """The :class:`~pvr_gym.observation.ObservationBuilder` the evaluation env uses for ``cfg``."""
+    env_cfg = cfg.env_config()
+    if not needs_tokens(cfg.head):
+        token_shape = None
+    elif token_shape is None:  # the shape only sizes the space; offline episodes pass tokens explicitly
+        env_cfg = env_cfg.replace(tokens=False)
+    return ObservationBuilder(env_cfg, global_dim, token_shape)
+
 
 def episode_observations(global_: np.ndarray, proprio: np.ndarray, cfg: TrainConfig) -> dict[str, np.ndarray]:
-    """The env's observations for one episode (``[T, ...]`` arrays) from its cached features."""
-    obs = {"pvr": np.asarray(global_, np.float32), "proprio": np.asarray(proprio, np.float32)}
-    steps = np.arange(len(global_))
-    if cfg.temporal in ("flare", "stack"):
-        hist = FeatureHistory(1, cfg.history, global_.shape[1], cfg.temporal)
-        fused = []
-        for t in steps:
-            (hist.reset if t == 0 else hist.push)(obs["pvr"][t : t + 1])
-            fused.append(hist.fused()[0])
-        obs["pvr"] = np.stack(fused)
-    if cfg.temporal == "te":
-        obs["te"] = temporal_encoding(steps, cfg.te_frequencies, cfg.te_scale, cfg.te_mode)
-    if cfg.progress:
-        obs["progress"] = progress_of(steps, cfg.horizon)
-    return obs
+    """The env's observations for one episode (``[T, ...]`` arrays) from its cached features (no tokens)."""
+    builder = observation_builder(cfg, np.asarray(global_).shape[1])
+    return builder.episode(global_, proprio)
 
 
 class FeatureTransitions:
@@ -113,6 +116,7 @@ class FeatureTransitions:
             acts.append(episode["actions"])
             rows.append(np.arange(sl.start, sl.start + T))
         self.obs = {k: np.concatenate([o[k] for o in obs]) for k in obs[0]}
+        self._pvr_width = cfg.history if cfg.temporal in ("flare", "stack") else 1
         self.acts = np.concatenate(acts).astype(np.float32)
         self.rows = np.concatenate(rows)
         self.tokens = cache.tokens if needs_tokens(cfg.head) else None
@@ -141,11 +145,10 @@ class FeatureTransitions:
         for start in range(0, len(perm) - self.cfg.batch_size + 1, self.cfg.batch_size):
             yield self.batch(perm[start : start + self.cfg.batch_size])
 
-    def observation_space(self, token_shape: tuple[int, ...] | None = None) -> gym.spaces.Dict:
-        spaces = {k: gym.spaces.Box(-np.inf, np.inf, v.shape[1:], np.float32) for k, v in self.obs.items()}
-        if self.tokens is not None:
-            spaces["tokens"] = gym.spaces.Box(-np.inf, np.inf, self.tokens.shape[1:], np.float32)
-        return gym.spaces.Dict(spaces)
+    def observation_space(self) -> gym.spaces.Dict:
+        """The evaluation env's observation space for this config (the shared observation builder's)."""
+        tokens = tuple(self.tokens.shape[1:]) if self.tokens is not None else None
+        return observation_builder(self.cfg, self.obs["pvr"].shape[1] // self._pvr_width, tokens).observation_space
 
 
 class MSELossCalculator:

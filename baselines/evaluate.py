@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from pvr_gym.config import PVREnvConfig
+
 
 @dataclasses.dataclass
 class EpisodeRecord:
@@ -21,7 +23,7 @@ class EpisodeRecord:
 
 def evaluate(
     policy,
-    env_kwargs: dict[str, Any],
+    env: PVREnvConfig | dict[str, Any],
     seeds: list[int],
     num_envs: int = 2,
     on_records: Callable[[list[EpisodeRecord]], None] | None = None,
@@ -31,14 +33,14 @@ def evaluate(
     ``policy`` is anything with an SB3-style ``predict(obs, deterministic=True)`` (an SB3 policy, or a
     :class:`~pvr_gym.baselines.transformer.ChunkingAgent` built for ``num_envs`` envs).
 
-    ``env_kwargs`` are ``gym.make`` options (task, pvr, temporal, tokens, horizon, perturbation, ...);
-    episodes end at the first success. ``on_records`` receives each finished batch of records at
+    ``env`` is the env's :class:`~pvr_gym.config.PVREnvConfig` (or its ``gym.make`` options as a
+    dict: task, pvr, temporal, tokens, horizon, perturbation, ...); episodes end at the first success. ``on_records`` receives each finished batch of records at
     once (so a caller can log them before the next batch starts).
     """
-    from pvr_gym.config import PVREnvConfig
     from pvr_gym.vector import PVRVectorEnv
 
-    cfg = PVREnvConfig.from_kwargs(**{**env_kwargs, "terminate_on_success": True})
+    base = env if isinstance(env, PVREnvConfig) else PVREnvConfig.from_kwargs(**env)
+    cfg = base.replace(terminate_on_success=True)
     n = min(num_envs, len(seeds))
     vec = PVRVectorEnv(cfg, n)
     records: list[EpisodeRecord] = []

@@ -25,16 +25,21 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from pvr_gym.config import PVREnvConfig
+
 from .bc import TrainConfig, episode_observations
 
 OBS_KEYS = ("pvr", "proprio", "te", "progress")
 
 
+_ENV_DEFAULTS = PVREnvConfig()
+
+
 @dataclasses.dataclass(frozen=True)
 class CTConfig:
     temporal: str = "te"
-    te_frequencies: int = 8
-    te_scale: float = 4.0
+    te_frequencies: int = _ENV_DEFAULTS.te_frequencies
+    te_scale: float = _ENV_DEFAULTS.te_scale
     progress: bool = False
     horizon: int = 175
     context: int = 12

@@ -24,6 +24,7 @@ Example:
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import gymnasium as gym
@@ -162,7 +163,7 @@ class MetaWorldPixelEnv(gym.Env):
         info["camera"] = self.camera
         info["render_profile"] = self.render_profile.name
         if self._perturbation_info is not None:
-            info["perturbation"] = self._perturbation_info
+            info["perturbation"] = copy.deepcopy(self._perturbation_info)  # a fresh dict per call
         return info
 
     # -- Gymnasium API -----------------------------------------------------------------------

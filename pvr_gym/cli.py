@@ -251,17 +251,14 @@ def _train(args: argparse.Namespace) -> None:
     cache = extract_features(demos, enc, tokens=needs_tokens(args.head), progress=_say)
     policy, stats = train_bc(demos, cache, cfg)
     out = Path(args.out or f"runs/{demos.config['task']}-{args.pvr}-{args.head}-{temporal}-s{args.seed}")
-    env_kwargs = {"task": args.task, "pvr": args.pvr, "camera": demos.config["camera"],
-                  "image_size": demos.config["image_size"], "render_profile": demos.config["render_profile"],
-                  **cfg.env_kwargs()}  # fmt: skip
-    save_policy(out, policy, cfg, {"env": env_kwargs, "stats": stats, "demos": str(demos.folder)})
+    env_cfg = cfg.env_config(task=args.task, pvr=args.pvr, device=args.device, camera=demos.config["camera"],
+                             image_size=demos.config["image_size"], render_profile=demos.config["render_profile"])  # fmt: skip
+    save_policy(out, policy, cfg, {"env": env_cfg.to_dict(), "stats": stats, "demos": str(demos.folder)})
     print(f"trained {args.head} ({temporal}) on {stats['transitions']} transitions, {stats['batches']} batches "
           f"in {stats['train_seconds']:.1f} s; loss {stats['loss_first']:.4f} -> {stats['loss_last']:.4f}; saved {out}")  # fmt: skip
     if args.episodes:
         seeds = list(range(args.eval_seed, args.eval_seed + args.episodes))
-        records, secs = evaluate(
-            policy, env_kwargs | {"perturbation": args.perturbation}, seeds, num_envs=args.num_envs
-        )
+        records, secs = evaluate(policy, env_cfg.replace(perturbation=args.perturbation), seeds, num_envs=args.num_envs)
         rate = np.mean([r.success for r in records])
         print(f"evaluated {len(records)} episodes (seeds {seeds[0]}..{seeds[-1]}) in {secs:.1f} s: success {rate:.0%}")
         (out / "eval.json").write_text(json.dumps([r.__dict__ for r in records], indent=1))

@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import numpy as np
+
 from .envs.rendering import DEFAULT_RENDER_PROFILE, RENDER_PROFILES
 from .envs.tasks import get_task
 from .wrappers.flare import DEFAULT_HISTORY
@@ -16,6 +18,7 @@ from .wrappers.history import FeatureHistory
 from .wrappers.temporal import DEFAULT_TE_FREQUENCIES, DEFAULT_TE_SCALE, check_te_params
 
 TEMPORAL_MODES = ("none", "te", "flare", "stack")
+RENDER_MODES = ("rgb_array", None)
 DEFAULT_PVR = "efficientnet-lite2"
 
 
@@ -38,6 +41,7 @@ class PVREnvConfig:
         history: window length for ``flare`` / ``stack``.
         perturbation, split, level, perturbation_mode, perturbation_seed: visual perturbations
             (see :mod:`pvr_gym.envs.perturbations`).
+        render_mode: ``"rgb_array"`` (``env.render()`` returns the last frame) or None.
     """
 
     task: str = "BinPicking"
@@ -63,6 +67,7 @@ class PVREnvConfig:
     level: str = "medium"
     perturbation_mode: str = "episode"
     perturbation_seed: int = 0
+    render_mode: str | None = "rgb_array"
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> PVREnvConfig:
@@ -77,10 +82,36 @@ class PVREnvConfig:
         cfg.validate()
         return cfg
 
+    def to_dict(self) -> dict[str, Any]:
+        """Every option as a plain (JSON-able) dict; ``PVREnvConfig.from_kwargs(**d)`` rebuilds it."""
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes: Any) -> PVREnvConfig:
+        """A validated copy with some options changed."""
+        return PVREnvConfig.from_kwargs(**{**self.to_dict(), **changes})
+
+    def _check_types(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            allowed = [t.strip() for t in str(field.type).split("|")]
+            if value is None and "None" in allowed:
+                continue
+            ok = any(
+                (t == "bool" and isinstance(value, (bool, np.bool_)))
+                or (t == "int" and isinstance(value, (int, np.integer)) and not isinstance(value, bool))
+                or (t == "float" and isinstance(value, (int, float, np.number)) and not isinstance(value, bool))
+                or (t == "str" and isinstance(value, str))
+                for t in allowed
+            )
+            if not ok:
+                want = " or ".join(allowed)
+                raise TypeError(f"option {field.name!r} must be {want}, got {value!r} ({type(value).__name__})")
+
     def validate(self) -> None:
         from . import encoders
         from .envs.pixel_env import CAMERAS
 
+        self._check_types()
         get_task(self.task)
         if self.temporal not in TEMPORAL_MODES:
             raise ValueError(f"unknown temporal mode {self.temporal!r}; valid: {', '.join(TEMPORAL_MODES)}")
@@ -89,6 +120,12 @@ class PVREnvConfig:
             raise ValueError(f"unknown dtype {self.dtype!r}; valid: {', '.join(encoders.DTYPES)}")
         if self.camera is not None and self.camera not in CAMERAS:
             raise ValueError(f"unknown camera {self.camera!r}; valid cameras: {', '.join(CAMERAS)}")
+        if self.render_mode not in RENDER_MODES:
+            raise ValueError(f"unknown render_mode {self.render_mode!r}; valid: {', '.join(map(repr, RENDER_MODES))}")
+        if self.image_size is not None and self.image_size < 16:
+            raise ValueError(f"image_size {self.image_size!r} is too small; use at least 16 pixels")
+        if self.horizon is not None and self.horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {self.horizon!r}")
         if self.render_profile not in RENDER_PROFILES:
             raise ValueError(f"unknown render profile {self.render_profile!r}; valid: {', '.join(RENDER_PROFILES)}")
         if self.temporal == "te":
@@ -114,6 +151,7 @@ class PVREnvConfig:
             level=self.level,
             perturbation_mode=self.perturbation_mode,
             perturbation_seed=self.perturbation_seed,
+            render_mode=self.render_mode,
         )
 
     @property

@@ -30,33 +30,19 @@ def encoder_for(cfg: PVREnvConfig):
     return _cached_encoder(cfg.pvr, cfg.device, cfg.dtype, cfg.pvr_weights, cfg.allow_custom_weights)
 
 
-def wrap_features(env: gym.Env, cfg: PVREnvConfig, encoder) -> gym.Env:
-    """Apply the feature, temporal and fusion wrappers ``cfg`` asks for to a pixel env."""
-    from .wrappers import FeatureFusion, PVRFeatures, TemporalEncoding
+def wrap_features(env: gym.Env, cfg: PVREnvConfig, encoder=None) -> gym.Env:
+    """Turn a pixel env into the PVR env ``cfg`` describes (one :class:`~pvr_gym.observation.PVRObservation`)."""
+    from .observation import PVRObservation
 
-    env = PVRFeatures(env, encoder, tokens=cfg.tokens)
-    if cfg.temporal in ("flare", "stack"):
-        env = FeatureFusion(env, cfg.history, cfg.temporal)
-    if cfg.temporal == "te" or cfg.progress:
-        env = TemporalEncoding(
-            env,
-            cfg.te_frequencies,
-            cfg.te_scale,
-            cfg.te_mode,
-            include_progress=cfg.progress,
-            horizon=cfg.resolved_horizon,
-            include_te=cfg.temporal == "te",
-        )
-    return env
+    return PVRObservation(env, cfg, encoder)
 
 
 def make_pvr_env(**kwargs: Any) -> gym.Env:
     """Entry point of every ``PVR-*`` id: a pixel MetaWorld env whose observations are PVR features.
 
-    Keyword arguments are :class:`~pvr_gym.config.PVREnvConfig` fields.
+    Keyword arguments are :class:`~pvr_gym.config.PVREnvConfig` fields (``render_mode`` included).
     """
     from .envs.pixel_env import MetaWorldPixelEnv
 
     cfg = PVREnvConfig.from_kwargs(**kwargs)
-    encoder = encoder_for(cfg)
-    return wrap_features(MetaWorldPixelEnv(**cfg.pixel_kwargs()), cfg, encoder)
+    return wrap_features(MetaWorldPixelEnv(**cfg.pixel_kwargs()), cfg, encoder_for(cfg))

@@ -18,13 +18,22 @@ import hashlib
 import html
 import json
 import math
-import shutil
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from .atomic import atomic_copy, atomic_write_text
+
 MAX_BYTES = 64 * 1024 * 1024
-ROOT = Path(__file__).resolve().parents[1] / "leaderboard"
+ROOT = Path(__file__).resolve().parents[1] / "leaderboard"  # a checkout: the board and its submissions
+# An installed wheel ships the files validation and the board read (schema, the paper's numbers).
+_PACKAGED = Path(__file__).resolve().parent / "leaderboard_data"
+
+
+def data_file(name: str) -> Path:
+    """``schema.json`` / ``paper_reported.json``: the checkout's copy, else the one in the package."""
+    local = ROOT / name
+    return local if local.is_file() else _PACKAGED / name
 
 
 class SubmissionError(ValueError):
@@ -59,7 +68,7 @@ def _load(path: Path) -> tuple[Any, list[str]]:
 def _schema_problems(data: Any) -> list[str]:
     import jsonschema
 
-    schema = json.loads((ROOT / "schema.json").read_text())
+    schema = json.loads(data_file("schema.json").read_text())
     validator = jsonschema.Draft202012Validator(schema)
     errors = sorted(validator.iter_errors(data), key=lambda e: list(e.absolute_path))
     out = [f"schema: at {e.json_path}: {e.message}" for e in errors[:20]]
@@ -70,18 +79,20 @@ def _schema_problems(data: Any) -> list[str]:
 
 def _protocol_problems(data: dict) -> list[str]:
     from .bench import get_suite
+    from .bench.suites import protocol_of
 
     name, version, digest = (data["suite"][k] for k in ("name", "version", "hash"))
     try:
         suite = get_suite(name)
     except ValueError as exc:
         return [f"suite: {exc}"]
-    if suite.version != version or suite.hash != digest:
+    definition = data["suite"].get("definition")
+    if suite.version != version or not suite.accepts(digest, definition):
         return [
             f"suite: {name!r} v{version} with hash {digest[:12]} is not this pvr-gym's {name!r} v{suite.version} "
             f"(hash {suite.hash[:12]}); rerun with the current suite"
         ]
-    if data["suite"]["definition"] != json.loads(json.dumps(suite.to_dict())):
+    if protocol_of(definition or {}) != json.loads(json.dumps(suite.protocol())):
         return ["suite: the definition does not match its hash"]
     problems = []
     keys = [(r["task"], r["method"], r["seed"], r["condition"], r["episode_seed"]) for r in data["records"]]
@@ -169,10 +180,7 @@ def submit(path: str | Path, root: Path | None = None) -> Path:
         raise SubmissionError(path, problems)
     raw = path.read_bytes()
     dest = (root or ROOT) / "submissions" / submission_name(json.loads(raw), raw)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.with_suffix(".partial")
-    shutil.copyfile(path, tmp)
-    tmp.replace(dest)
+    atomic_copy(path, dest)
     return dest
 
 
@@ -331,7 +339,7 @@ def load_submissions(root: Path | None = None) -> list[tuple[Path, dict]]:
 def build(root: Path | None = None, check: bool = False) -> list[Path]:
     """Write ``README.md`` and ``index.html`` from the submissions; with ``check``, only verify they are current."""
     root = root or ROOT
-    paper = json.loads((ROOT / "paper_reported.json").read_text())
+    paper = json.loads(data_file("paper_reported.json").read_text())
     rows = _rows(load_submissions(root))
     outputs = {root / "README.md": render_markdown(rows, paper), root / "index.html": render_html(rows, paper)}
     if check:
@@ -340,5 +348,5 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
             raise SubmissionError(root, [f"{p} is out of date; run `pvr-gym leaderboard build`" for p in stale])
         return list(outputs)
     for p, text in outputs.items():
-        p.write_text(text)
+        atomic_write_text(p, text)
     return list(outputs)

@@ -43,7 +43,7 @@ class PVRSB3VecEnv(VecEnv):
     def __init__(self, cfg: PVREnvConfig, num_envs: int = 1, **vector_kwargs: Any):
         self.venv = PVRVectorEnv(cfg, num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **vector_kwargs)
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
-        self.render_mode = "rgb_array"
+        self.render_mode = cfg.render_mode
         self._actions: np.ndarray | None = None
 
     def reset(self):
@@ -97,9 +97,14 @@ class PVRSB3VecEnv(VecEnv):
 
 
 def make_sb3_vec_env(env_id: str, num_envs: int = 1, seed: int | None = None, **kwargs: Any) -> PVRSB3VecEnv:
-    """An SB3 ``VecEnv`` for a ``PVR-*`` id; ``kwargs`` are the same options as ``gym.make``."""
+    """An SB3 ``VecEnv`` for a ``PVR-*`` id; ``kwargs`` are the same options as ``gym.make``.
+
+    The options start from the id's registered spec (``gym.spec(env_id).kwargs``), as ``gym.make`` does.
+    """
     vector_opts = {k: kwargs.pop(k) for k in ("context", "max_concurrency") if k in kwargs}
-    cfg = PVREnvConfig.from_kwargs(**{**parse_env_id(env_id), **kwargs})
+    parse_env_id(env_id)  # a clear error for ids that are not pvr-gym's
+    spec = gym.spec(env_id)
+    cfg = PVREnvConfig.from_kwargs(**{**spec.kwargs, **kwargs})
     venv = PVRSB3VecEnv(cfg, num_envs, **vector_opts)
     if seed is not None:
         venv.seed(seed)

@@ -18,9 +18,12 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import multiprocessing
 import os
+import sys
+from collections.abc import Iterator
 from typing import Any
 
 import gymnasium as gym
@@ -31,39 +34,33 @@ from gymnasium.vector.utils import batch_space
 
 from .config import PVREnvConfig
 from .envs.pixel_env import MetaWorldPixelEnv
-from .wrappers.features import encode_images, feature_spaces
+from .observation import ObservationBuilder
+from .wrappers.features import encode_images
 from .wrappers.history import FeatureHistory
-from .wrappers.temporal import progress, progress_space, te_space, temporal_encoding
 
 
 class FeaturePipeline:
-    """The batched twin of the single-env wrapper stack (PVRFeatures -> fusion -> TE).
+    """Batched encoding for the vector envs: frames -> features, then the shared
+    :class:`~pvr_gym.observation.ObservationBuilder` (the single env's, with ``num_envs`` streams).
 
-    It keeps each sub-env's step counter and feature history and turns a batch of pixel
-    observations into the same Dict observation the wrappers produce.
+    Video PVRs keep each sub-env's last T frames here.
     """
 
     def __init__(self, cfg: PVREnvConfig, encoder, num_envs: int, pixel_space: spaces.Dict):
         self.cfg = cfg
         self.encoder = encoder
         self.num_envs = num_envs
-        self.t = np.zeros(num_envs, np.int64)
-        self.horizon = cfg.resolved_horizon
-        fusing = cfg.temporal in ("flare", "stack")
-        self.history = FeatureHistory(num_envs, cfg.history, encoder.global_dim, cfg.temporal) if fusing else None
-        new = {k: v for k, v in pixel_space.spaces.items() if k != "image"}
-        new.update(feature_spaces(encoder, cfg.tokens))
-        if self.history is not None:
-            new["pvr"] = spaces.Box(-np.inf, np.inf, (cfg.history * encoder.global_dim,), np.float32)
-        if cfg.temporal == "te":
-            new["te"] = te_space(cfg.te_frequencies)
-        if cfg.progress:
-            new["progress"] = progress_space()
-        self.single_observation_space = spaces.Dict(new)
+        self.builder = ObservationBuilder.for_encoder(cfg, encoder, pixel_space.spaces)
+        self.stream = self.builder.stream(num_envs)
+        self.single_observation_space = self.builder.observation_space
         frame_shape = pixel_space["image"].shape
         self.frames = (
             FeatureHistory(num_envs, encoder.frames, frame_shape, "stack", np.uint8) if encoder.is_video else None
         )
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.stream.t
 
     def features(self, pixel_obs: dict[str, np.ndarray], reset_mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """Encode a batch of frames. Video PVRs first update each env's frame window: refilled where
@@ -80,29 +77,14 @@ class FeaturePipeline:
                 feats[key] = np.array(value, copy=True)
         return feats
 
-    def observe(self, feats: dict[str, np.ndarray], t: np.ndarray, fused: np.ndarray | None) -> dict[str, np.ndarray]:
-        obs = dict(feats)
-        if fused is not None:
-            obs["pvr"] = fused
-        if self.cfg.temporal == "te":
-            obs["te"] = temporal_encoding(t, self.cfg.te_frequencies, self.cfg.te_scale, self.cfg.te_mode)
-        if self.cfg.progress:
-            obs["progress"] = progress(t, self.horizon)
-        return {k: obs[k] for k in self.single_observation_space.spaces}
+    def observe(self, feats: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return self.stream.observe(feats)
 
     def reset(self, feats: dict[str, np.ndarray], mask: np.ndarray | None = None) -> None:
-        mask = np.ones(self.num_envs, bool) if mask is None else mask
-        self.t[mask] = 0
-        if self.history is not None:
-            self.history.reset(feats["pvr"], mask)
+        self.stream.reset(feats, mask)
 
     def advance(self, feats: dict[str, np.ndarray], mask: np.ndarray) -> None:
-        self.t[mask] += 1
-        if self.history is not None:
-            self.history.push(feats["pvr"], mask)
-
-    def fused(self) -> np.ndarray | None:
-        return None if self.history is None else self.history.fused()
+        self.stream.advance(feats, mask)
 
 
 def _is_video(encoder, cfg: PVREnvConfig) -> bool:
@@ -111,9 +93,42 @@ def _is_video(encoder, cfg: PVREnvConfig) -> bool:
     return encoder.is_video if encoder is not None else encoders.get_spec(cfg.pvr).frames > 1
 
 
+WORKER_PRELOAD = ["pvr_gym.envs.pixel_env"]  # all a render worker needs: MuJoCo, MetaWorld, no torch
+
+
 def default_context() -> str:
-    """``forkserver`` on Linux (workers never inherit the parent's GL or torch threads), else ``spawn``."""
-    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    """``forkserver`` on Linux (workers never inherit the parent's GL or torch threads), else ``spawn``.
+
+    The forkserver preloads the pixel-env module only (not the user's ``__main__``), so every worker
+    forks from a process that has MuJoCo and MetaWorld imported and torch not.
+    """
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        multiprocessing.get_context("forkserver").set_forkserver_preload(WORKER_PRELOAD)
+        return "forkserver"
+    return "spawn"
+
+
+@contextlib.contextmanager
+def workers_without_main() -> Iterator[None]:
+    """Start worker processes that do not re-run the caller's ``__main__``.
+
+    ``spawn`` and ``forkserver`` children normally import the parent's main script again, which breaks
+    an unguarded script (it re-creates the vector env in every worker), a script piped to ``python -``
+    (``<stdin>`` cannot be re-read) and notebooks, and loads torch into every render worker. Render
+    workers only unpickle a pixel-env factory, so the main module is hidden while they start.
+    """
+    main = sys.modules.get("__main__")
+    if main is None:
+        yield
+        return
+    saved = {k: main.__dict__[k] for k in ("__file__", "__spec__") if k in main.__dict__}
+    main.__dict__.pop("__file__", None)
+    main.__spec__ = None
+    try:
+        yield
+    finally:
+        main.__dict__.pop("__spec__", None)
+        main.__dict__.update(saved)
 
 
 class PVRVectorEnv(gym.vector.VectorEnv):
@@ -154,21 +169,23 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         self.encoder = encoder if encoder is not None else encoder_for(cfg)
         concurrency = max_concurrency or min(self.num_envs, os.cpu_count() or 1)
         env_fn = functools.partial(MetaWorldPixelEnv, **cfg.pixel_kwargs())
-        self.pixel_envs = AsyncVectorEnv(
-            [env_fn] * self.num_envs,
-            shared_memory=True,
-            copy=False,
-            context=context or default_context(),
-            autoreset_mode=mode,
-            max_concurrency=concurrency if concurrency < self.num_envs else None,
-        )
+        context = context or default_context()
+        with workers_without_main():
+            self.pixel_envs = AsyncVectorEnv(
+                [env_fn] * self.num_envs,
+                shared_memory=True,
+                copy=False,
+                context=context,
+                autoreset_mode=mode,
+                max_concurrency=concurrency if concurrency < self.num_envs else None,
+            )
         self.pipeline = FeaturePipeline(cfg, self.encoder, self.num_envs, self.pixel_envs.single_observation_space)
         self.single_observation_space = self.pipeline.single_observation_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.single_action_space = self.pixel_envs.single_action_space
         self.action_space = self.pixel_envs.action_space
         self.metadata = {"autoreset_mode": mode, "render_modes": ["rgb_array"]}
-        self.render_mode = "rgb_array"
+        self.render_mode = cfg.render_mode
         self._autoreset = np.zeros(self.num_envs, bool)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -179,7 +196,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         feats = self.pipeline.features(pixel_obs, reset_mask=mask)
         self.pipeline.reset(feats, mask)
         self._autoreset[mask if mask is not None else slice(None)] = False
-        return self.pipeline.observe(feats, self.pipeline.t, self.pipeline.fused()), info
+        return self.pipeline.observe(feats), info
 
     def step(self, actions):
         pixel_obs, reward, terminated, truncated, info = self.pixel_envs.step(actions)
@@ -196,7 +213,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
                 info = self._final_obs_into_info(info, feats, done)
             else:
                 self.pipeline.advance(feats, np.ones(self.num_envs, bool))
-        obs = self.pipeline.observe(feats, self.pipeline.t, self.pipeline.fused())
+        obs = self.pipeline.observe(feats)
         return obs, reward, terminated, truncated, info
 
     def _final_obs_into_info(self, info: dict, feats: dict[str, np.ndarray], done: np.ndarray) -> dict:
@@ -211,7 +228,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         for key in step_feats:
             step_feats[key][idx] = final_feats[key]
         self.pipeline.advance(step_feats, np.ones(self.num_envs, bool))
-        final_obs = self.pipeline.observe(step_feats, self.pipeline.t, self.pipeline.fused())
+        final_obs = self.pipeline.observe(step_feats)
         info = dict(info)
         info["final_obs"] = np.array([None] * self.num_envs, dtype=object)
         for i in idx:

@@ -7,6 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+
 from pvr_gym.baselines import (
     AFAExtractor,
     AttentiveFeatureAggregation,
@@ -20,7 +21,6 @@ from pvr_gym.baselines import (
     train_bc,
 )
 from pvr_gym.baselines.transformer import ChunkingAgent, CTConfig, train_transformer
-
 from pvr_gym.data import DEMO_SEED_BASE, collect_demos, extract_features, load_demo_set
 
 pytest.importorskip("imitation", reason="install with scripts/setup.sh")

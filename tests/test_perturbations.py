@@ -1,6 +1,7 @@
 import mujoco
 import numpy as np
 import pytest
+
 from pvr_gym.envs import PAPER_TASKS, MetaWorldPixelEnv
 from pvr_gym.envs.perturbations import PERTURBATIONS, PerturbationSet, _object_geoms, parse_perturbation
 from pvr_gym.envs.textures import TEXTURE_FAMILIES, make_texture

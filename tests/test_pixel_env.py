@@ -6,8 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import thumbnail
+
 from pvr_gym.envs import CAMERAS, MetaWorldPixelEnv
+
+from conftest import thumbnail
 
 GOLDEN = json.loads((Path(__file__).parent / "golden" / "renders.json").read_text())
 

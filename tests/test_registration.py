@@ -1,9 +1,10 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import FAST
 
 import pvr_gym
+
+from conftest import FAST
 
 
 def test_ids_for_the_ten_tasks_and_all_variants():

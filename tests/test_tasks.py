@@ -1,4 +1,5 @@
 import pytest
+
 from pvr_gym.envs.tasks import METAWORLD_V3_TASKS, PAPER_TASKS, all_tasks, camel_case, get_task
 
 

@@ -3,9 +3,10 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import FAST
 
 import pvr_gym
+
+from conftest import FAST
 
 
 def _assert_obs_close(vec_obs, i, single_obs):

@@ -7,10 +7,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from conftest import FAST
 
 from pvr_gym import encoders
 from pvr_gym.encoders.video import VIDEO_SPECS
+
+from conftest import FAST
 
 transformers = pytest.importorskip("transformers")
 

@@ -1,7 +1,8 @@
 """The benchmark: protocol suites, running them (locally or on Ray), statistics, reports."""
 
+from .jobs import prepare_task, read_records, run_job
 from .report import plots, report, tables
-from .runner import finalize, read_records, run_job, run_suite
+from .runner import finalize, run_suite
 from .stats import ScoreTable, iqm, prob_improvement, summarize
 from .suites import SUITES, Condition, Method, Suite, get_suite
 
@@ -15,6 +16,7 @@ __all__ = [
     "get_suite",
     "iqm",
     "plots",
+    "prepare_task",
     "prob_improvement",
     "read_records",
     "report",

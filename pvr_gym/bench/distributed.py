@@ -17,21 +17,15 @@ from .suites import Method, Suite
 
 def _prepare(suite: Suite, task: str, pvr: str, device: str) -> float:
     from .. import encoders
-    from ..baselines.heads import needs_tokens
-    from ..data import collect_demos, extract_features
-    from ..envs.tasks import get_task
+    from .jobs import prepare_task
 
     t0 = time.perf_counter()
-    horizon = suite.horizon or get_task(task).horizon
-    demos = collect_demos(task, n=suite.demos, camera=suite.camera, image_size=suite.image_size,
-                          render_profile=suite.render_profile, horizon=horizon)  # fmt: skip
-    enc = encoders.load(pvr, device=device)
-    extract_features(demos, enc, tokens=any(needs_tokens(m.head) for m in suite.methods))
+    prepare_task(suite, task, encoders.load(pvr, device=device))
     return time.perf_counter() - t0
 
 
 def _job(suite: Suite, task: str, method: Method, seed: int, out: str, pvr: str, device: str) -> dict[str, float]:
-    from .runner import run_job
+    from .jobs import run_job
 
     timings: dict[str, float] = {}
     run_job(suite, task, method, seed, out, pvr, device, timings, log_name=f"{task}-{method.name}-s{seed}")

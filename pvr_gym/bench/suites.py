@@ -62,9 +62,28 @@ class Suite:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def protocol(self) -> dict:
+        """The definition without its prose: everything a number depends on."""
+        return protocol_of(self.to_dict())
+
     @property
     def hash(self) -> str:
-        return hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()
+        """sha256 of :meth:`protocol`: editing the description orphans nothing."""
+        return _digest(self.protocol())
+
+    def accepts(self, digest: str, definition: dict | None = None) -> bool:
+        """Whether results recorded with ``digest`` (and ``definition``) were made under this protocol.
+
+        Besides today's hash, a 0.1.0 results file is accepted: its hash covered the description too,
+        so it is checked against its own recorded definition, whose protocol must equal this one.
+        """
+        if digest == self.hash:
+            return True
+        return (
+            definition is not None
+            and _digest(definition) == digest
+            and protocol_of(definition) == json.loads(json.dumps(self.protocol()))
+        )
 
     def episode_seeds(self, seed: int) -> list[int]:
         """The evaluation starts for training seed ``seed``: the same for every method and condition
@@ -78,6 +97,18 @@ class Suite:
         raise ValueError(
             f"suite {self.name!r} has no method {name!r}; valid: {', '.join(m.name for m in self.methods)}"
         )
+
+
+PROSE_FIELDS = ("description",)
+
+
+def protocol_of(definition: dict) -> dict:
+    """A suite definition (``Suite.to_dict()`` or a recorded one) without its prose fields."""
+    return {k: v for k, v in definition.items() if k not in PROSE_FIELDS}
+
+
+def _digest(d: dict) -> str:
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
 CLEAN = Condition("clean")

@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import platform
 import warnings
 from collections.abc import Callable
@@ -31,6 +30,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..atomic import atomic_path, atomic_write_text
 
 DEMO_SEED_BASE = 1_000_000
 MANIFEST_VERSION = 1
@@ -58,9 +59,7 @@ def _sha256(path: Path) -> str:
 
 
 def _atomic_write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(data, indent=1))
 
 
 def default_root() -> Path:
@@ -258,9 +257,8 @@ def collect_demos(
             say(f"seed {seed}: expert failed, dropped")
         else:
             name = f"episode-{seed - DEMO_SEED_BASE:05d}.npz"
-            tmp = folder / (name + ".partial.npz")
-            np.savez_compressed(tmp, **episode)
-            os.replace(tmp, folder / name)
+            with atomic_path(folder / name, suffix=".npz") as tmp:
+                np.savez_compressed(tmp, **episode)
             entry = {
                 "file": name,
                 "seed": seed,

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import time
 from collections.abc import Callable
@@ -22,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from .demos import DemoSet
 
 CACHE_VERSION = 1
@@ -109,9 +109,13 @@ def extract_features(
     if folder.exists():
         say(f"rebuilding {folder} (incomplete or corrupt)")
         shutil.rmtree(folder)
-    tmp = folder.with_name(folder.name + f".{os.getpid()}.partial")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
+    with atomic_path(folder) as tmp:
+        tmp.mkdir(parents=True)
+        index = _write_cache(tmp, demos, encoder, tokens, batch, say)
+    return FeatureCache(folder, index)
+
+
+def _write_cache(tmp: Path, demos, encoder, tokens: bool, batch: int, say) -> dict:
     lengths = [e["steps"] + 1 for e in demos.manifest["episodes"]]
     total = int(sum(lengths))
     g = np.lib.format.open_memmap(tmp / "global.npy", mode="w+", dtype=np.float16, shape=(total, encoder.global_dim))
@@ -160,5 +164,4 @@ def extract_features(
         "complete": True,
     }
     (tmp / "index.json").write_text(json.dumps(index, indent=1))
-    os.replace(tmp, folder)
-    return FeatureCache(folder, index)
+    return index

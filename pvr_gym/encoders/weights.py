@@ -26,6 +26,8 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
+from ..atomic import atomic_copy, atomic_write_text
+
 
 class WeightsNotFoundError(FileNotFoundError):
     """The PVR's weights file is on none of the searched paths."""
@@ -136,10 +138,7 @@ def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
     digest = h.hexdigest()
     memo[key] = digest
     try:
-        memo_file.parent.mkdir(parents=True, exist_ok=True)
-        tmp = memo_file.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(memo))
-        os.replace(tmp, memo_file)
+        atomic_write_text(memo_file, json.dumps(memo))
     except OSError:
         pass  # read-only home: hashing again next time is fine
     return digest
@@ -173,9 +172,7 @@ def write_pin(pvr: str, filename: str, digest: str) -> None:
     except (OSError, ValueError):
         pins = {}
     pins[filename] = digest
-    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(pins, indent=1))
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(pins, indent=1))
 
 
 def _mismatch(pvr: str, path, actual: str, expected: str, what: str, hash_name: str = "sha256") -> WeightsChecksumError:
@@ -238,7 +235,6 @@ def import_file(
     the file (it raises :class:`WeightsLayoutError` for a file that is not a checkpoint of the PVR's
     layout) before the file is copied and its hash pinned.
     """
-    import shutil
 
     src = Path(src).expanduser()
     if not src.is_file():
@@ -247,13 +243,7 @@ def import_file(
     if status == "unpinned" and verify is not None:
         verify(src)
     dest = cache_path(pvr, source.filename)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.with_name(dest.name + f".{os.getpid()}.partial")
-    try:
-        shutil.copyfile(src, tmp)
-        os.replace(tmp, dest)
-    finally:
-        tmp.unlink(missing_ok=True)
+    atomic_copy(src, dest)
     if status == "unpinned":
         write_pin(pvr, source.filename, digest)
         status = "pinned"

@@ -14,8 +14,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from conftest import thumbnail  # noqa: E402
 from pvr_gym.envs import CAMERAS, MetaWorldPixelEnv  # noqa: E402
+
+from conftest import thumbnail  # noqa: E402
 
 CASES = [("BinPicking", cam, "fast") for cam in CAMERAS] + [("BinPicking", "corner4", "benchmark")]
 

@@ -1,0 +1,63 @@
+"""Atomic file writes: a file (or folder) is either the old one or the complete new one, never half.
+
+Every write pvr-gym makes that a kill could tear (manifests, demo episodes, feature caches, weights,
+pins, results metadata and summaries, leaderboard files) goes through here: write beside the target
+under a name unique to this process, then ``os.replace`` it into place.
+
+Example:
+    >>> atomic_write_text(Path("results/meta.json"), json.dumps(meta))
+    >>> with atomic_path(Path("demos/ep0001.npz")) as tmp:
+    ...     np.savez_compressed(tmp, **episode)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+
+def _temp_name(path: Path, suffix: str = "") -> Path:
+    return path.with_name(f"{path.name}.{os.getpid()}.partial{suffix}")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path, suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; on success it replaces ``path``, on error it is removed.
+
+    ``suffix`` is appended to the temporary name for writers that insist on an extension
+    (``np.savez`` adds ``.npz`` otherwise). Works for files and for folders (an existing target
+    folder is removed first; a folder swap is atomic per name, not across the two steps).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temp_name(path, suffix)
+    _remove(tmp)
+    try:
+        yield tmp
+        if tmp.is_dir() and path.is_dir():
+            _remove(path)
+        os.replace(tmp, path)
+    finally:
+        _remove(tmp)
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    else:
+        p.unlink(missing_ok=True)
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (UTF-8)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def atomic_copy(src: str | Path, dest: str | Path) -> None:
+    """Copy ``src`` to ``dest`` atomically."""
+    with atomic_path(dest) as tmp:
+        shutil.copyfile(src, tmp)

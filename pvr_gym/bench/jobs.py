@@ -1,0 +1,245 @@
+"""One benchmark job, shared by local runs and the Ray executor: prepare a task (demos + features),
+train a (task, method, seed) policy, evaluate it, append the episodes to the results folder.
+
+Results folder::
+
+    <out>/meta.json          suite (name, version, hash, definition), PVR + weights sha256, versions, machine
+    <out>/results.jsonl      one line per evaluated episode, appended as it finishes (a killed run resumes)
+    <out>/jobs/*.jsonl       the same, one file per job, for distributed runs
+    <out>/policies/...       trained policies (a finished one is never retrained)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from ..atomic import atomic_write_text
+from .suites import Condition, Method, Suite
+
+RESULTS_SCHEMA = "pvr-gym/results"
+RESULTS_SCHEMA_VERSION = 1
+
+
+def machine_info(device: str) -> dict[str, Any]:
+    import torch
+
+    info = {"platform": platform.platform(), "cpus": os.cpu_count(), "device": device, "torch": torch.__version__}
+    if device.startswith("cuda") and torch.cuda.is_available():
+        info["gpu"] = torch.cuda.get_device_name(0)
+    return info
+
+
+def read_records(path: Path) -> list[dict[str, Any]]:
+    """The records in a results log; a torn last line (killed mid-write) is ignored."""
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except ValueError:
+            continue
+    return out
+
+
+def all_records(out: Path) -> list[dict[str, Any]]:
+    """Every record of a results folder: results.jsonl plus any per-job logs, without duplicates."""
+    seen, out_records = set(), []
+    for path in [out / "results.jsonl", *sorted((out / "jobs").glob("*.jsonl"))]:
+        for r in read_records(path):
+            key = _record_key(r)
+            if key not in seen:
+                seen.add(key)
+                out_records.append(r)
+    return out_records
+
+
+def _record_key(r: dict[str, Any]) -> tuple:
+    return (r["task"], r["method"], r["seed"], r["condition"], r["episode_seed"])
+
+
+class ResultsFolder:
+    """A results folder bound to one suite and one PVR (see module docstring)."""
+
+    def __init__(
+        self,
+        out: str | Path,
+        suite: Suite,
+        pvr: str,
+        weights_sha256: str | None,
+        device: str,
+        log_name: str | None = None,
+    ):
+        from ..data.demos import package_versions
+
+        self.path = Path(out)
+        self.path.mkdir(parents=True, exist_ok=True)
+        meta_path = self.path / "meta.json"
+        meta = {
+            "schema": RESULTS_SCHEMA,
+            "schema_version": RESULTS_SCHEMA_VERSION,
+            "suite": {"name": suite.name, "version": suite.version, "hash": suite.hash, "definition": suite.to_dict()},
+            "pvr": {"name": pvr, "weights_sha256": weights_sha256},
+            "versions": package_versions(),
+            "machine": machine_info(device),
+        }
+        if meta_path.exists():
+            old = json.loads(meta_path.read_text())
+            if not suite.accepts(old["suite"]["hash"], old["suite"].get("definition")):
+                raise ValueError(
+                    f"{self.path} holds results of suite {old['suite']['name']!r} v{old['suite']['version']} "
+                    f"(hash {old['suite']['hash'][:12]}), not {suite.name!r} v{suite.version} ({suite.hash[:12]}); "
+                    "use another --out folder"
+                )
+            if old["pvr"] != meta["pvr"]:
+                raise ValueError(
+                    f"{self.path} holds results for PVR {old['pvr']}, not {meta['pvr']}; use another --out"
+                )
+            meta = old
+        else:
+            atomic_write_text(meta_path, json.dumps(meta, indent=1))
+        self.meta = meta
+        # Distributed jobs each append to their own file under jobs/ (merged by finalize).
+        self.log = self.path / "jobs" / f"{log_name}.jsonl" if log_name else self.path / "results.jsonl"
+        self.log.parent.mkdir(parents=True, exist_ok=True)
+        self.done = {_record_key(r) for r in all_records(self.path)}
+
+    def append(self, records: list[dict[str, Any]]) -> None:
+        torn = False
+        if self.log.exists() and self.log.stat().st_size:
+            with open(self.log, "rb") as f:  # a run killed mid-write leaves a line without its newline
+                f.seek(-1, os.SEEK_END)
+                torn = f.read(1) != b"\n"
+        with open(self.log, "a") as f:
+            if torn:
+                f.write("\n")  # end the torn line (ignored when read) so this record stays whole
+            for r in records:
+                f.write(json.dumps(r) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        self.done |= {_record_key(r) for r in records}
+
+
+def _policy_dir(results: ResultsFolder, task: str, method: Method, seed: int) -> Path:
+    return results.path / "policies" / task / method.name / f"seed{seed}"
+
+
+def _timed(timings: dict[str, float], stage: str, fn):
+    t0 = time.perf_counter()
+    value = fn()
+    timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t0
+    return value
+
+
+def prepare_task(suite: Suite, task: str, encoder, timings: dict[str, float] | None = None):
+    """A task's demos and feature cache for ``suite`` (collected / extracted once, then reused).
+
+    One extraction per task: with tokens if any of the suite's methods reads them (that cache serves
+    the global-only methods too). Used by local runs and by the Ray executor's preparation stage.
+    """
+    from ..baselines.heads import needs_tokens
+    from ..data import collect_demos, extract_features
+    from ..envs.tasks import get_task
+
+    timings = timings if timings is not None else {}
+    horizon = suite.horizon or get_task(task).horizon
+    demos = _timed(timings, "collect", lambda: collect_demos(
+        task, n=suite.demos, camera=suite.camera, image_size=suite.image_size,
+        render_profile=suite.render_profile, horizon=horizon))  # fmt: skip
+    tokens = any(needs_tokens(m.head) for m in suite.methods)
+    cache = _timed(timings, "extract", lambda: extract_features(demos, encoder, tokens=tokens))
+    return demos, cache
+
+
+def run_job(
+    suite: Suite,
+    task: str,
+    method: Method,
+    seed: int,
+    out: str | Path,
+    pvr: str = "efficientnet-lite2",
+    device: str = "cpu",
+    timings: dict[str, float] | None = None,
+    progress: Callable[[str], None] | None = None,
+    log_name: str | None = None,
+) -> int:
+    """One (task, method, seed) job: demos and features from the caches, train (unless done), evaluate
+    every condition's missing episodes. Returns how many episodes it evaluated. Safe to rerun."""
+    from .. import encoders
+    from ..baselines import TrainConfig, evaluate, load_policy, save_policy, train_bc
+    from ..envs.tasks import get_task
+
+    timings = timings if timings is not None else {}
+    say = progress or (lambda _m: None)
+    enc = encoders.load(pvr, device=device)
+    results = ResultsFolder(out, suite, pvr, enc.weights_sha256, device, log_name)
+    horizon = suite.horizon or get_task(task).horizon
+    todo = [
+        (c, s)
+        for c in suite.conditions
+        for s in suite.episode_seeds(seed)
+        if (task, method.name, seed, c.name, s) not in results.done
+    ]
+    if not todo:
+        return 0
+
+    def timed(stage, fn):
+        return _timed(timings, stage, fn)
+
+    demos, cache = prepare_task(suite, task, enc, timings)
+    cfg = TrainConfig(head=method.head, temporal=method.temporal, horizon=horizon, n_batches=suite.n_batches,
+                      batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])), seed=seed)  # fmt: skip
+    pdir = _policy_dir(results, task, method, seed)
+    if (pdir / "policy.json").exists():
+        policy, _, _ = load_policy(pdir)
+    else:
+        say(f"train {task} {method.name} seed {seed}")
+        policy, stats = timed("train", lambda: train_bc(demos, cache, cfg, device=device))
+        save_policy(pdir, policy, cfg, {"stats": stats})
+    env_base = cfg.env_config(task=task, pvr=pvr, device=device, camera=suite.camera, image_size=suite.image_size,
+                              render_profile=suite.render_profile)  # fmt: skip
+    evaluated = 0
+    for condition in suite.conditions:
+        seeds = [s for c, s in todo if c == condition]
+        if not seeds:
+            continue
+        say(f"evaluate {task} {method.name} seed {seed} {condition.name}: {len(seeds)} episodes")
+        env_cfg = env_base.replace(**_condition_kwargs(condition))
+
+        def log(batch, condition=condition):  # appended as each batch finishes: a kill loses at most one batch
+            results.append(
+                [
+                    {
+                        "task": task,
+                        "method": method.name,
+                        "seed": seed,
+                        "condition": condition.name,
+                        "episode_seed": r.episode_seed,
+                        "success": r.success,
+                        "steps": r.steps,
+                        "perturbation": r.perturbation,
+                    }  # fmt: skip
+                    for r in batch
+                ]
+            )
+
+        records, _ = timed("evaluate", lambda env_cfg=env_cfg, seeds=seeds, log=log: evaluate(
+            policy, env_cfg, seeds, num_envs=suite.num_envs, on_records=log))  # fmt: skip
+        evaluated += len(records)
+    return evaluated
+
+
+def _condition_kwargs(c: Condition) -> dict[str, Any]:
+    if c.perturbation is None:
+        return {}
+    return {"perturbation": c.perturbation, "split": c.split, "level": c.level}
+
+
+def job_list(suite: Suite) -> list[tuple[str, Method, int]]:
+    return [(t, m, s) for t in suite.tasks for s in suite.seeds for m in suite.methods]
