@@ -15,7 +15,7 @@ from .envs.rendering import DEFAULT_RENDER_PROFILE, RENDER_PROFILES
 from .envs.tasks import get_task
 from .wrappers.flare import DEFAULT_HISTORY
 from .wrappers.history import FeatureHistory
-from .wrappers.temporal import DEFAULT_TE_FREQUENCIES, DEFAULT_TE_SCALE, check_te_params
+from .wrappers.temporal import DEFAULT_TE_FREQUENCIES, DEFAULT_TE_MODE, DEFAULT_TE_SCALE, check_te_params
 
 TEMPORAL_MODES = ("none", "te", "flare", "stack")
 RENDER_MODES = ("rgb_array", None)
@@ -59,7 +59,7 @@ class PVREnvConfig:
     terminate_on_success: bool = False
     te_frequencies: int = DEFAULT_TE_FREQUENCIES
     te_scale: float = DEFAULT_TE_SCALE
-    te_mode: str = "paper"
+    te_mode: str = DEFAULT_TE_MODE
     progress: bool = False
     history: int = DEFAULT_HISTORY
     perturbation: str | None = None

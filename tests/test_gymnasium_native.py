@@ -158,4 +158,4 @@ def test_make_vec_works_from_an_unguarded_script(tmp_path, how):
         cmd, input=UNGUARDED if how == "stdin" else None, capture_output=True, text=True, timeout=300, cwd=tmp_path
     )
     assert run.returncode == 0, run.stderr[-2000:]
-    assert "OK (2, 16) no-torch-in-worker" in run.stdout
+    assert "OK (2, 8) no-torch-in-worker" in run.stdout

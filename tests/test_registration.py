@@ -28,7 +28,7 @@ def test_make_te_env_default_pvr_and_spec_records_profile():
     env = gym.make("PVR-BinPicking-TE-v0", **FAST)
     obs, info = env.reset(seed=0)
     assert set(obs) == {"pvr", "proprio", "te"}
-    assert obs["pvr"].shape == (1280,) and obs["te"].shape == (16,)
+    assert obs["pvr"].shape == (1280,) and obs["te"].shape == (8,)
     assert env.observation_space.contains(obs)
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
     assert "success" in info and info["render_profile"] == "fast"

@@ -15,9 +15,11 @@ def test_te_matches_the_papers_formula_by_hand():
     for k in range(T):
         angle = (2**k) * math.pi * t / (s**k)
         expected += [math.sin(angle), math.cos(angle)]
-    np.testing.assert_allclose(temporal_encoding(t, T, s), expected, atol=1e-6)
+    np.testing.assert_allclose(temporal_encoding(t, T, s, mode="paper"), expected, atol=1e-6)
     # t = 5, s = 4: angles 5pi, 5pi/2, 5pi/4
-    np.testing.assert_allclose(temporal_encoding(5, 3, 4.0), [0, -1, 1, 0, -math.sqrt(0.5), -math.sqrt(0.5)], atol=1e-6)
+    np.testing.assert_allclose(
+        temporal_encoding(5, 3, 4.0, mode="paper"), [0, -1, 1, 0, -math.sqrt(0.5), -math.sqrt(0.5)], atol=1e-6
+    )
 
 
 def test_te_normalized_mode_by_hand():
@@ -31,14 +33,14 @@ def test_te_normalized_mode_by_hand():
 
 def test_degenerate_cases():
     ts = np.arange(20)
-    te = temporal_encoding(ts, 4, 4.0)
+    te = temporal_encoding(ts, 4, 4.0, mode="paper")
     np.testing.assert_allclose(te[:, 0], 0, atol=1e-9)  # k = 0: sin(pi t) = 0
     np.testing.assert_allclose(te[:, 1], (-1.0) ** ts, atol=1e-9)  # cos(pi t) = parity
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        TemporalEncoding(_DictEnv(), num_frequencies=4, scale=2.0)
+        TemporalEncoding(_DictEnv(), num_frequencies=4, scale=2.0, mode="paper")
     assert any("parity" in str(w.message) for w in caught)
-    te2 = temporal_encoding(ts, 4, 2.0)
+    te2 = temporal_encoding(ts, 4, 2.0, mode="paper")
     for k in range(4):  # s = 2: every pair is the parity bit
         np.testing.assert_allclose(te2[:, 2 * k + 1], (-1.0) ** ts, atol=1e-9)
     with pytest.raises(ValueError, match="te_scale"):
@@ -56,10 +58,17 @@ def temporal_encoding_check(num_frequencies=8, scale=4.0, mode="paper"):
 
 
 def test_defaults_give_a_unique_code_for_every_step_of_the_horizon():
+    # normalized, T = 4, s = 175: slow channels only (periods 350 .. 43.75 steps), unique below 350 steps
     codes = temporal_encoding(np.arange(256))
-    assert codes.shape == (256, 16)
+    assert codes.shape == (256, 8)
     dists = np.linalg.norm(codes[:, None] - codes[None], axis=-1)
     assert dists[~np.eye(256, dtype=bool)].min() > 0.1
+    by_hand = [f(2**k * math.pi * 100 / 175) for k in range(4) for f in (math.sin, math.cos)]
+    np.testing.assert_allclose(codes[100], by_hand, atol=1e-6)
+    # ... and no channel is faster than a period of 40 steps (the parity bit of the printed T=8, s=4 is gone)
+    assert np.abs(np.diff(codes, axis=0)).max() < 2 * math.pi / 40 + 1e-6
+    paper = temporal_encoding(np.arange(256), 8, 4.0, mode="paper")
+    assert np.abs(np.diff(paper, axis=0)).max() == pytest.approx(2.0)  # the parity bit flips every step
 
 
 class _DictEnv(gym.Env):

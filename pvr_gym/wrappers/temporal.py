@@ -10,13 +10,17 @@ The k-th pair has angular frequency ``pi * (2/s)^k``. Consequences worth knowing
 * ``s = 2`` makes every pair that parity bit (degenerate; a warning is raised);
 * ``s = 4`` gives periods 2, 4, 8, ..., 2^T like a binary counter.
 
-Defaults: ``mode="paper"``, ``T = 8``, ``s = 4``: periods 2 .. 256, so the code is unique for
-every step of a 175-step (or 256-step) episode. ``mode="normalized"`` is the NeRF-style reading
-``sin(2^k * pi * t / s)`` with ``s`` a horizon-like scale (frequencies rise with k). Values are
-interleaved per k: ``[sin_0, cos_0, sin_1, cos_1, ...]``.
+``mode="normalized"`` is the NeRF-style reading ``sin(2^k * pi * t / s)`` with ``s`` a horizon-like
+scale (frequencies rise with k). Values are interleaved per k: ``[sin_0, cos_0, sin_1, cos_1, ...]``.
+
+Defaults, chosen on dev starts (see the README): ``mode="normalized"``, ``T = 4``, ``s = 175``: periods
+350, 175, 87.5 and 43.75 steps, slow channels only, unique for every step below 350. The printed
+formula with ``T = 8, s = 4`` (periods 2, 4, ..., 256, a binary counter whose fastest channels are the
+parity of t) cost 20-25 points of success against this setting on both tasks measured; it stays
+available as ``te_mode="paper", te_frequencies=8, te_scale=4``.
 
 Example:
-    >>> np.round(temporal_encoding(1, num_frequencies=2, scale=4.0), 6)   # angles pi and pi/2
+    >>> np.round(temporal_encoding(1, num_frequencies=2, scale=4.0, mode="paper"), 6)   # angles pi and pi/2
     array([ 0., -1.,  1.,  0.], dtype=float32)
 """
 
@@ -29,8 +33,9 @@ import numpy as np
 from gymnasium import spaces
 
 TE_MODES = ("paper", "normalized")
-DEFAULT_TE_FREQUENCIES = 8
-DEFAULT_TE_SCALE = 4.0
+DEFAULT_TE_MODE = "normalized"
+DEFAULT_TE_FREQUENCIES = 4
+DEFAULT_TE_SCALE = 175.0
 
 
 def check_te_params(num_frequencies: int, scale: float, mode: str) -> None:
@@ -53,7 +58,7 @@ def temporal_encoding(
     t: int | np.ndarray,
     num_frequencies: int = DEFAULT_TE_FREQUENCIES,
     scale: float = DEFAULT_TE_SCALE,
-    mode: str = "paper",
+    mode: str = DEFAULT_TE_MODE,
 ) -> np.ndarray:
     """gamma(t) as float32, shape ``t.shape + (2 * num_frequencies,)`` (see module docstring)."""
     t = np.asarray(t, dtype=np.float64)
@@ -98,7 +103,7 @@ class TemporalEncoding(gym.ObservationWrapper):
         env: gym.Env,
         num_frequencies: int = DEFAULT_TE_FREQUENCIES,
         scale: float = DEFAULT_TE_SCALE,
-        mode: str = "paper",
+        mode: str = DEFAULT_TE_MODE,
         include_progress: bool = False,
         horizon: int | None = None,
         include_te: bool = True,
