@@ -55,6 +55,8 @@ class TrainConfig:
     net_arch: tuple[int, ...] = (512, 256, 128)
     head_kwargs: dict = dataclasses.field(default_factory=dict)
     seed: int = 0
+    standardize: bool = False  # per-dimension input standardisation (measured worse than the LayerNorm)
+    val_fraction: float = 0.1  # demo episodes held out for the validation loss (at least 1 of >= 5)
 
     def validate(self) -> None:
         get_head(self.head)
@@ -62,6 +64,8 @@ class TrainConfig:
             raise ValueError(f"unknown loss {self.loss!r}; valid: {', '.join(LOSSES)}")
         if self.temporal not in ("none", "te", "flare", "stack"):
             raise ValueError(f"unknown temporal mode {self.temporal!r}; valid: none, te, flare, stack")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
 
     def env_kwargs(self) -> dict[str, Any]:
         """The ``gym.make`` options whose observation matches this training config."""
@@ -105,10 +109,13 @@ class FeatureTransitions:
     memory-mapped and are read per batch.
     """
 
-    def __init__(self, demos, cache, cfg: TrainConfig):
+    def __init__(self, demos, cache, cfg: TrainConfig, episodes: list[int] | None = None):
         self.cfg = cfg
         obs, acts, rows = [], [], []
+        keep = None if episodes is None else set(episodes)
         for i, episode in enumerate(demos.episodes()):
+            if keep is not None and i not in keep:
+                continue
             sl = cache.episode_slice(i)
             T = len(episode["actions"])  # the last frame has no action
             ep_obs = episode_observations(cache.global_[sl], episode["proprio"], cfg)
@@ -123,8 +130,29 @@ class FeatureTransitions:
         if self.tokens is None and needs_tokens(cfg.head):
             raise ValueError(f"head {cfg.head!r} needs tokens: extract the features with tokens=True")
         self.rng = np.random.default_rng(cfg.seed)
-        if len(self.acts) < cfg.batch_size:
-            raise ValueError(f"{len(self.acts)} transitions are fewer than batch_size {cfg.batch_size}")
+
+    def check_batch_size(self) -> None:
+        if len(self.acts) < self.cfg.batch_size:
+            raise ValueError(f"{len(self.acts)} transitions are fewer than batch_size {self.cfg.batch_size}")
+
+    def input_stats(self, max_token_rows: int = 4096) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Per-dimension mean and std of every input key (tokens: per channel, on a fixed sample of rows).
+
+        A dimension that barely varies in the demos would be blown up at test time, so each std is
+        floored at 5% of the key's median std (and at 1e-6)."""
+        arrays = dict(self.obs)
+        if self.tokens is not None:
+            rows = np.sort(
+                np.random.default_rng(0).choice(self.rows, min(len(self.rows), max_token_rows), replace=False)
+            )
+            arrays["tokens"] = np.asarray(self.tokens[rows], np.float32).reshape(-1, self.tokens.shape[-1])
+        out = {}
+        for key, x in arrays.items():
+            x = np.asarray(x, np.float64)
+            mean, std = x.mean(axis=0), x.std(axis=0)
+            floor = max(0.05 * float(np.median(std)), 1e-6)
+            out[key] = (mean.astype(np.float32), np.maximum(std, floor).astype(np.float32))
+        return out
 
     def __len__(self) -> int:
         return len(self.acts)
@@ -182,8 +210,15 @@ def make_policy(observation_space: gym.spaces.Dict, cfg: TrainConfig):
     )
 
 
-def train_bc(demos, cache, cfg: TrainConfig, progress=None, device: str = "cpu") -> tuple[Any, dict[str, Any]]:
-    """Train a BC policy on cached features with ``imitation``; returns the policy and timing/loss stats."""
+def train_bc(
+    demos, cache, cfg: TrainConfig, progress=None, device: str = "cpu", on_batch=None
+) -> tuple[Any, dict[str, Any]]:
+    """Train a BC policy on cached features with ``imitation``; returns the policy and timing/loss stats.
+
+    ``cfg.val_fraction`` of the demo episodes are held out: ``stats`` reports the action MSE on the
+    training and the held-out transitions (``train_loss``, ``val_loss``). ``on_batch(i, loss)`` is
+    called after every batch.
+    """
     try:
         from imitation.algorithms import bc
     except ImportError as exc:
@@ -193,9 +228,14 @@ def train_bc(demos, cache, cfg: TrainConfig, progress=None, device: str = "cpu")
         ) from exc
     cfg.validate()
     torch.manual_seed(cfg.seed)
-    data = FeatureTransitions(demos, cache, cfg)
+    train_eps, val_eps = split_episodes(len(demos), cfg.val_fraction, cfg.seed)
+    data = FeatureTransitions(demos, cache, cfg, train_eps)
+    data.check_batch_size()
+    val = FeatureTransitions(demos, cache, cfg, val_eps) if val_eps else None
     space = data.observation_space()
     policy = make_policy(space, cfg)
+    if cfg.standardize:
+        set_input_stats(policy, data.input_stats())
     from imitation.util import logger as imit_logger
 
     trainer = bc.BC(
@@ -212,28 +252,72 @@ def train_bc(demos, cache, cfg: TrainConfig, progress=None, device: str = "cpu")
     if cfg.loss == "mse":
         trainer.loss_calculator = MSELossCalculator()
     losses: list[float] = []
-    trainer.loss_calculator = _Recording(trainer.loss_calculator, losses)
+    trainer.loss_calculator = _Recording(trainer.loss_calculator, losses, on_batch)
     start = time.perf_counter()
     with warnings.catch_warnings():  # imitation's logger converts the loss tensors with float(); harmless
         warnings.filterwarnings("ignore", message="Converting a tensor with requires_grad")
         trainer.train(n_batches=cfg.n_batches, progress_bar=progress is not None, log_interval=10**9)
     seconds = time.perf_counter() - start
-    return trainer.policy, {
+    policy = trainer.policy
+    return policy, {
         "train_seconds": seconds,
         "transitions": len(data),
         "batches": cfg.n_batches,
+        "train_episodes": train_eps,
+        "val_episodes": val_eps,
         "loss_first": float(np.mean(losses[:20])),
         "loss_last": float(np.mean(losses[-20:])),
+        "train_loss": action_mse(policy, data, device),
+        "val_loss": action_mse(policy, val, device) if val is not None else None,
     }
 
 
+def split_episodes(n: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
+    """Demo episode indices for training and validation: ``round(val_fraction * n)`` held out (at
+    least one when ``n >= 5`` and ``val_fraction > 0``), chosen by ``seed``."""
+    n_val = int(round(val_fraction * n))
+    if val_fraction > 0 and n >= 5:
+        n_val = max(n_val, 1)
+    if n - n_val < 1:
+        n_val = 0
+    order = np.random.default_rng(10_007 + seed).permutation(n)
+    return sorted(int(i) for i in order[n_val:]), sorted(int(i) for i in order[:n_val])
+
+
+def set_input_stats(policy, stats: dict[str, tuple]) -> None:
+    """Put standardisation statistics into every head of ``policy`` (see ``InputStandardizer``)."""
+    from .heads import InputStandardizer
+
+    for module in policy.modules():
+        if isinstance(module, InputStandardizer):
+            module.set_stats(stats)
+
+
+@torch.no_grad()
+def action_mse(policy, data: FeatureTransitions, device: str = "cpu", batch: int = 1024) -> float:
+    """Mean squared error of the policy's mean action on every transition of ``data`` (eval mode)."""
+    was_training = policy.training
+    policy.eval()
+    total, count = 0.0, 0
+    for start in range(0, len(data), batch):
+        b = data.batch(np.arange(start, min(start + batch, len(data))))
+        obs = {k: torch.as_tensor(v, device=device) for k, v in b["obs"].items()}
+        mean = policy.get_distribution(obs).distribution.mean
+        total += float(((mean - torch.as_tensor(b["acts"], device=device)) ** 2).sum())
+        count += mean.numel()
+    policy.train(was_training)
+    return total / max(count, 1)
+
+
 class _Recording:
-    def __init__(self, inner, sink: list[float]):
-        self.inner, self.sink = inner, sink
+    def __init__(self, inner, sink: list[float], on_batch=None):
+        self.inner, self.sink, self.on_batch = inner, sink, on_batch
 
     def __call__(self, policy, obs, acts):
         metrics = self.inner(policy, obs, acts)
         self.sink.append(float(metrics.loss.detach()))
+        if self.on_batch is not None:
+            self.on_batch(len(self.sink), self.sink[-1])
         return metrics
 
 
@@ -254,4 +338,15 @@ def load_policy(folder: str | Path):
     meta = json.loads((folder / "policy.json").read_text())
     train = meta.pop("train")
     train["net_arch"] = tuple(train["net_arch"])
-    return ActorCriticPolicy.load(str(folder / "policy.pt"), device="cpu"), TrainConfig(**train), meta
+    if "standardize" not in train:  # saved by 0.1.0: no standardisation buffers in the state dict
+        train["standardize"] = False
+    saved = torch.load(folder / "policy.pt", map_location="cpu", weights_only=False)  # our own file (SB3 format)
+    policy = ActorCriticPolicy(**saved["data"])
+    result = policy.load_state_dict(saved["state_dict"], strict=False)
+    unexpected = list(result.unexpected_keys)
+    missing = [k for k in result.missing_keys if ".standardize." not in k]
+    if missing or unexpected:
+        raise KeyError(
+            f"{folder / 'policy.pt'} does not match its policy: missing {missing[:5]}, unexpected {unexpected[:5]}"
+        )
+    return policy, TrainConfig(**train), meta

@@ -29,6 +29,38 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 SIDE_KEYS = ("proprio", "te", "progress")
+STANDARDIZED_KEYS = ("pvr", "tokens", "proprio", "te", "progress")
+
+
+class InputStandardizer(nn.Module):
+    """Per-dimension standardisation ``(x - mean) / std`` of each observation key, computed from the
+    demos (:func:`~pvr_gym.baselines.bc.input_stats`) and set with :meth:`set_stats`.
+
+    ViT and CNN features differ in scale by orders of magnitude, and next to them proprio and TE are
+    a handful of dims; standardising makes every input dimension count the same for any PVR. The
+    statistics are buffers, so they are saved with the policy and ``predict`` on raw ``gym.make``
+    observations applies them. Identity until set. Tokens are standardised per channel.
+    """
+
+    def __init__(self, observation_space: gym.spaces.Dict):
+        super().__init__()
+        self.keys = [k for k in STANDARDIZED_KEYS if k in observation_space.spaces]
+        for key in self.keys:
+            width = int(observation_space[key].shape[-1])
+            self.register_buffer(f"mean_{key}", torch.zeros(width))
+            self.register_buffer(f"std_{key}", torch.ones(width))
+
+    def set_stats(self, stats: dict[str, tuple]) -> None:
+        for key, (mean, std) in stats.items():
+            if key in self.keys:
+                getattr(self, f"mean_{key}").copy_(torch.as_tensor(mean, dtype=torch.float32))
+                getattr(self, f"std_{key}").copy_(torch.as_tensor(std, dtype=torch.float32))
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        out = dict(obs)
+        for key in self.keys:
+            out[key] = (obs[key].float() - getattr(self, f"mean_{key}")) / getattr(self, f"std_{key}")
+        return out
 
 
 def _side_dim(space: gym.spaces.Dict) -> int:
@@ -52,9 +84,11 @@ class GlobalExtractor(BaseFeaturesExtractor):
         _require(observation_space, "pvr", "GlobalExtractor")
         dim = int(observation_space["pvr"].shape[0]) + _side_dim(observation_space)
         super().__init__(observation_space, features_dim=dim)
+        self.standardize = InputStandardizer(observation_space)
         self.norm = nn.LayerNorm(dim)
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        obs = self.standardize(obs)
         return self.norm(torch.cat([obs["pvr"].float(), *_side(obs)], dim=-1))
 
 
@@ -99,6 +133,7 @@ class AFAExtractor(BaseFeaturesExtractor):
         token_dim = int(observation_space["tokens"].shape[-1])
         dim = embed_dim * num_queries + _side_dim(observation_space)
         super().__init__(observation_space, features_dim=dim)
+        self.standardize = InputStandardizer(observation_space)
         self.afa = AttentiveFeatureAggregation(token_dim, embed_dim, num_heads, num_queries)
         self.norm = nn.LayerNorm(dim)
 
@@ -107,6 +142,7 @@ class AFAExtractor(BaseFeaturesExtractor):
         return self.afa.last_attention
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        obs = self.standardize(obs)
         return self.norm(torch.cat([self.afa(obs["tokens"]), *_side(obs)], dim=-1))
 
 
@@ -145,11 +181,13 @@ class SpatialSoftmaxExtractor(BaseFeaturesExtractor):
         n, c = (int(x) for x in observation_space["tokens"].shape)
         dim = 2 * num_keypoints + _side_dim(observation_space)
         super().__init__(observation_space, features_dim=dim)
+        self.standardize = InputStandardizer(observation_space)
         self.grid = _grid(n)
         self.keypoints = SpatialSoftmax(c, self.grid, num_keypoints)
         self.norm = nn.LayerNorm(dim)
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        obs = self.standardize(obs)
         tokens = obs["tokens"].float()
         fmap = tokens.transpose(1, 2).reshape(tokens.shape[0], tokens.shape[2], *self.grid)
         return self.norm(torch.cat([self.keypoints(fmap), *_side(obs)], dim=-1))
@@ -177,11 +215,13 @@ class TokenLearnerExtractor(BaseFeaturesExtractor):
         c = int(observation_space["tokens"].shape[-1])
         dim = num_output_tokens * token_proj + _side_dim(observation_space)
         super().__init__(observation_space, features_dim=dim)
+        self.standardize = InputStandardizer(observation_space)
         self.learner = TokenLearner(c, num_output_tokens)
         self.proj = nn.Linear(c, token_proj)
         self.norm = nn.LayerNorm(dim)
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        obs = self.standardize(obs)
         pooled = self.proj(self.learner(obs["tokens"])).flatten(1)
         return self.norm(torch.cat([pooled, *_side(obs)], dim=-1))
 

@@ -222,6 +222,11 @@ class ChunkingAgent:
     @torch.inference_mode()
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         flat = flatten_obs(obs)
+        if flat.shape[1] != self.model.obs_dim:
+            raise ValueError(
+                f"observation has {flat.shape[1]} values, the model was trained on {self.model.obs_dim} "
+                f"(keys {sorted(obs)}): build the env with the model's CTConfig.env_kwargs()"
+            )
         self.ctx = np.concatenate([self.ctx[:, 1:], flat[:, None]], axis=1)
         self.pad = np.concatenate([self.pad[:, 1:], np.zeros((self.n, 1), bool)], axis=1)
         replan = self.cursor >= self.execute

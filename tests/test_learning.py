@@ -221,8 +221,18 @@ def _fake_data(n_eps=4, T=40, dim=16, tokens=False, seed=0):
         tokens=np.repeat(g[:, None, :], 4, axis=1) if tokens else None,
         episode_slice=lambda i: slice(int(offsets[i]), int(offsets[i + 1])),
     )
-    demos = types.SimpleNamespace(episodes=lambda: iter(episodes))
-    return demos, cache
+    return _FakeDemos(episodes), cache
+
+
+class _FakeDemos:
+    def __init__(self, episodes):
+        self._episodes = episodes
+
+    def __len__(self):
+        return len(self._episodes)
+
+    def episodes(self):
+        return iter(self._episodes)
 
 
 def test_bc_learns_a_synthetic_task_to_near_zero_loss():
@@ -230,6 +240,48 @@ def test_bc_learns_a_synthetic_task_to_near_zero_loss():
     cfg = TrainConfig(head="global", loss="mse", n_batches=600, batch_size=64, lr=1e-3, net_arch=(64, 64))
     policy, stats = train_bc(demos, cache, cfg)
     assert stats["loss_last"] < 0.1 * stats["loss_first"] and stats["loss_last"] < 0.01
+
+
+def test_bc_reports_train_and_validation_loss_on_held_out_episodes():
+    demos, cache = _fake_data(n_eps=10)
+    cfg = TrainConfig(head="global", n_batches=300, batch_size=64, lr=1e-3, net_arch=(64, 64))
+    policy, stats = train_bc(demos, cache, cfg)
+    assert len(stats["val_episodes"]) == 1 and len(stats["train_episodes"]) == 9
+    assert not set(stats["val_episodes"]) & set(stats["train_episodes"])
+    assert stats["transitions"] == 9 * 40
+    # The validation loss is the MSE of the deterministic action on the held-out episode, by hand:
+    (v,) = stats["val_episodes"]
+    ep = list(demos.episodes())[v]
+    obs = {"pvr": np.asarray(cache.global_[cache.episode_slice(v)], np.float32)[:40], "proprio": ep["proprio"][:40]}
+    with torch.no_grad():
+        mean = policy.get_distribution({k: torch.as_tensor(x) for k, x in obs.items()}).distribution.mean.numpy()
+    by_hand = float(np.mean((mean - ep["actions"]) ** 2))
+    assert stats["val_loss"] == pytest.approx(by_hand, rel=1e-4) and stats["train_loss"] > 0
+    none_held = train_bc(demos, cache, dataclasses.replace(cfg, val_fraction=0.0))[1]
+    assert none_held["val_loss"] is None and none_held["transitions"] == 10 * 40
+
+
+def test_standardization_is_stored_in_the_policy_and_applied_in_predict(tmp_path):
+    from pvr_gym.baselines.heads import InputStandardizer
+
+    demos, cache = _fake_data(n_eps=6)
+    cache.global_ = (cache.global_.astype(np.float32) * 50 + 7).astype(np.float16)  # a PVR with a large scale
+    cfg = TrainConfig(head="global", n_batches=50, batch_size=32, net_arch=(32,), standardize=True)
+    policy, stats = train_bc(demos, cache, cfg)
+    (std,) = [m for m in policy.modules() if isinstance(m, InputStandardizer)]
+    train_rows = np.concatenate([np.asarray(cache.global_[cache.episode_slice(i)], np.float32)[:40]
+                                 for i in stats["train_episodes"]])  # fmt: skip
+    np.testing.assert_allclose(std.mean_pvr.numpy(), train_rows.mean(0), rtol=1e-3, atol=1e-2)
+    np.testing.assert_allclose(std.std_pvr.numpy(), train_rows.std(0), rtol=1e-3)
+    obs = {"pvr": train_rows[:5], "proprio": np.zeros((5, 4), np.float32)}
+    z = std({k: torch.as_tensor(v) for k, v in obs.items()})["pvr"]
+    assert abs(float(z.mean())) < 1.0 and float(z.std()) < 3.0  # raw observations come out standardised
+    save_policy(tmp_path / "p", policy, cfg)
+    loaded, cfg2, _ = load_policy(tmp_path / "p")
+    assert cfg2.standardize
+    np.testing.assert_allclose(
+        loaded.predict(obs, deterministic=True)[0], policy.predict(obs, deterministic=True)[0], atol=1e-6
+    )
 
 
 def test_bc_nll_loss_and_seeding():
@@ -308,8 +360,10 @@ def test_causal_transformer_learns_and_executes_chunks():
     obs = {
         "pvr": np.zeros((2, 16), np.float32),
         "proprio": np.zeros((2, 4), np.float32),
-        "te": np.zeros((2, 16), np.float32),
+        "te": np.zeros((2, model.obs_dim - 16 - 4), np.float32),  # the default TE's width
     }
+    with pytest.raises(ValueError, match="observation has 24 values, the model was trained on"):
+        agent.act({**obs, "te": np.zeros((2, 4), np.float32)})
     replans = []
     for _ in range(7):
         before = agent.cursor.copy()
