@@ -77,6 +77,20 @@ class FeaturePipeline:
                 feats[key] = np.array(value, copy=True)
         return feats
 
+    def features_rows(
+        self, pixel_obs: dict[str, np.ndarray], rows: np.ndarray, previous: dict[str, np.ndarray]
+    ) -> dict[str, np.ndarray]:
+        """Like :meth:`features`, but encode only ``rows`` (a partial reset); the other rows are
+        ``previous`` (their frames did not change). Image PVRs only."""
+        feats = {k: v.copy() for k, v in previous.items()}
+        fresh = encode_images(self.encoder, pixel_obs["image"][rows], self.cfg.tokens)
+        for key, value in fresh.items():
+            feats[key][rows] = value
+        for key, value in pixel_obs.items():
+            if key != "image":
+                feats[key] = np.array(value, copy=True)
+        return feats
+
     def observe(self, feats: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return self.stream.observe(feats)
 
@@ -187,15 +201,22 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         self.metadata = {"autoreset_mode": mode, "render_modes": ["rgb_array"]}
         self.render_mode = cfg.render_mode
         self._autoreset = np.zeros(self.num_envs, bool)
+        self._feats: dict[str, np.ndarray] | None = None  # this step's features (partial resets reuse them)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset all sub-envs, or only those in ``options["reset_mask"]`` (the others keep their episode)."""
         mask = None
         if options is not None and "reset_mask" in options:
             mask = np.asarray(options["reset_mask"], bool)
+            options = {**options, "reset_mask": mask}
         pixel_obs, info = self.pixel_envs.reset(seed=seed, options=options)
-        feats = self.pipeline.features(pixel_obs, reset_mask=mask)
+        if mask is not None and self._feats is not None and self.pipeline.frames is None:
+            feats = self.pipeline.features_rows(pixel_obs, mask, self._feats)  # encode the new starts only
+        else:
+            feats = self.pipeline.features(pixel_obs, reset_mask=mask)
         self.pipeline.reset(feats, mask)
         self._autoreset[mask if mask is not None else slice(None)] = False
+        self._feats = feats
         return self.pipeline.observe(feats), info
 
     def step(self, actions):
@@ -213,6 +234,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
                 info = self._final_obs_into_info(info, feats, done)
             else:
                 self.pipeline.advance(feats, np.ones(self.num_envs, bool))
+        self._feats = feats
         obs = self.pipeline.observe(feats)
         return obs, reward, terminated, truncated, info
 
