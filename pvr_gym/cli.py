@@ -282,6 +282,14 @@ def _bench(args: argparse.Namespace) -> None:
     for path in plots(summary, out):
         print(f"wrote {path}")
     print(f"wrote {out / 'summary.json'}")
+    if args.check:
+        from .bench.reference import compare, find_reference
+
+        ref_path = Path(args.reference) if args.reference else find_reference(suite.name, suite.hash, args.pvr)
+        report = compare(summary["records"], json.loads(ref_path.read_text())["records"])
+        print(f"\ncompared with {ref_path}:\n{report.format()}")
+        if report.verdict in ("different", "incomplete"):
+            raise RuntimeError(f"this install does not reproduce {ref_path.name} ({report.verdict})")
 
 
 def _report(args: argparse.Namespace) -> None:
@@ -401,12 +409,18 @@ def build_parser() -> argparse.ArgumentParser:
     tr.set_defaults(func=_train)
 
     bench = sub.add_parser("bench", help="run a benchmark suite (resumable) and print results with CIs")
-    bench.add_argument("--suite", default="quick", help="smoke, quick or paper")
+    bench.add_argument("--suite", default="quick", help="smoke, quick, standard or paper")
     bench.add_argument("--pvr", default="efficientnet-lite2")
     bench.add_argument("--device", default="cpu")
     bench.add_argument("--out", default=None, help="results folder (default results/<suite>-<pvr>)")
     bench.add_argument(
         "--ray", default=None, help="run jobs on Ray: 'local' for a local instance, or an address ('auto')"
+    )
+    bench.add_argument(
+        "--check", action="store_true", help="then compare the records with the committed reference submission"
+    )
+    bench.add_argument(
+        "--reference", default=None, help="reference submission for --check (default: the committed one)"
     )
     bench.set_defaults(func=_bench)
 

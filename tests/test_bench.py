@@ -65,7 +65,7 @@ def test_suites_are_hashed_paired_and_validated():
     paper = get_suite("paper")
     assert len(paper.tasks) == 10 and paper.demos == 25 and len(paper.seeds) == 5
     assert {c.name for c in paper.conditions} == {"clean", "texture", "light"}
-    with pytest.raises(ValueError, match="unknown suite 'fast'; valid suites: smoke, quick, paper"):
+    with pytest.raises(ValueError, match="unknown suite 'fast'; valid suites: smoke, quick, standard, paper"):
         get_suite("fast")
 
 
@@ -160,3 +160,55 @@ def test_sweep_on_a_local_ray_instance(smoke_run, tmp_path):
     # Same seeds, same policies' inputs: the distributed run reproduces the local one.
     key = lambda r: (r["method"], r["condition"], r["episode_seed"])  # noqa: E731
     assert sorted(map(key, summary["records"])) == sorted(map(key, smoke_run[1]["records"]))
+
+
+def test_same_suite_twice_gives_identical_records_and_the_check_says_so(smoke_run, tmp_path):
+    from pvr_gym.bench import run_suite
+    from pvr_gym.bench.reference import compare
+
+    lines = []
+    again = run_suite(get_suite("smoke"), tmp_path / "again", progress=lines.append)
+    outcome = lambda rs: sorted((r["method"], r["condition"], r["episode_seed"], r["success"], r["steps"]) for r in rs)  # noqa: E731
+    assert outcome(again["records"]) == outcome(smoke_run[1]["records"])  # retrained and re-evaluated: identical
+    report = compare(again["records"], smoke_run[1]["records"])
+    assert report.verdict == "identical" and report.identical == report.episodes == len(again["records"])
+    # What a user sees while it runs: stages, counts, successes so far and an ETA.
+    text = "\n".join(lines)
+    assert "prepare DrawerOpen" in text and "train DrawerOpen global+te s0" in text and "evaluated DrawerOpen" in text
+    assert "left]" in text and f"episodes {len(again['records'])}/{len(again['records'])}" in text
+    # A different outcome is told apart: every success flipped is "different".
+    flipped = [{**r, "success": not r["success"]} for r in again["records"]]
+    assert compare(flipped, smoke_run[1]["records"]).verdict == "different"
+    assert compare(again["records"][:-1], smoke_run[1]["records"]).verdict == "incomplete"
+
+
+def test_statistics_agree_with_rliable_on_the_same_scores():
+    """IQM, mean, probability of improvement and stratified-bootstrap intervals against rliable
+    (Agarwal et al.'s reference implementation), on run scores of a one-episode-per-run table (where
+    the seeds-then-episodes bootstrap reduces to rliable's stratified bootstrap over runs)."""
+    rliable_metrics = pytest.importorskip("rliable.metrics")
+    rliable_library = pytest.importorskip("rliable.library")
+
+    rng = np.random.default_rng(7)
+    tasks, seeds = 4, 12
+    x = rng.random((tasks, seeds))
+    y = np.clip(x + rng.normal(0.1, 0.2, (tasks, seeds)), 0, 1)
+    # rliable takes [runs, tasks]; ours [tasks, seeds]
+    assert iqm(x) == pytest.approx(rliable_metrics.aggregate_iqm(x.T))
+    assert prob_improvement(y, x) == pytest.approx(rliable_metrics.probability_of_improvement(y.T, x.T))
+
+    table = ScoreTable(
+        [f"t{i}" for i in range(tasks)],
+        list(range(seeds)),
+        1,
+        {("a", "clean"): x[..., None], ("b", "clean"): y[..., None]},
+    )
+    ours = table.aggregate("a", "clean", reps=4000)
+    _, ci = rliable_library.get_interval_estimates(
+        {"a": x.T}, lambda s: np.array([rliable_metrics.aggregate_mean(s), rliable_metrics.aggregate_iqm(s)]), reps=4000
+    )
+    (mean_lo, iqm_lo), (mean_hi, iqm_hi) = ci["a"]
+    assert ours["mean"][0] == pytest.approx(x.mean())
+    # Different random draws: the percentile intervals agree to Monte-Carlo error, not bit for bit.
+    assert ours["mean"][1] == pytest.approx(mean_lo, abs=0.02) and ours["mean"][2] == pytest.approx(mean_hi, abs=0.02)
+    assert ours["iqm"][1] == pytest.approx(iqm_lo, abs=0.03) and ours["iqm"][2] == pytest.approx(iqm_hi, abs=0.03)

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import atomic_write_text
+from .progress import SuiteProgress
 from .suites import Condition, Method, Suite
 
 RESULTS_SCHEMA = "pvr-gym/results"
@@ -137,7 +138,9 @@ def _timed(timings: dict[str, float], stage: str, fn):
     return value
 
 
-def prepare_task(suite: Suite, task: str, encoder, timings: dict[str, float] | None = None):
+def prepare_task(
+    suite: Suite, task: str, encoder, timings: dict[str, float] | None = None, tracker: SuiteProgress | None = None
+):
     """A task's demos and feature cache for ``suite`` (collected / extracted once, then reused).
 
     One extraction per task: with tokens if any of the suite's methods reads them (that cache serves
@@ -149,11 +152,28 @@ def prepare_task(suite: Suite, task: str, encoder, timings: dict[str, float] | N
 
     timings = timings if timings is not None else {}
     horizon = suite.horizon or get_task(task).horizon
+    kept = [0]
+
+    def on_demo(message: str) -> None:
+        if tracker is not None and ": kept" in message:
+            kept[0] += 1
+            tracker.say(f"collect {task}: {kept[0]}/{suite.demos} demos", force=False)
+
+    def on_features(message: str) -> None:
+        if tracker is not None:
+            tracker.say(f"extract {task}: {message}", force=False)
+
+    if tracker is not None:
+        tracker.begin("prepare")
+        tracker.say(f"prepare {task}: {suite.demos} demos, features ({encoder.name}, {encoder.dtype_name})")
     demos = _timed(timings, "collect", lambda: collect_demos(
         task, n=suite.demos, camera=suite.camera, image_size=suite.image_size,
-        render_profile=suite.render_profile, horizon=horizon))  # fmt: skip
+        render_profile=suite.render_profile, horizon=horizon, progress=on_demo))  # fmt: skip
     tokens = any(needs_tokens(m.head) for m in suite.methods)
-    cache = _timed(timings, "extract", lambda: extract_features(demos, encoder, tokens=tokens))
+    cache = _timed(timings, "extract", lambda: extract_features(demos, encoder, tokens=tokens, progress=on_features))
+    if tracker is not None:
+        tracker.end("prepare")
+        tracker.say(f"prepared {task}: {len(demos)} demos, {cache.index['frames']} frames")
     return demos, cache
 
 
@@ -168,16 +188,19 @@ def run_job(
     timings: dict[str, float] | None = None,
     progress: Callable[[str], None] | None = None,
     log_name: str | None = None,
+    tracker: SuiteProgress | None = None,
+    prepared: Callable[[], tuple] | None = None,
 ) -> int:
-    """One (task, method, seed) job: demos and features from the caches, train (unless done), evaluate
-    every condition's missing episodes. Returns how many episodes it evaluated. Safe to rerun."""
+    """One (task, method, seed) job: demos and features from the caches (or ``prepared()``), train
+    (unless done), evaluate every condition's missing episodes. Returns how many episodes it
+    evaluated. Safe to rerun."""
     from .. import encoders
     from ..baselines import TrainConfig, evaluate, load_policy, save_policy, train_bc
     from ..envs.tasks import get_task
 
     timings = timings if timings is not None else {}
     say = progress or (lambda _m: None)
-    enc = encoders.load(pvr, device=device)
+    enc = encoders.load(pvr, device=device, dtype=suite.dtype)
     results = ResultsFolder(out, suite, pvr, enc.weights_sha256, device, log_name)
     horizon = suite.horizon or get_task(task).horizon
     todo = [
@@ -192,18 +215,35 @@ def run_job(
     def timed(stage, fn):
         return _timed(timings, stage, fn)
 
-    demos, cache = prepare_task(suite, task, enc, timings)
+    demos, cache = prepared() if prepared is not None else prepare_task(suite, task, enc, timings, tracker)
     cfg = TrainConfig(head=method.head, temporal=method.temporal, horizon=horizon, n_batches=suite.n_batches,
                       batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])), seed=seed)  # fmt: skip
     pdir = _policy_dir(results, task, method, seed)
+    label = f"{task} {method.name} s{seed}"
     if (pdir / "policy.json").exists():
         policy, _, _ = load_policy(pdir)
+        if tracker is not None:
+            tracker.skip("train")
     else:
-        say(f"train {task} {method.name} seed {seed}")
-        policy, stats = timed("train", lambda: train_bc(demos, cache, cfg, device=device))
+        say(f"train {label}")
+        if tracker is not None:
+            tracker.begin("train")
+            tracker.say(f"train {label}: {cfg.n_batches} batches of {cfg.batch_size}")
+
+        def on_batch(i: int, loss: float) -> None:
+            if tracker is not None:
+                tracker.say(f"train {label}: batch {i}/{cfg.n_batches}, loss {loss:.4f}", force=False)
+
+        policy, stats = timed("train", lambda: train_bc(demos, cache, cfg, device=device, on_batch=on_batch))
         save_policy(pdir, policy, cfg, {"stats": stats})
-    env_base = cfg.env_config(task=task, pvr=pvr, device=device, camera=suite.camera, image_size=suite.image_size,
-                              render_profile=suite.render_profile)  # fmt: skip
+        if tracker is not None:
+            tracker.end("train")
+            val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
+            tracker.say(
+                f"trained {label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
+            )
+    env_base = cfg.env_config(task=task, pvr=pvr, device=device, dtype=suite.dtype, camera=suite.camera,
+                              image_size=suite.image_size, render_profile=suite.render_profile)  # fmt: skip
     evaluated = 0
     for condition in suite.conditions:
         seeds = [s for c, s in todo if c == condition]
@@ -212,7 +252,9 @@ def run_job(
         say(f"evaluate {task} {method.name} seed {seed} {condition.name}: {len(seeds)} episodes")
         env_cfg = env_base.replace(**_condition_kwargs(condition))
 
-        def log(batch, condition=condition):  # appended as each batch finishes: a kill loses at most one batch
+        def log(batch, condition=condition):  # appended as each episode ends: a kill loses nothing finished
+            if tracker is not None:
+                tracker.episodes(f"{label} {condition.name}", batch)
             results.append(
                 [
                     {
@@ -229,9 +271,13 @@ def run_job(
                 ]
             )
 
-        records, _ = timed("evaluate", lambda env_cfg=env_cfg, seeds=seeds, log=log: evaluate(
+        records, secs = timed("evaluate", lambda env_cfg=env_cfg, seeds=seeds, log=log: evaluate(
             policy, env_cfg, seeds, num_envs=suite.num_envs, on_records=log))  # fmt: skip
         evaluated += len(records)
+        if tracker is not None:
+            tracker.charge("episode", secs)
+            wins = sum(r.success for r in records)
+            tracker.say(f"evaluated {label} {condition.name}: {wins}/{len(records)} successes in {secs:.0f} s")
     return evaluated
 
 

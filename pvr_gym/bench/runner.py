@@ -44,9 +44,14 @@ def run_suite(
     ray_address: str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Run (or resume) every job of ``suite``; then compute and write ``summary.json``."""
+    """Run (or resume) every job of ``suite``; then compute and write ``summary.json``.
+
+    ``progress`` receives one line per event (stages, counts, successes so far, an ETA); each task's
+    demos and features are prepared once and shared by its jobs.
+    """
     from .. import encoders
     from ..envs.tasks import get_task
+    from .progress import SuiteProgress
 
     for t in suite.tasks:
         get_task(t)
@@ -59,12 +64,20 @@ def run_suite(
 
         timings.update(run_jobs_on_ray(suite, all_jobs, out, pvr, device, ray_address, progress))
     else:
-        from tqdm import tqdm
+        done = all_records(Path(out)) if (Path(out) / "meta.json").exists() else []
+        tracker = SuiteProgress.for_suite(suite, {_record_key(r) for r in done}, progress or (lambda _m: None))
+        encoder = encoders.load(pvr, device=device, dtype=suite.dtype)
+        prepared: dict[str, tuple] = {}
 
-        bar = tqdm(all_jobs, desc=f"{suite.name} suite", unit="job", disable=progress is None)
-        for task, method, seed in bar:
-            bar.set_postfix_str(f"{task} {method.name} s{seed}")
-            run_job(suite, task, method, seed, out, pvr, device, timings, progress=None)
+        def prepare(task: str) -> tuple:  # once per task, and only for tasks with work left
+            if task not in prepared:
+                prepared[task] = prepare_task(suite, task, encoder, timings, tracker)
+            return prepared[task]
+
+        for task, method, seed in all_jobs:
+            run_job(suite, task, method, seed, out, pvr, device, timings, tracker=tracker,
+                    prepared=lambda task=task: prepare(task))  # fmt: skip
+        tracker.say("all jobs done")
     timings["total"] = time.perf_counter() - start
     return finalize(out, timings)
 

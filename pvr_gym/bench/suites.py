@@ -57,6 +57,7 @@ class Suite:
     n_batches: int = 2000
     batch_size: int = 256
     num_envs: int = 2
+    dtype: str = "fp32"  # the encoder's autocast dtype, for the demo features and evaluation alike
     description: str = ""
 
     def to_dict(self) -> dict:
@@ -79,16 +80,23 @@ class Suite:
         """
         if digest == self.hash:
             return True
-        return (
-            definition is not None
-            and _digest(definition) == digest
-            and protocol_of(definition) == json.loads(json.dumps(self.protocol()))
-        )
+        return definition is not None and _digest(definition) == digest and self.same_protocol(definition)
+
+    def same_protocol(self, definition: dict) -> bool:
+        """Whether a recorded definition describes this protocol. Fields added to ``Suite`` since it
+        was recorded take their defaults (what every run before them used, e.g. ``dtype="fp32"``)."""
+        defaults = {f.name: f.default for f in dataclasses.fields(Suite) if f.default is not dataclasses.MISSING}
+        filled = {**json.loads(json.dumps(defaults)), **definition}
+        return protocol_of(filled) == json.loads(json.dumps(self.protocol()))
 
     def episode_seeds(self, seed: int) -> list[int]:
-        """The evaluation starts for training seed ``seed``: the same for every method and condition
-        (paired comparisons), all below the demo seeds (>= 1,000,000)."""
+        """The (test) evaluation starts for training seed ``seed``: the same for every method and
+        condition (paired comparisons), all below the dev and demo seeds."""
         return [10_000 * seed + e for e in range(self.episodes)]
+
+    def dev_episode_seeds(self, seed: int, episodes: int | None = None) -> list[int]:
+        """Starts for tuning (recipes, TE parameters): disjoint from the reported test starts and the demos."""
+        return [DEV_SEED_BASE + 10_000 * seed + e for e in range(episodes or self.episodes)]
 
     def method(self, name: str) -> Method:
         for m in self.methods:
@@ -100,6 +108,8 @@ class Suite:
 
 
 PROSE_FIELDS = ("description",)
+TEST_SEED_LIMIT = 500_000  # test starts are 10,000 * seed + episode, below this
+DEV_SEED_BASE = 500_000  # dev (tuning) starts: [500,000, 1,000,000); demos start at 1,000,000
 
 
 def protocol_of(definition: dict) -> dict:
@@ -133,17 +143,39 @@ SUITES: dict[str, Suite] = {
     ),
     "quick": Suite(
         name="quick",
-        version=2,
+        version=3,
         tasks=("BinPicking", "PegInsertSide"),
-        demos=10,
+        demos=25,
         seeds=(0,),
-        episodes=5,
-        methods=(Method("global", "none"), Method("global", "te"), Method("afa", "te")),
+        episodes=10,
+        methods=(Method("global", "none"), Method("global", "te")),
         conditions=(CLEAN, TEXTURE),
         render_profile="fast",
-        n_batches=500,
-        batch_size=64,
-        description="the main job: two tasks, TE on/off, AFA vs global, clean and texture; ~10-15 min on 2 CPU cores",
+        n_batches=2000,
+        batch_size=256,
+        num_envs=4,
+        description=(
+            "the main job: two tasks with 25 demos (chosen by measurement: off the floor and the ceiling), "
+            "global vs global+TE, clean vs texture; 10 paired episodes per cell; ~12-15 min on 2 CPU cores"
+        ),
+    ),
+    "standard": Suite(
+        name="standard",
+        version=1,
+        tasks=("BinPicking", "PegInsertSide"),
+        demos=25,
+        seeds=(0, 1, 2),
+        episodes=75,
+        methods=(Method("global", "none"), Method("global", "te")),
+        conditions=(CLEAN,),
+        render_profile="fast",
+        n_batches=2000,
+        batch_size=256,
+        num_envs=4,
+        description=(
+            "sized by a power analysis to resolve TE's effect: 2 tasks x 3 seeds x 75 = 450 paired episodes per "
+            "method, clean scenes (80% power for a 7-point paired difference); ~75 min on 2 CPU cores (resumable)"
+        ),
     ),
     "paper": Suite(
         name="paper",

@@ -1,0 +1,103 @@
+"""Does this install reproduce the reference numbers? Compare a finished run with committed records.
+
+The reference is a leaderboard submission of the same suite (same protocol hash) and PVR. Verdicts:
+
+* ``identical``: every episode has the same success and step count (expected on the same machine kind:
+  same software, same CPU renderer; the main job is deterministic);
+* ``within tolerance``: episodes differ, but per (method, condition) the mean success is within
+  ``TOLERANCE`` and at least ``MIN_AGREEMENT`` of the paired episodes agree on success (expected
+  across GL drivers or CPUs: renders differ by a few pixel values, a few borderline episodes flip);
+* ``different``: outside that, i.e. this install does not reproduce the reference.
+
+Example:
+    >>> report = compare(run_records, reference_records); report.verdict
+    'identical'
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+TOLERANCE = 0.15  # absolute mean success per (method, condition)
+MIN_AGREEMENT = 0.8  # fraction of paired episodes with the same success
+
+
+@dataclasses.dataclass
+class Comparison:
+    verdict: str
+    episodes: int
+    identical: int
+    success_agreement: float
+    cells: list[dict[str, Any]]
+    missing: int
+
+    def format(self) -> str:
+        lines = [
+            f"reference check: {self.verdict.upper()} ({self.identical}/{self.episodes} episodes identical, "
+            f"{self.success_agreement:.0%} agree on success; tolerance: |mean difference| <= {TOLERANCE:.0%} per "
+            f"method and condition and >= {MIN_AGREEMENT:.0%} agreement)",
+            "| method | condition | this run | reference | difference |",
+            "|---|---|---:|---:|---:|",
+        ]
+        for c in self.cells:
+            lines.append(
+                f"| {c['method']} | {c['condition']} | {c['run']:.1%} | {c['reference']:.1%} | {c['run'] - c['reference']:+.1%} |"
+            )
+        if self.missing:
+            lines.append(f"{self.missing} reference episodes are missing from this run (is it finished?)")
+        return "\n".join(lines)
+
+
+def _key(r: dict[str, Any]) -> tuple:
+    return (r["task"], r["method"], r["seed"], r["condition"], r["episode_seed"])
+
+
+def compare(run: list[dict[str, Any]], reference: list[dict[str, Any]]) -> Comparison:
+    """Compare per-episode records (see module docstring for the verdicts)."""
+    mine = {_key(r): r for r in run}
+    ref = {_key(r): r for r in reference}
+    shared = sorted(set(mine) & set(ref))
+    missing = len(set(ref) - set(mine))
+    identical = sum(
+        bool(mine[k]["success"]) == bool(ref[k]["success"]) and mine[k]["steps"] == ref[k]["steps"] for k in shared
+    )
+    agree = sum(bool(mine[k]["success"]) == bool(ref[k]["success"]) for k in shared)
+    cells = []
+    for method, condition in sorted({(k[1], k[3]) for k in shared}):
+        ks = [k for k in shared if k[1] == method and k[3] == condition]
+        cells.append(
+            {
+                "method": method,
+                "condition": condition,
+                "run": sum(bool(mine[k]["success"]) for k in ks) / len(ks),
+                "reference": sum(bool(ref[k]["success"]) for k in ks) / len(ks),
+            }
+        )
+    agreement = agree / len(shared) if shared else 0.0
+    if missing or not shared:
+        verdict = "incomplete"
+    elif identical == len(shared):
+        verdict = "identical"
+    elif agreement >= MIN_AGREEMENT and all(abs(c["run"] - c["reference"]) <= TOLERANCE for c in cells):
+        verdict = "within tolerance"
+    else:
+        verdict = "different"
+    return Comparison(verdict, len(shared), identical, agreement, cells, missing)
+
+
+def find_reference(suite_name: str, suite_hash: str, pvr: str, root: Path | None = None) -> Path:
+    """The committed submission for this suite version and PVR; raises naming what was looked for."""
+    from ..leaderboard import ROOT
+
+    folder = (root or ROOT) / "submissions"
+    for path in sorted(folder.glob("*.json")):
+        data = json.loads(path.read_text())
+        if data["suite"]["name"] == suite_name and data["suite"]["hash"] == suite_hash and data["pvr"]["name"] == pvr:
+            return path
+    raise FileNotFoundError(
+        f"no reference submission for suite {suite_name!r} ({suite_hash[:12]}) and PVR {pvr!r} in {folder}; "
+        "pass one with --reference FILE"
+    )
