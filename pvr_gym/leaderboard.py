@@ -61,7 +61,8 @@ def _load(path: Path) -> tuple[Any, list[str]]:
     try:
         return json.loads(text), []
     except json.JSONDecodeError as exc:
-        hint = " (the file looks truncated)" if exc.pos >= len(text.rstrip()) - 1 else ""
+        truncated = exc.pos >= len(text.rstrip()) - 1 or exc.msg.startswith("Unterminated string")
+        hint = " (the file looks truncated)" if truncated else ""
         return None, [f"not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}{hint}"]
 
 
@@ -79,7 +80,6 @@ def _schema_problems(data: Any) -> list[str]:
 
 def _protocol_problems(data: dict) -> list[str]:
     from .bench import get_suite
-    from .bench.suites import protocol_of
 
     name, version, digest = (data["suite"][k] for k in ("name", "version", "hash"))
     try:
@@ -92,7 +92,7 @@ def _protocol_problems(data: dict) -> list[str]:
             f"suite: {name!r} v{version} with hash {digest[:12]} is not this pvr-gym's {name!r} v{suite.version} "
             f"(hash {suite.hash[:12]}); rerun with the current suite"
         ]
-    if protocol_of(definition or {}) != json.loads(json.dumps(suite.protocol())):
+    if not suite.same_protocol(definition or {}):
         return ["suite: the definition does not match its hash"]
     problems = []
     keys = [(r["task"], r["method"], r["seed"], r["condition"], r["episode_seed"]) for r in data["records"]]
@@ -203,18 +203,18 @@ def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             "suite": f"{data['suite']['name']} v{data['suite']['version']}",
             "device": data["machine"].get("device", "?"),
             "episodes": len(data["records"]),
+            # One method per column group: clean, perturbed and drop are all the TE method's.
             "clean": table.aggregate(te, "clean")["mean"],
-            "perturbed": table.aggregate(afa or te, "perturbed")["mean"] if perturbed else None,
-            "drop": table.difference((afa or te, "clean"), (afa or te, "perturbed"))["mean_diff"]
-            if perturbed
-            else None,
+            "perturbed": table.aggregate(te, "perturbed")["mean"] if perturbed else None,
+            "drop": table.difference((te, "clean"), (te, "perturbed"))["mean_diff"] if perturbed else None,
+            "afa_perturbed": table.aggregate(afa, "perturbed")["mean"] if afa and perturbed else None,
             "te_gain": table.difference((te, "clean"), ("global", "clean"))["mean_diff"]
             if "global" in methods
             else None,
             "afa_gain": table.difference((afa, "perturbed"), (te, "perturbed"))["mean_diff"]
             if afa and perturbed
             else None,
-            "methods": {"clean": te, "perturbed": afa or te},
+            "methods": {"te": te, "afa": afa},
         }
         rows.append(row)
     return sorted(rows, key=lambda r: (r["suite"], -r["clean"][0]))
@@ -230,22 +230,24 @@ def render_markdown(rows: list[dict], paper: dict) -> str:
         "",
         "Built by `pvr-gym leaderboard build` from the validated files in `submissions/`; every number is",
         "recomputed from the per-episode records (95% stratified bootstrap intervals). Do not edit by hand.",
-        "Clean = the `global+te` method in clean scenes; perturbed = `afa+te` (or `global+te`) in the suite's",
-        "perturbed scenes; drop = clean minus perturbed for that method; TE gain = `global+te` minus `global`",
-        "(clean); AFA gain = `afa+te` minus `global+te` (perturbed).",
+        "Each column names its method. `global+te`: clean scenes, the suite's perturbed scenes, and the drop",
+        "(its own clean minus perturbed); TE gain = `global+te` minus `global` (clean, paired); `afa+te`",
+        "perturbed, and AFA gain = `afa+te` minus `global+te` (perturbed, paired). `-`: not in the suite.",
         "",
-        "| rank | PVR | suite | clean | perturbed | drop | TE gain | AFA gain | episodes | weights | device |",
-        "|---:|---|---|---:|---:|---:|---:|---:|---:|---|---|",
+        "| rank | PVR | suite | global+te clean | global+te perturbed | global+te drop | TE gain (clean) "
+        "| afa+te perturbed | AFA gain (perturbed) | episodes | weights | device |",
+        "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|",
     ]
     if not rows:
-        lines.append("| - | no submissions yet | | | | | | | | | |")
+        lines.append("| - | no submissions yet | | | | | | | | | | |")
     rank, last_suite = 0, None
     for r in rows:
         rank = 1 if r["suite"] != last_suite else rank + 1
         last_suite = r["suite"]
         lines.append(
             f"| {rank} | {r['pvr']} | {r['suite']} | {_pct(r['clean'])} | {_pct(r['perturbed'])} | {_pct(r['drop'])} "
-            f"| {_pct(r['te_gain'])} | {_pct(r['afa_gain'])} | {r['episodes']} | `{r['weights']}` | {r['device']} |"
+            f"| {_pct(r['te_gain'])} | {_pct(r['afa_perturbed'])} | {_pct(r['afa_gain'])} | {r['episodes']} "
+            f"| `{r['weights']}` | {r['device']} |"
         )
     lines += [
         "",
@@ -274,7 +276,8 @@ def render_html(rows: list[dict], paper: dict) -> str:
         body.append(
             "<tr>"
             f'<td data-v="{i}">{i}</td><td>{html.escape(r["pvr"])}</td><td>{html.escape(r["suite"])}</td>'
-            + cell(r["clean"]) + cell(r["perturbed"]) + cell(r["drop"]) + cell(r["te_gain"]) + cell(r["afa_gain"])
+            + cell(r["clean"]) + cell(r["perturbed"]) + cell(r["drop"]) + cell(r["te_gain"])
+            + cell(r["afa_perturbed"]) + cell(r["afa_gain"])
             + f'<td data-v="{r["episodes"]}">{r["episodes"]}</td><td><code>{html.escape(r["weights"])}</code></td>'
             f"<td>{html.escape(r['device'])}</td></tr>"
         )  # fmt: skip
@@ -295,9 +298,10 @@ th {{ background: #eee; cursor: pointer; }}
 <h1>pvr-gym leaderboard</h1>
 <p class="note">Every number is recomputed from the submitted per-episode records (95% stratified bootstrap
 intervals). Click a column header to sort.</p>
-<table id="board"><thead><tr><th>rank</th><th>PVR</th><th>suite</th><th>clean</th><th>perturbed</th><th>drop</th>
-<th>TE gain</th><th>AFA gain</th><th>episodes</th><th>weights</th><th>device</th></tr></thead>
-<tbody>{"".join(body) or '<tr><td colspan="11">no submissions yet</td></tr>'}</tbody></table>
+<table id="board"><thead><tr><th>rank</th><th>PVR</th><th>suite</th><th>global+te clean</th>
+<th>global+te perturbed</th><th>global+te drop</th><th>TE gain (clean)</th><th>afa+te perturbed</th>
+<th>AFA gain (perturbed)</th><th>episodes</th><th>weights</th><th>device</th></tr></thead>
+<tbody>{"".join(body) or '<tr><td colspan="12">no submissions yet</td></tr>'}</tbody></table>
 <h2>Reported by the paper (not reproduced here)</h2>
 <p class="note">{html.escape(paper["note"])}</p>
 <table id="paper"><thead><tr><th>PVR</th>{"".join(f"<th>{html.escape(v)}</th>" for v in paper["columns"].values())}</tr></thead>
