@@ -31,6 +31,7 @@ def evaluate(
     seeds: list[int],
     num_envs: int = 2,
     on_records: Callable[[list[EpisodeRecord]], None] | None = None,
+    overlap: bool | None = None,
 ) -> tuple[list[EpisodeRecord], float]:
     """Run one episode per seed in a batched vector env; returns per-episode records (in ``seeds``
     order) and wall seconds.
@@ -42,8 +43,13 @@ def evaluate(
     ``env`` is the env's :class:`~pvr_gym.config.PVREnvConfig` (or its ``gym.make`` options as a
     dict: task, pvr, temporal, tokens, horizon, perturbation, ...); episodes end at the first success.
     ``on_records`` receives each finished episode's record as soon as it ends (so a caller can log it).
-    Results are deterministic for the same seeds and ``num_envs``.
+
+    ``overlap`` splits the sub-envs into two groups that alternate (one renders while the other is
+    encoded; see :mod:`pvr_gym.overlap`); ``None`` chooses it when the encoder is off the CPU and the
+    policy is stateless. Results are deterministic for the same seeds, ``num_envs`` and ``overlap``.
     """
+    from pvr_gym.factory import encoder_for
+    from pvr_gym.overlap import group_sizes, should_overlap
     from pvr_gym.vector import PVRVectorEnv
 
     base = env if isinstance(env, PVREnvConfig) else PVREnvConfig.from_kwargs(**env)
@@ -52,51 +58,92 @@ def evaluate(
     if not seeds:
         return [], 0.0
     n = min(num_envs, len(seeds))
-    vec = PVRVectorEnv(cfg, n)
+    stateful = hasattr(policy, "reset")
+    encoder = encoder_for(cfg)
+    if overlap is None:
+        overlap = should_overlap(encoder, n) and not stateful
+    if overlap and stateful:
+        raise ValueError("overlap=True needs a stateless policy (a stateful agent keeps one state per sub-env)")
+    sizes = group_sizes(n, 2 if overlap and n >= 2 else 1)
+    queue = list(range(len(seeds)))  # indices into seeds, in order
     done_records: dict[int, EpisodeRecord] = {}
+    groups: list[_Group] = []
     start = time.perf_counter()
     try:
-        queue = list(range(len(seeds)))  # indices into seeds, in order
-        slot = np.array([queue.pop(0) for _ in range(n)])  # which seed index each sub-env runs
-        obs, _ = vec.reset(seed=[seeds[i] for i in slot])
-        if hasattr(policy, "reset"):
-            policy.reset(np.ones(n, bool))
-        perts = list(vec.pixel_envs.get_attr("_perturbation_info"))
-        active = np.ones(n, bool)
-        t = np.zeros(n, np.int64)
-        while active.any():
-            action, _ = policy.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, _ = vec.step(np.clip(action, -1, 1))
-            t += 1
-            ended = active & (terminated | truncated)
-            if not ended.any():
-                continue
-            finished = []
-            for i in np.flatnonzero(ended):
-                record = EpisodeRecord(
-                    cfg.task, seeds[slot[i]], bool(terminated[i]), int(t[i]) if terminated[i] else cfg.resolved_horizon,
-                    perts[i],
-                )  # fmt: skip
-                done_records[int(slot[i])] = record
-                finished.append(record)
-            if on_records is not None:
-                on_records(finished)
-            restart = np.zeros(n, bool)
-            for i in np.flatnonzero(ended):
-                if queue:
-                    slot[i] = queue.pop(0)
-                    restart[i] = True
-                else:
-                    active[i] = False  # nothing left: this sub-env idles (its steps are ignored)
-            if restart.any():
-                reset_seeds = [seeds[slot[i]] if restart[i] else None for i in range(n)]
-                obs, _ = vec.reset(seed=reset_seeds, options={"reset_mask": restart})
-                t[restart] = 0
-                if hasattr(policy, "reset"):
-                    policy.reset(restart)
-                new_perts = vec.pixel_envs.get_attr("_perturbation_info")
-                for i in np.flatnonzero(restart):
-                    perts[i] = new_perts[i]
+        for size in sizes:
+            groups.append(_Group(PVRVectorEnv(cfg, size, encoder=encoder), cfg, seeds, queue, policy, stateful))
+        for g in groups:
+            g.send()
+        while any(g.pending for g in groups):
+            for g in groups:  # one group's frames are encoded while the others render
+                if g.pending:
+                    finished = g.receive()
+                    for slot, record in finished:
+                        done_records[slot] = record
+                    if finished and on_records is not None:
+                        on_records([record for _, record in finished])
+                    if g.active.any():
+                        g.send()
     finally:
-        vec.close()
+        for g in groups:
+            g.vec.close()
     return [done_records[i] for i in range(len(seeds))], time.perf_counter() - start
+
+
+class _Group:
+    """One vector env of the evaluator: which start each sub-env runs, its step counters, its scenes."""
+
+    def __init__(self, vec, cfg: PVREnvConfig, seeds: list[int], queue: list[int], policy, stateful: bool):
+        self.vec, self.cfg, self.seeds, self.queue, self.policy, self.stateful = (
+            vec,
+            cfg,
+            seeds,
+            queue,
+            policy,
+            stateful,
+        )
+        n = vec.num_envs
+        self.slot = np.array([queue.pop(0) if queue else -1 for _ in range(n)])  # which seed index each runs
+        self.active = self.slot >= 0
+        self.obs, _ = vec.reset(seed=[seeds[i] if i >= 0 else seeds[0] for i in self.slot])
+        if stateful:
+            policy.reset(np.ones(n, bool))
+        self.perts = list(vec.pixel_envs.get_attr("_perturbation_info"))
+        self.t = np.zeros(n, np.int64)
+        self.pending = False
+
+    def send(self) -> None:
+        action, _ = self.policy.predict(self.obs, deterministic=True)
+        self.vec.step_async(np.clip(action, -1, 1))
+        self.pending = True
+
+    def receive(self) -> list[tuple[int, EpisodeRecord]]:
+        """Finish the step; record ended episodes and start the next starts in their sub-envs."""
+        self.obs, _, terminated, truncated, _ = self.vec.step_wait()
+        self.pending = False
+        self.t += 1
+        ended = self.active & (terminated | truncated)
+        if not ended.any():
+            return []
+        finished = []
+        for i in np.flatnonzero(ended):
+            steps = int(self.t[i]) if terminated[i] else self.cfg.resolved_horizon
+            record = EpisodeRecord(self.cfg.task, self.seeds[self.slot[i]], bool(terminated[i]), steps, self.perts[i])
+            finished.append((int(self.slot[i]), record))
+        restart = np.zeros(self.vec.num_envs, bool)
+        for i in np.flatnonzero(ended):
+            if self.queue:
+                self.slot[i] = self.queue.pop(0)
+                restart[i] = True
+            else:
+                self.active[i] = False  # nothing left: this sub-env idles (its steps are ignored)
+        if restart.any():
+            reset_seeds = [self.seeds[self.slot[i]] if restart[i] else None for i in range(self.vec.num_envs)]
+            self.obs, _ = self.vec.reset(seed=reset_seeds, options={"reset_mask": restart})
+            self.t[restart] = 0
+            if self.stateful:
+                self.policy.reset(restart)
+            new_perts = self.vec.pixel_envs.get_attr("_perturbation_info")
+            for i in np.flatnonzero(restart):
+                self.perts[i] = new_perts[i]
+        return finished

@@ -25,6 +25,7 @@ Example:
 from __future__ import annotations
 
 import copy
+import os
 from typing import Any
 
 import gymnasium as gym
@@ -210,3 +211,14 @@ class MetaWorldPixelEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
         super().close()
+
+
+def make_pixel_env(egl_device: int | None = None, **kwargs: Any) -> MetaWorldPixelEnv:
+    """A :class:`MetaWorldPixelEnv` for a render worker, on EGL device ``egl_device`` if given.
+
+    Sets ``MUJOCO_EGL_DEVICE_ID`` in this (worker) process before its first GL context exists, so a
+    multi-GPU machine can spread render workers over its GPUs (see ``PVRVectorEnv(render_devices=...)``).
+    """
+    if egl_device is not None:
+        os.environ["MUJOCO_EGL_DEVICE_ID"] = str(int(egl_device))
+    return MetaWorldPixelEnv(**kwargs)

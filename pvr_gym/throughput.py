@@ -3,8 +3,11 @@
 Rows: physics only; one pixel env (render); the render workers alone (R, frames/s with every
 sub-env in its own process); the encoder alone (E, batched img/s); the naive loop (one env,
 one encoder call per step, as most research code does); and the batched vector pipeline.
-Where rendering and encoding share the CPU the pipeline's ceiling is 1 / (1/R + 1/E); where the
-encoder runs on a GPU it is min(R, E). The target is >= 80% of that ceiling.
+the batched vector pipeline (render every sub-env, then encode); and the overlapped pipeline (two
+groups of sub-envs alternate, one renders while the other is encoded: :mod:`pvr_gym.overlap`).
+Where rendering and encoding share the CPU the ceiling is 1 / (1/R + 1/E); where the encoder runs off
+the CPU (a GPU, or ``simulate_encoder_ms``) it is min(R, E), which only the overlapped pipeline can
+approach. The target is >= 80% of the ceiling.
 
 Example:
     >>> rows = measure(task="BinPicking", pvr="efficientnet-lite2", num_envs=4, seconds=3)
@@ -97,26 +100,43 @@ def measure(
     device: str = "cpu",
     dtype: str = "fp32",
     progress: Callable[[str], None] | None = None,
+    simulate_encoder_ms: float | None = None,
+    rows_wanted: tuple[str, ...] | None = None,
 ) -> list[Row]:
-    """Measure every row of the throughput table in this process, one after another."""
-    import gymnasium as gym
+    """Measure every row of the throughput table in this process, one after another.
+
+    ``simulate_encoder_ms`` replaces the encoder by a :class:`~pvr_gym.overlap.SimulatedEncoder` that
+    sleeps that many ms per batch of ``num_envs`` frames (no CPU, like an accelerator), so the
+    overlapped pipeline can be measured on a CPU machine. ``rows_wanted`` picks the rows.
+    """
     from gymnasium.vector import AsyncVectorEnv
 
     from .envs.pixel_env import MetaWorldPixelEnv
-    from .factory import encoder_for, make_pvr_env
+    from .factory import encoder_for, wrap_features
+    from .overlap import SimulatedEncoder, closed_loop_rate, group_sizes
     from .vector import PVRVectorEnv, default_context
 
+    rows_wanted = ROWS if rows_wanted is None else tuple(rows_wanted)
+    unknown = set(rows_wanted) - set(ROWS)
+    if unknown:
+        raise ValueError(f"unknown throughput row(s) {sorted(unknown)}; valid: {', '.join(ROWS)}")
     say = progress or (lambda _msg: None)
     cfg = PVREnvConfig.from_kwargs(task=task, pvr=pvr, render_profile=render_profile, device=device, dtype=dtype)
     rows: list[Row] = []
+    rng = np.random.default_rng(0)
 
-    say("physics only")
-    phys = _physics_rate(cfg, seconds)
-    rows.append(Row("physics only (no rendering)", phys, None, "MetaWorld step"))
+    def act(obs: dict) -> np.ndarray:
+        return rng.uniform(-1, 1, (len(obs["proprio"]), 4)).astype(np.float32)
 
-    say("pixel env")
-    pix = _single_env_rate(functools.partial(MetaWorldPixelEnv, **cfg.pixel_kwargs()), seconds)
-    rows.append(Row("pixel env, 1 process", pix, pix, f"render profile {render_profile!r}"))
+    if "physics" in rows_wanted:
+        say("physics only")
+        phys = _physics_rate(cfg, seconds)
+        rows.append(Row("physics only (no rendering)", phys, None, "MetaWorld step"))
+
+    if "pixel" in rows_wanted:
+        say("pixel env")
+        pix = _single_env_rate(functools.partial(MetaWorldPixelEnv, **cfg.pixel_kwargs()), seconds)
+        rows.append(Row("pixel env, 1 process", pix, pix, f"render profile {render_profile!r}"))
 
     say(f"render workers alone ({num_envs} processes)")
     workers = AsyncVectorEnv(
@@ -131,33 +151,54 @@ def measure(
     rows.append(Row(f"render workers alone (R), {num_envs} envs", r_steps, render_fps, "no encoding"))
 
     say("encoder alone")
-    encoder = encoder_for(cfg)
+    real = encoder_for(cfg)
+    if simulate_encoder_ms is not None:
+        encoder = SimulatedEncoder(simulate_encoder_ms, num_envs, real.global_dim)
+        enc_note = f"simulated: sleeps {simulate_encoder_ms:g} ms per batch of {num_envs}, no CPU"
+    else:
+        encoder, enc_note = real, f"{pvr}, {device}, {dtype}"
     frames = _rendered_frames(cfg, num_envs)  # real frames: what the pipeline encodes
     enc_ips = _rate(lambda: (encoder(frames, tokens=False), num_envs)[1], seconds)
-    rows.append(Row(f"encoder alone (E), batch {num_envs}", None, enc_ips, f"{pvr}, {device}, {dtype}"))
+    rows.append(Row(f"encoder alone (E), batch {num_envs}", None, enc_ips, enc_note))
+    off_cpu = simulate_encoder_ms is not None or device.startswith("cuda")
+    ceiling = min(render_fps, enc_ips) if off_cpu else 1.0 / (1.0 / render_fps + 1.0 / enc_ips)
+    rule = "min(R, E)" if off_cpu else "1/(1/R + 1/E)"
+    serial = 1.0 / (1.0 / render_fps + 1.0 / enc_ips)
 
-    say("naive loop")
-    naive = _single_env_rate(lambda: make_pvr_env(**dataclasses.asdict(cfg)), seconds)
-    rows.append(Row("naive: 1 env, encode every step", naive, naive, "batch-1 encoder call per step"))
+    naive = None
+    if "naive" in rows_wanted:
+        say("naive loop")
+        naive = _single_env_rate(lambda: wrap_features(MetaWorldPixelEnv(**cfg.pixel_kwargs()), cfg, encoder), seconds)
+        rows.append(Row("naive: 1 env, encode every step", naive, naive, "batch-1 encoder call per step"))
 
-    say(f"batched pipeline ({num_envs} envs)")
-    vec = PVRVectorEnv(cfg, num_envs, encoder=encoder)
-    v_steps = _vector_rate(vec, num_envs, seconds)
-    vec.close()
-    pipe_fps = v_steps * num_envs
-    on_gpu = device.startswith("cuda")
-    ceiling = min(render_fps, enc_ips) if on_gpu else 1.0 / (1.0 / render_fps + 1.0 / enc_ips)
-    rule = "min(R, E)" if on_gpu else "1/(1/R + 1/E)"
-    rows.append(
-        Row(
-            f"batched pipeline, {num_envs} envs",
-            v_steps,
-            pipe_fps,
-            f"{pipe_fps / ceiling:.0%} of ceiling {ceiling:.1f} = {rule}; {pipe_fps / naive:.1f}x naive",
+    def note(fps: float) -> str:
+        text = f"{fps / ceiling:.0%} of {rule} = {ceiling:.1f}"
+        if off_cpu:
+            text += f"; render-then-encode bound 1/(1/R + 1/E) = {serial:.1f}"
+        return text + (f"; {fps / naive:.1f}x naive" if naive else "")
+
+    if "batched" in rows_wanted:
+        say(f"batched pipeline ({num_envs} envs)")
+        vec = PVRVectorEnv(cfg, num_envs, encoder=encoder)
+        v_steps = closed_loop_rate([vec], act, seconds)
+        vec.close()
+        rows.append(
+            Row(f"batched pipeline, {num_envs} envs (render, then encode)", v_steps / num_envs, v_steps, note(v_steps))
         )
-    )
-    del gym
+
+    if "overlapped" in rows_wanted and num_envs >= 2:
+        sizes = group_sizes(num_envs, 2)
+        say(f"overlapped pipeline (groups of {' + '.join(map(str, sizes))})")
+        groups = [PVRVectorEnv(cfg, n, encoder=encoder) for n in sizes]
+        o_steps = closed_loop_rate(groups, act, seconds)
+        for g in groups:
+            g.close()
+        name = f"overlapped pipeline, {num_envs} envs in groups of {' + '.join(map(str, sizes))}"
+        rows.append(Row(name, o_steps / num_envs, o_steps, note(o_steps)))
     return rows
+
+
+ROWS = ("physics", "pixel", "render", "encoder", "naive", "batched", "overlapped")
 
 
 def _rendered_frames(cfg: PVREnvConfig, n: int) -> np.ndarray:

@@ -33,7 +33,7 @@ from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from .config import PVREnvConfig
-from .envs.pixel_env import MetaWorldPixelEnv
+from .envs.pixel_env import make_pixel_env
 from .observation import ObservationBuilder
 from .wrappers.features import encode_images
 from .wrappers.history import FeatureHistory
@@ -107,6 +107,40 @@ def _is_video(encoder, cfg: PVREnvConfig) -> bool:
     return encoder.is_video if encoder is not None else encoders.get_spec(cfg.pvr).frames > 1
 
 
+def render_devices_for(spec: str | list[int] | tuple[int, ...] | None, num_envs: int) -> list[int | None]:
+    """The EGL device of each render worker (None: MuJoCo's default choice).
+
+    ``spec``: ``None`` or ``"auto"`` spreads the workers round-robin over the visible CUDA GPUs when
+    there are several, ``MUJOCO_GL=egl`` and ``MUJOCO_EGL_DEVICE_ID`` is unset (CUDA ordinal i taken
+    as EGL device i, which holds where ``CUDA_VISIBLE_DEVICES`` is unset; pass ids otherwise);
+    ``"none"`` leaves every worker to MuJoCo; ``"0,1"`` or ``[0, 1]`` names EGL devices.
+
+    >>> render_devices_for("0,1", 3)
+    [0, 1, 0]
+    """
+    if spec is None or spec == "auto":
+        if os.environ.get("MUJOCO_GL") != "egl" or os.environ.get("MUJOCO_EGL_DEVICE_ID") is not None:
+            return [None] * num_envs
+        import torch
+
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        return [i % count for i in range(num_envs)] if count > 1 else [None] * num_envs
+    if spec == "none":
+        return [None] * num_envs
+    try:
+        ids = [int(x) for x in (spec.split(",") if isinstance(spec, str) else spec)]
+    except (TypeError, ValueError):
+        raise ValueError(f"render_devices must be 'auto', 'none' or EGL device ids like '0,1', got {spec!r}") from None
+    if not ids or min(ids) < 0:
+        raise ValueError(f"render_devices needs non-negative EGL device ids, got {spec!r}")
+    if os.environ.get("MUJOCO_GL") != "egl":
+        raise ValueError(
+            f"render_devices={spec!r} picks EGL devices, but MUJOCO_GL is {os.environ.get('MUJOCO_GL')!r}; "
+            "set MUJOCO_GL=egl before importing pvr_gym"
+        )
+    return [ids[i % len(ids)] for i in range(num_envs)]
+
+
 WORKER_PRELOAD = ["pvr_gym.envs.pixel_env"]  # all a render worker needs: MuJoCo, MetaWorld, no torch
 
 
@@ -155,6 +189,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         context: multiprocessing start method for the workers.
         max_concurrency: at most this many workers step at once (defaults to the CPU count).
         encoder: reuse an already loaded encoder.
+        render_devices: which EGL device each render worker uses (see :func:`render_devices_for`).
     """
 
     def __init__(
@@ -165,6 +200,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         context: str | None = None,
         max_concurrency: int | None = None,
         encoder=None,
+        render_devices: str | list[int] | None = None,
     ):
         from .factory import encoder_for
 
@@ -182,11 +218,12 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         self.num_envs = int(num_envs)
         self.encoder = encoder if encoder is not None else encoder_for(cfg)
         concurrency = max_concurrency or min(self.num_envs, os.cpu_count() or 1)
-        env_fn = functools.partial(MetaWorldPixelEnv, **cfg.pixel_kwargs())
+        self.render_devices = render_devices_for(render_devices, self.num_envs)
+        env_fns = [functools.partial(make_pixel_env, d, **cfg.pixel_kwargs()) for d in self.render_devices]
         context = context or default_context()
         with workers_without_main():
             self.pixel_envs = AsyncVectorEnv(
-                [env_fn] * self.num_envs,
+                env_fns,
                 shared_memory=True,
                 copy=False,
                 context=context,
@@ -220,7 +257,17 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         return self.pipeline.observe(feats), info
 
     def step(self, actions):
-        pixel_obs, reward, terminated, truncated, info = self.pixel_envs.step(actions)
+        self.step_async(actions)
+        return self.step_wait()
+
+    def step_async(self, actions) -> None:
+        """Send the actions to the render workers and return at once (they step and render while the
+        caller does something else, e.g. encodes another group: see :mod:`pvr_gym.overlap`)."""
+        self.pixel_envs.step_async(actions)
+
+    def step_wait(self):
+        """Wait for the workers' frames, encode them, and return what :meth:`step` returns."""
+        pixel_obs, reward, terminated, truncated, info = self.pixel_envs.step_wait()
         done = np.logical_or(terminated, truncated)
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             feats = self.pipeline.features(pixel_obs, reset_mask=self._autoreset)
@@ -272,8 +319,10 @@ def make_pvr_vector_env(num_envs: int = 1, **kwargs: Any) -> PVRVectorEnv:
     """Vector entry point of every ``PVR-*`` id (``gym.make_vec``).
 
     Extra keyword arguments besides the env options: ``autoreset_mode``, ``context``,
-    ``max_concurrency``.
+    ``max_concurrency``, ``render_devices``.
     """
-    vector_opts = {k: kwargs.pop(k) for k in ("autoreset_mode", "context", "max_concurrency") if k in kwargs}
+    vector_opts = {
+        k: kwargs.pop(k) for k in ("autoreset_mode", "context", "max_concurrency", "render_devices") if k in kwargs
+    }
     cfg = PVREnvConfig.from_kwargs(**kwargs)
     return PVRVectorEnv(cfg, num_envs, **vector_opts)
