@@ -31,6 +31,19 @@ def _add_throughput_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--render-profile", default="benchmark", help="benchmark (shadows) or fast")
     p.add_argument("--device", default="cpu")
     p.add_argument("--dtype", default="fp32", help="fp32, bf16 or fp16")
+    p.add_argument(
+        "--simulate-encoder-ms",
+        type=float,
+        default=None,
+        metavar="MS",
+        help="replace the encoder by one that sleeps MS per batch of --num-envs frames (no CPU, like an accelerator)",
+    )
+    p.add_argument(
+        "--rows",
+        default=None,
+        help="comma-separated rows to measure (physics, pixel, render, encoder, naive, batched, overlapped); "
+        "render and encoder are always measured",
+    )
 
 
 def _throughput(args: argparse.Namespace) -> None:
@@ -50,6 +63,8 @@ def _throughput(args: argparse.Namespace) -> None:
         device=args.device,
         dtype=args.dtype,
         progress=lambda msg: print(f"  measuring {msg} ...", file=sys.stderr, flush=True),
+        simulate_encoder_ms=args.simulate_encoder_ms,
+        rows_wanted=None if args.rows is None else tuple(r.strip() for r in args.rows.split(",") if r.strip()),
     )
     print(format_table(rows))
 
@@ -275,7 +290,10 @@ def _bench(args: argparse.Namespace) -> None:
         f"{len(suite.conditions)} condition(s), {suite.episodes} episodes each; PVR {args.pvr}; results in {out}",
         flush=True,
     )
-    summary = run_suite(suite, out, pvr=args.pvr, device=args.device, ray_address=args.ray, progress=_say)
+    summary = run_suite(
+        suite, out, pvr=args.pvr, device=args.device, ray_address=args.ray, progress=_say, dtype=args.dtype,
+        tasks=_csv(args.tasks), methods=_csv(args.methods), seeds=_csv(args.seeds, int, "--seeds"),
+    )  # fmt: skip
     print(tables(summary))
     runs = json.loads((out / "timings.json").read_text())["runs"]
     print("\nwall time per stage (this run): " + ", ".join(f"{k} {v:.0f} s" for k, v in runs[-1].items()))
@@ -290,6 +308,29 @@ def _bench(args: argparse.Namespace) -> None:
         print(f"\ncompared with {ref_path}:\n{report.format()}")
         if report.verdict in ("different", "incomplete"):
             raise RuntimeError(f"this install does not reproduce {ref_path.name} ({report.verdict})")
+
+
+def _doctor(args: argparse.Namespace) -> int:
+    from .doctor import exit_code, format_checks, run_checks
+
+    checks = run_checks(
+        render_profiles=tuple(p.strip() for p in args.render_profiles.split(",") if p.strip()),
+        verify_weights=not args.no_verify,
+        progress=lambda m: print(f"  checking {m} ...", file=sys.stderr, flush=True),
+    )
+    print(format_checks(checks))
+    if args.json:
+        Path(args.json).write_text(json.dumps([c.__dict__ for c in checks], indent=1))
+    return exit_code(checks)
+
+
+def _csv(text: str | None, kind=str, option: str = ""):
+    if text is None:
+        return None
+    try:
+        return [kind(x.strip()) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"{option} takes comma-separated integers, got {text!r}") from None
 
 
 def _report(args: argparse.Namespace) -> None:
@@ -411,11 +452,19 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="run a benchmark suite (resumable) and print results with CIs")
     bench.add_argument("--suite", default="quick", help="smoke, quick, standard or paper")
     bench.add_argument("--pvr", default="efficientnet-lite2")
-    bench.add_argument("--device", default="cpu")
+    bench.add_argument("--device", default="cpu", help="encoder device: cpu, cuda, cuda:1, ...")
+    bench.add_argument(
+        "--dtype",
+        default=None,
+        help="encoder dtype (default: the suite's, fp32); bf16 on a GPU. One per results folder",
+    )
     bench.add_argument("--out", default=None, help="results folder (default results/<suite>-<pvr>)")
     bench.add_argument(
         "--ray", default=None, help="run jobs on Ray: 'local' for a local instance, or an address ('auto')"
     )
+    bench.add_argument("--tasks", default=None, help="run only these tasks of the suite (comma-separated)")
+    bench.add_argument("--methods", default=None, help="run only these methods, e.g. global+te,afa+te")
+    bench.add_argument("--seeds", default=None, help="run only these training seeds, e.g. 0")
     bench.add_argument(
         "--check", action="store_true", help="then compare the records with the committed reference submission"
     )
@@ -423,6 +472,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--reference", default=None, help="reference submission for --check (default: the committed one)"
     )
     bench.set_defaults(func=_bench)
+
+    doc = sub.add_parser("doctor", help="GL backend, render speed, torch / accelerator, PVR weights; remedies")
+    doc.add_argument("--render-profiles", default="fast,benchmark", help="profiles to time (comma-separated)")
+    doc.add_argument("--no-verify", action="store_true", help="do not hash weights files other than the default's")
+    doc.add_argument("--json", default=None, help="also write the checks to this JSON file")
+    doc.set_defaults(func=_doctor)
 
     rep = sub.add_parser("report", help="tables and plots from a results folder")
     rep.add_argument("folder")
@@ -470,14 +525,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        args.func(args)
+        code = args.func(args)
     except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError, RuntimeError) as exc:
         # Bad input: say what was wrong and what is valid, without a traceback (PVR_GYM_DEBUG=1 shows it).
         if os.environ.get("PVR_GYM_DEBUG"):
             raise
         print(f"pvr-gym: error: {exc}", file=sys.stderr)
         return 2
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":

@@ -212,3 +212,41 @@ def test_statistics_agree_with_rliable_on_the_same_scores():
     # Different random draws: the percentile intervals agree to Monte-Carlo error, not bit for bit.
     assert ours["mean"][1] == pytest.approx(mean_lo, abs=0.02) and ours["mean"][2] == pytest.approx(mean_hi, abs=0.02)
     assert ours["iqm"][1] == pytest.approx(iqm_lo, abs=0.03) and ours["iqm"][2] == pytest.approx(iqm_hi, abs=0.03)
+
+
+def test_progress_eta_prices_episodes_while_they_run(monkeypatch):
+    """Mid-evaluation, the ETA counts the episodes still to run at the seconds per episode so far."""
+    import types
+
+    from pvr_gym.bench import progress
+
+    clock = [0.0]
+    monkeypatch.setattr(progress.time, "perf_counter", lambda: clock[0])
+    lines: list[str] = []
+    p = progress.SuiteProgress(total_tasks=1, total_trainings=1, total_episodes=10, write=lines.append)
+    p.begin("prepare"), clock.__setitem__(0, 100.0), p.end("prepare")
+    p.begin("train"), clock.__setitem__(0, 120.0), p.end("train")
+    p.begin("episode")
+    clock[0] = 140.0
+    p.episodes("BinPicking global s0 clean", [types.SimpleNamespace(success=True)] * 4)  # 5 s per episode
+    assert p.eta() == 6 * 5.0
+    assert "episodes 4/10 (4 successes)" in lines[-1] and "~0:30 left" in lines[-1]
+    clock[0] = 170.0
+    p.end("episode", count=0)
+    assert p.spent["episode"] == 50.0 and p.done["episode"] == 4
+
+
+def test_a_suite_slice_runs_only_the_named_jobs_and_names_bad_choices():
+    from pvr_gym.bench import get_suite
+    from pvr_gym.bench.jobs import job_list
+    from pvr_gym.bench.progress import SuiteProgress
+
+    paper = get_suite("paper")
+    jobs = job_list(paper, tasks=["BinPicking"], methods=["global+te", "afa+te"], seeds=[0])
+    assert [(t, m.name, s) for t, m, s in jobs] == [("BinPicking", "global+te", 0), ("BinPicking", "afa+te", 0)]
+    tracker = SuiteProgress.for_suite(paper, set(), lambda _m: None, jobs)
+    assert tracker.total == {"prepare": 1, "train": 2, "episode": 2 * 3 * 20}
+    with pytest.raises(ValueError, match=r"method\(s\) \['afa'\] not in suite 'paper'; valid: global, global\+flare"):
+        job_list(paper, methods=["afa"])
+    with pytest.raises(ValueError, match=r"seed\(s\) \[9\]"):
+        job_list(paper, seeds=[9])

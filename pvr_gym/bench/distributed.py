@@ -15,20 +15,23 @@ from pathlib import Path
 from .suites import Method, Suite
 
 
-def _prepare(suite: Suite, task: str, pvr: str, device: str) -> float:
+def _prepare(suite: Suite, task: str, pvr: str, device: str, dtype: str | None = None) -> float:
     from .. import encoders
     from .jobs import prepare_task
 
     t0 = time.perf_counter()
-    prepare_task(suite, task, encoders.load(pvr, device=device))
+    prepare_task(suite, task, encoders.load(pvr, device=device, dtype=dtype or suite.dtype))
     return time.perf_counter() - t0
 
 
-def _job(suite: Suite, task: str, method: Method, seed: int, out: str, pvr: str, device: str) -> dict[str, float]:
+def _job(
+    suite: Suite, task: str, method: Method, seed: int, out: str, pvr: str, device: str, dtype: str | None = None
+) -> dict[str, float]:
     from .jobs import run_job
 
     timings: dict[str, float] = {}
-    run_job(suite, task, method, seed, out, pvr, device, timings, log_name=f"{task}-{method.name}-s{seed}")
+    run_job(suite, task, method, seed, out, pvr, device, timings, log_name=f"{task}-{method.name}-s{seed}",
+            dtype=dtype)  # fmt: skip
     return timings
 
 
@@ -41,6 +44,7 @@ def run_jobs_on_ray(
     address: str,
     progress: Callable[[str], None] | None = None,
     num_cpus: int | None = None,
+    dtype: str | None = None,
 ) -> dict[str, float]:
     try:
         import ray
@@ -57,10 +61,10 @@ def run_jobs_on_ray(
         prepare = ray.remote(_prepare)
         job = ray.remote(_job)
         t0 = time.perf_counter()
-        ray.get([prepare.remote(suite, t, pvr, device) for t in suite.tasks])
+        ray.get([prepare.remote(suite, t, pvr, device, dtype) for t in suite.tasks])
         timings = {"prepare (collect + extract)": time.perf_counter() - t0}
         say(f"prepared {len(suite.tasks)} task(s); running {len(jobs)} jobs on Ray")
-        pending = [job.remote(suite, t, m, s, str(out), pvr, device) for t, m, s in jobs]
+        pending = [job.remote(suite, t, m, s, str(out), pvr, device, dtype) for t, m, s in jobs]
         for part in ray.get(pending):
             for stage, secs in part.items():
                 timings[f"{stage} (sum over jobs)"] = timings.get(f"{stage} (sum over jobs)", 0.0) + secs

@@ -27,10 +27,12 @@ RESULTS_SCHEMA = "pvr-gym/results"
 RESULTS_SCHEMA_VERSION = 1
 
 
-def machine_info(device: str) -> dict[str, Any]:
+def machine_info(device: str, dtype: str | None = None) -> dict[str, Any]:
     import torch
 
     info = {"platform": platform.platform(), "cpus": os.cpu_count(), "device": device, "torch": torch.__version__}
+    if dtype is not None:
+        info["dtype"] = dtype
     if device.startswith("cuda") and torch.cuda.is_available():
         info["gpu"] = torch.cuda.get_device_name(0)
     return info
@@ -76,6 +78,7 @@ class ResultsFolder:
         weights_sha256: str | None,
         device: str,
         log_name: str | None = None,
+        dtype: str | None = None,
     ):
         from ..data.demos import package_versions
 
@@ -88,7 +91,7 @@ class ResultsFolder:
             "suite": {"name": suite.name, "version": suite.version, "hash": suite.hash, "definition": suite.to_dict()},
             "pvr": {"name": pvr, "weights_sha256": weights_sha256},
             "versions": package_versions(),
-            "machine": machine_info(device),
+            "machine": machine_info(device, dtype or suite.dtype),
         }
         if meta_path.exists():
             old = json.loads(meta_path.read_text())
@@ -97,6 +100,12 @@ class ResultsFolder:
                     f"{self.path} holds results of suite {old['suite']['name']!r} v{old['suite']['version']} "
                     f"(hash {old['suite']['hash'][:12]}), not {suite.name!r} v{suite.version} ({suite.hash[:12]}); "
                     "use another --out folder"
+                )
+            old_dtype = old.get("machine", {}).get("dtype", suite.dtype)
+            if old_dtype != (dtype or suite.dtype):
+                raise ValueError(
+                    f"{self.path} holds results encoded in {old_dtype}, not {dtype or suite.dtype}: features differ "
+                    "between dtypes, so one folder holds one; use another --out folder (or the same --dtype)"
                 )
             if old["pvr"] != meta["pvr"]:
                 raise ValueError(
@@ -190,6 +199,7 @@ def run_job(
     log_name: str | None = None,
     tracker: SuiteProgress | None = None,
     prepared: Callable[[], tuple] | None = None,
+    dtype: str | None = None,
 ) -> int:
     """One (task, method, seed) job: demos and features from the caches (or ``prepared()``), train
     (unless done), evaluate every condition's missing episodes. Returns how many episodes it
@@ -200,8 +210,9 @@ def run_job(
 
     timings = timings if timings is not None else {}
     say = progress or (lambda _m: None)
-    enc = encoders.load(pvr, device=device, dtype=suite.dtype)
-    results = ResultsFolder(out, suite, pvr, enc.weights_sha256, device, log_name)
+    dtype = dtype or suite.dtype  # the suite's, unless overridden (bf16 on a GPU)
+    enc = encoders.load(pvr, device=device, dtype=dtype)
+    results = ResultsFolder(out, suite, pvr, enc.weights_sha256, device, log_name, dtype=dtype)
     horizon = suite.horizon or get_task(task).horizon
     todo = [
         (c, s)
@@ -242,7 +253,7 @@ def run_job(
             tracker.say(
                 f"trained {label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
             )
-    env_base = cfg.env_config(task=task, pvr=pvr, device=device, dtype=suite.dtype, camera=suite.camera,
+    env_base = cfg.env_config(task=task, pvr=pvr, device=device, dtype=dtype, camera=suite.camera,
                               image_size=suite.image_size, render_profile=suite.render_profile)  # fmt: skip
     evaluated = 0
     for condition in suite.conditions:
@@ -271,11 +282,13 @@ def run_job(
                 ]
             )
 
+        if tracker is not None:
+            tracker.begin("episode")
         records, secs = timed("evaluate", lambda env_cfg=env_cfg, seeds=seeds, log=log: evaluate(
             policy, env_cfg, seeds, num_envs=suite.num_envs, on_records=log))  # fmt: skip
         evaluated += len(records)
         if tracker is not None:
-            tracker.charge("episode", secs)
+            tracker.end("episode", count=0)  # episodes were counted as they ended
             wins = sum(r.success for r in records)
             tracker.say(f"evaluated {label} {condition.name}: {wins}/{len(records)} successes in {secs:.0f} s")
     return evaluated
@@ -287,5 +300,27 @@ def _condition_kwargs(c: Condition) -> dict[str, Any]:
     return {"perturbation": c.perturbation, "split": c.split, "level": c.level}
 
 
-def job_list(suite: Suite) -> list[tuple[str, Method, int]]:
-    return [(t, m, s) for t in suite.tasks for s in suite.seeds for m in suite.methods]
+def job_list(
+    suite: Suite,
+    tasks: list[str] | None = None,
+    methods: list[str] | None = None,
+    seeds: list[int] | None = None,
+) -> list[tuple[str, Method, int]]:
+    """The suite's (task, method, seed) jobs, optionally only some tasks / methods / seeds (a slice:
+    the rest can be run later into the same folder)."""
+
+    def check(kind: str, asked, valid) -> None:
+        bad = [x for x in asked or [] if x not in valid]
+        if bad:
+            raise ValueError(f"{kind} {bad} not in suite {suite.name!r}; valid: {', '.join(map(str, valid))}")
+
+    check("task(s)", tasks, suite.tasks)
+    check("method(s)", methods, [m.name for m in suite.methods])
+    check("seed(s)", seeds, suite.seeds)
+    return [
+        (t, m, s)
+        for t in suite.tasks
+        for s in suite.seeds
+        for m in suite.methods
+        if (tasks is None or t in tasks) and (methods is None or m.name in methods) and (seeds is None or s in seeds)
+    ]

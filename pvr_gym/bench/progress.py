@@ -41,19 +41,23 @@ class SuiteProgress:
         self._unit_start: dict[str, float] = {}
 
     @classmethod
-    def for_suite(cls, suite, done_keys: set | None = None, write: Callable[[str], None] = print) -> SuiteProgress:
-        """Totals for ``suite``; episodes already in ``done_keys`` (a resumed run) are not counted."""
+    def for_suite(
+        cls, suite, done_keys: set | None = None, write: Callable[[str], None] = print, jobs: list | None = None
+    ) -> SuiteProgress:
+        """Totals for ``suite`` (or its ``jobs``, a slice); episodes already in ``done_keys`` (a resumed
+        run) are not counted."""
         done_keys = done_keys or set()
+        jobs = (
+            jobs if jobs is not None else [(t, m, s) for t in suite.tasks for s in suite.seeds for m in suite.methods]
+        )
         episodes = sum(
             1
-            for t in suite.tasks
-            for s in suite.seeds
-            for m in suite.methods
+            for t, m, s in jobs
             for c in suite.conditions
             for e in suite.episode_seeds(s)
             if (t, m.name, s, c.name, e) not in done_keys
         )
-        return cls(len(suite.tasks), len(suite.tasks) * len(suite.seeds) * len(suite.methods), episodes, write)
+        return cls(len({t for t, _, _ in jobs}), len(jobs), episodes, write)
 
     # -- timing of units ---------------------------------------------------------------------
     def begin(self, kind: str) -> None:
@@ -65,9 +69,12 @@ class SuiteProgress:
             self.spent[kind] += time.perf_counter() - t0
         self.done[kind] += count
 
-    def charge(self, kind: str, seconds: float) -> None:
-        """Time spent on units counted elsewhere (episodes are counted as they finish)."""
-        self.spent[kind] += seconds
+    def _charge_so_far(self, kind: str) -> None:
+        """Move the time since ``begin(kind)`` (or the last charge) into ``spent``: live per-unit prices."""
+        if kind in self._unit_start:
+            now = time.perf_counter()
+            self.spent[kind] += now - self._unit_start[kind]
+            self._unit_start[kind] = now
 
     def skip(self, kind: str, count: int = 1) -> None:
         """Units that needed no work (a cached demo set, an already trained policy)."""
@@ -95,6 +102,7 @@ class SuiteProgress:
 
     def episodes(self, label: str, records) -> None:
         self.successes += sum(bool(r.success) for r in records)
+        self._charge_so_far("episode")
         self.done["episode"] += len(records)
         self.say(f"evaluate {label}", force=False)
 

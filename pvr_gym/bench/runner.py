@@ -43,6 +43,10 @@ def run_suite(
     device: str = "cpu",
     ray_address: str | None = None,
     progress: Callable[[str], None] | None = None,
+    dtype: str | None = None,
+    tasks: list[str] | None = None,
+    methods: list[str] | None = None,
+    seeds: list[int] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) every job of ``suite``; then compute and write ``summary.json``.
 
@@ -56,17 +60,19 @@ def run_suite(
     for t in suite.tasks:
         get_task(t)
     encoders.get_spec(pvr)  # unknown names fail before any work
-    all_jobs = job_list(suite)
+    all_jobs = job_list(suite, tasks, methods, seeds)
     timings: dict[str, float] = {}
     start = time.perf_counter()
     if ray_address is not None:
         from .distributed import run_jobs_on_ray
 
-        timings.update(run_jobs_on_ray(suite, all_jobs, out, pvr, device, ray_address, progress))
+        timings.update(run_jobs_on_ray(suite, all_jobs, out, pvr, device, ray_address, progress, dtype=dtype))
     else:
         done = all_records(Path(out)) if (Path(out) / "meta.json").exists() else []
-        tracker = SuiteProgress.for_suite(suite, {_record_key(r) for r in done}, progress or (lambda _m: None))
-        encoder = encoders.load(pvr, device=device, dtype=suite.dtype)
+        tracker = SuiteProgress.for_suite(
+            suite, {_record_key(r) for r in done}, progress or (lambda _m: None), all_jobs
+        )
+        encoder = encoders.load(pvr, device=device, dtype=dtype or suite.dtype)
         prepared: dict[str, tuple] = {}
 
         def prepare(task: str) -> tuple:  # once per task, and only for tasks with work left
@@ -76,7 +82,7 @@ def run_suite(
 
         for task, method, seed in all_jobs:
             run_job(suite, task, method, seed, out, pvr, device, timings, tracker=tracker,
-                    prepared=lambda task=task: prepare(task))  # fmt: skip
+                    prepared=lambda task=task: prepare(task), dtype=dtype)  # fmt: skip
         tracker.say("all jobs done")
     timings["total"] = time.perf_counter() - start
     return finalize(out, timings)

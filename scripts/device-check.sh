@@ -1,0 +1,95 @@
+#!/usr/bin/env bash
+# One prepared device check: everything pvr-gym can only learn on a GPU machine, in <= 8 minutes on
+# one H100-class GPU with 16 CPU cores, written to one folder.
+#
+#   bash scripts/device-check.sh [--out DIR] [--dry-run]
+#
+# Steps (each under its own time limit; a step that fails or times out is recorded and the rest run):
+#   1. pvr-gym doctor (GL vendor/renderer, ms per render, torch/CUDA, GPU memory, bf16, weights)
+#   2. the GPU tests (pytest -m gpu: CUDA features vs CPU features, vector env on CUDA, overlap on CUDA)
+#   3. pvr-gym throughput --device cuda for EfficientNet-Lite2, random-weight ViT-B/16 and ResNet-50:
+#      render workers (R), encoder (E), naive, batched (render, then encode) and overlapped pipelines
+#   4. a slice of the paper suite: BinPicking, global+te and afa+te, seed 0, on cuda in bf16
+#      (resumable: rerunning the script continues it)
+# --dry-run runs on a CPU-only machine: the GPU tests skip, the throughput uses a simulated encoder
+# (no CPU, like an accelerator) at a small size, and the paper slice is skipped. The tests run it.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+
+OUT=device-check
+DRY=0
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --out) OUT=$2; shift 2 ;;
+    --dry-run) DRY=1; shift ;;
+    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    *) echo "device-check: unknown argument '$1' (valid: --out DIR, --dry-run)" >&2; exit 2 ;;
+  esac
+done
+BIN=${PVR_GYM_VENV:-.venv}/bin
+if [ ! -x "$BIN/pvr-gym" ]; then
+  echo "device-check: $BIN/pvr-gym not found; run bash scripts/setup.sh first" >&2
+  exit 2
+fi
+mkdir -p "$OUT"
+: > "$OUT/steps.tsv"
+FAILED=0
+
+step() {  # step NAME SECONDS COMMAND... : output to $OUT/NAME.txt, one line in steps.tsv
+  local name=$1 limit=$2; shift 2
+  local start rc
+  start=$(date +%s)
+  echo "[device-check] $name (limit ${limit}s): $*"
+  timeout "$limit" "$@" > "$OUT/$name.txt" 2>&1
+  rc=$?
+  printf '%s\t%s\t%s\n' "$name" "$rc" "$(( $(date +%s) - start ))" >> "$OUT/steps.tsv"
+  if [ "$rc" != 0 ]; then
+    FAILED=1
+    echo "[device-check] $name: exit $rc (see $OUT/$name.txt)"
+  fi
+}
+
+if [ "$DRY" = 1 ]; then
+  DEVICE=cpu; DTYPE=fp32; ENVS=2; SECONDS_PER_ROW=1; PVRS=(efficientnet-lite2)
+  SIM=(--simulate-encoder-ms 20)
+else
+  DEVICE=cuda; DTYPE=bf16; ENVS=8; SECONDS_PER_ROW=3; PVRS=(efficientnet-lite2 random-vitb16 random-rn50)
+  SIM=()
+fi
+
+step doctor 90 "$BIN/pvr-gym" doctor --no-verify --json "$OUT/doctor.json"
+step gpu-tests 150 "$BIN/python" -m pytest -q -m gpu tests/test_gpu.py -p no:cacheprovider
+for pvr in "${PVRS[@]}"; do
+  step "throughput-$pvr" 100 "$BIN/pvr-gym" throughput --pvr "$pvr" --device "$DEVICE" --dtype "$DTYPE" \
+    --num-envs "$ENVS" --render-profile fast --seconds "$SECONDS_PER_ROW" \
+    --rows render,encoder,naive,batched,overlapped "${SIM[@]}"
+done
+if [ "$DRY" = 1 ]; then
+  printf 'paper-slice\tskipped (dry run: needs a GPU)\t0\n' >> "$OUT/steps.tsv"
+else
+  step paper-slice 210 "$BIN/pvr-gym" bench --suite paper --tasks BinPicking --methods global+te,afa+te \
+    --seeds 0 --device cuda --dtype bf16 --out "$OUT/paper-slice"
+fi
+
+{
+  echo "# pvr-gym device check ($(date -u +%Y-%m-%dT%H:%M:%SZ)$( [ "$DRY" = 1 ] && echo ', dry run'))"
+  echo
+  echo "| step | exit | seconds |"
+  echo "|---|---|---:|"
+  while IFS=$'\t' read -r name rc secs; do echo "| $name | $rc | $secs |"; done < "$OUT/steps.tsv"
+  for f in "$OUT"/doctor.txt "$OUT"/throughput-*.txt; do
+    [ -f "$f" ] || continue
+    echo
+    echo "## $(basename "$f" .txt)"
+    echo
+    grep -E '^\||^all needed|^FAILED|^throughput:' "$f"
+  done
+  if [ -f "$OUT/paper-slice.txt" ]; then
+    echo
+    echo "## paper-slice"
+    echo
+    grep -E '^\||wall time|^\[' "$OUT/paper-slice.txt" | tail -n 40
+  fi
+} > "$OUT/summary.md"
+echo "[device-check] wrote $OUT/summary.md"
+exit $FAILED

@@ -1,0 +1,31 @@
+"""The prepared device check runs to completion on a CPU machine in its dry-run mode."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_device_check_dry_run_completes_and_writes_one_folder(tmp_path):
+    out = tmp_path / "dc"
+    venv = Path(sys.executable).parent.parent
+    proc = subprocess.run(
+        ["bash", str(ROOT / "scripts" / "device-check.sh"), "--dry-run", "--out", str(out)],
+        capture_output=True, text=True, timeout=300, env={"PATH": "/usr/bin:/bin", "PVR_GYM_VENV": str(venv),
+                                                          "HOME": str(tmp_path)},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    summary = (out / "summary.md").read_text()
+    steps = [line.split("\t") for line in (out / "steps.tsv").read_text().splitlines()]
+    assert [s[0] for s in steps] == ["doctor", "gpu-tests", "throughput-efficientnet-lite2", "paper-slice"]
+    assert all(s[1] == "0" for s in steps[:3]) and steps[3][1].startswith("skipped")
+    assert "overlapped pipeline, 2 envs in groups of 1 + 1" in summary and "of min(R, E)" in summary
+    assert "llvmpipe" in summary or "cuda:0" in summary
+
+
+def test_device_check_rejects_an_unknown_argument():
+    proc = subprocess.run(["bash", str(ROOT / "scripts" / "device-check.sh"), "--fast"], capture_output=True, text=True)
+    assert proc.returncode == 2 and "unknown argument '--fast' (valid: --out DIR, --dry-run)" in proc.stderr
