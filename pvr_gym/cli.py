@@ -324,6 +324,19 @@ def _doctor(args: argparse.Namespace) -> int:
     return exit_code(checks)
 
 
+def _probe(args: argparse.Namespace) -> None:
+    from .probe import format_table, run_probe
+
+    pvrs = _csv(args.pvr)
+    result = run_probe(
+        args.task, pvrs, demos=args.demos, out=args.out, render_profile=args.render_profile,
+        image_size=args.image_size, device=args.device, held_out=args.held_out, k=args.k, progress=_say,
+    )  # fmt: skip
+    print(f"{result['task']}: {result['demos']} demos, scores on held-out episodes")
+    print(format_table(result["scores"]))
+    print(f"wrote {Path(args.out) / 'probe.json'} and {Path(args.out) / 'pca.png'}")
+
+
 def _csv(text: str | None, kind=str, option: str = ""):
     if text is None:
         return None
@@ -472,6 +485,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--reference", default=None, help="reference submission for --check (default: the committed one)"
     )
     bench.set_defaults(func=_bench)
+
+    pr = sub.add_parser("probe", help="temporal entanglement of PVRs on expert demos (no policy training)")
+    pr.add_argument("--task", default="BinPicking")
+    pr.add_argument("--pvr", default="efficientnet-lite2", help="one or more PVRs, comma-separated")
+    pr.add_argument("--demos", type=int, default=25, help="expert demos (the last 20%% are held out)")
+    pr.add_argument("--held-out", type=int, default=None, help="held-out episodes (default 20%% of --demos)")
+    pr.add_argument("--k", type=int, default=5, help="neighbours for the k-NN action estimate")
+    pr.add_argument("--render-profile", default="fast")
+    pr.add_argument("--image-size", type=int, default=None, help="default: the task table's")
+    pr.add_argument("--device", default="cpu")
+    pr.add_argument("--out", default="probe")
+    pr.set_defaults(func=_probe)
 
     doc = sub.add_parser("doctor", help="GL backend, render speed, torch / accelerator, PVR weights; remedies")
     doc.add_argument("--render-profiles", default="fast,benchmark", help="profiles to time (comma-separated)")
