@@ -337,6 +337,18 @@ def _probe(args: argparse.Namespace) -> None:
     print(f"wrote {Path(args.out) / 'probe.json'} and {Path(args.out) / 'pca.png'}")
 
 
+def _attention(args: argparse.Namespace) -> None:
+    from .attention import attention_maps, plot_strip
+
+    options = {"image_size": args.image_size} if args.image_size else {}
+    rollouts = attention_maps(args.policy, args.task, args.episode_seed, args.perturbation, args.frames, **options)
+    title = f"{args.task}, start {args.episode_seed}: AFA attention per head ({Path(args.policy).name})"
+    path = plot_strip(rollouts, args.out, title)
+    for r in rollouts:
+        print(f"{r.condition}: steps {r.steps}, {'success' if r.success else 'no success'}")
+    print(f"wrote {path}")
+
+
 def _csv(text: str | None, kind=str, option: str = ""):
     if text is None:
         return None
@@ -497,6 +509,16 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--device", default="cpu")
     pr.add_argument("--out", default="probe")
     pr.set_defaults(func=_probe)
+
+    at = sub.add_parser("attention", help="PNG strip of an AFA policy's attention, clean next to perturbed")
+    at.add_argument("--policy", required=True, help="a saved policy folder (policy.json + policy.pt), afa head")
+    at.add_argument("--task", default="BinPicking")
+    at.add_argument("--episode-seed", type=int, default=0)
+    at.add_argument("--perturbation", default=None, help="e.g. texture: a second row group in that scene")
+    at.add_argument("--frames", type=int, default=6, help="evenly spaced steps to show")
+    at.add_argument("--image-size", type=int, default=None, help="default: the policy's env")
+    at.add_argument("--out", default="attention.png")
+    at.set_defaults(func=_attention)
 
     doc = sub.add_parser("doctor", help="GL backend, render speed, torch / accelerator, PVR weights; remedies")
     doc.add_argument("--render-profiles", default="fast,benchmark", help="profiles to time (comma-separated)")

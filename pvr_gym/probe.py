@@ -148,7 +148,7 @@ def plot_pca(panels: dict[str, Sequence[np.ndarray]], path: str | Path, task: st
     import matplotlib.pyplot as plt
 
     names = list(panels)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 4), squeeze=False)
+    fig, axes = plt.subplots(1, len(names), figsize=(4.4 * len(names), 4), squeeze=False, layout="constrained")
     sc = None
     for ax, name in zip(axes[0], names, strict=True):
         proj, var = pca_2d(panels[name])

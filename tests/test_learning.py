@@ -383,3 +383,28 @@ def test_causal_transformer_rolls_out_in_the_env_multitask(demos, encoder, cache
     env_kwargs = {**DEMO, **cfg.env_kwargs(), "pvr": "efficientnet-lite2"}
     records, _ = evaluate(agent, env_kwargs, seeds=[0, 1], num_envs=2)
     assert len(records) == 2 and all(r.steps <= 30 for r in records)
+
+
+def test_attention_strip_of_an_afa_policy_clean_and_perturbed(demos, encoder, cache_root, tmp_path, capsys):
+    from pvr_gym.attention import attention_maps
+    from pvr_gym.cli import main
+
+    cache = extract_features(demos, encoder, tokens=True, root=cache_root)
+    cfg = TrainConfig(head="afa", temporal="te", n_batches=3, batch_size=16, horizon=12, net_arch=(16,),
+                      head_kwargs={"embed_dim": 16, "num_heads": 2})  # fmt: skip
+    policy, _ = train_bc(demos, cache, cfg)
+    env_cfg = cfg.env_config(**DEMO, pvr="efficientnet-lite2")
+    save_policy(tmp_path / "afa", policy, cfg, {"env": env_cfg.to_dict()})
+    clean, perturbed = attention_maps(tmp_path / "afa", "DrawerOpen", 3, "texture", n_frames=3)
+    assert (clean.condition, perturbed.condition) == ("clean", "texture")
+    assert clean.steps == [0, 6, 11] or clean.success
+    assert clean.attention[0].shape == (2, 7, 7)  # 2 heads over the 7 x 7 token grid (frames resized to 224)
+    np.testing.assert_allclose(clean.attention[0].sum((1, 2)), 1.0, atol=1e-5)
+    assert clean.frames[0].shape == (64, 64, 3) and not np.array_equal(clean.frames[0], perturbed.frames[0])
+    out = tmp_path / "strip.png"
+    assert main(["attention", "--policy", str(tmp_path / "afa"), "--task", "DrawerOpen", "--episode-seed", "3",
+                 "--perturbation", "texture", "--frames", "2", "--out", str(out)]) == 0  # fmt: skip
+    assert out.stat().st_size > 5_000 and "texture: steps" in capsys.readouterr().out
+    global_cfg = dataclasses.replace(cfg, head="global", head_kwargs={})
+    save_policy(tmp_path / "global", train_bc(demos, cache, global_cfg)[0], global_cfg)
+    assert main(["attention", "--policy", str(tmp_path / "global"), "--task", "DrawerOpen"]) == 2

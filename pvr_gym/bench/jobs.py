@@ -229,6 +229,8 @@ def run_job(
     demos, cache = prepared() if prepared is not None else prepare_task(suite, task, enc, timings, tracker)
     cfg = TrainConfig(head=method.head, temporal=method.temporal, horizon=horizon, n_batches=suite.n_batches,
                       batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])), seed=seed)  # fmt: skip
+    env_base = cfg.env_config(task=task, pvr=pvr, device=device, dtype=dtype, camera=suite.camera,
+                              image_size=suite.image_size, render_profile=suite.render_profile)  # fmt: skip
     pdir = _policy_dir(results, task, method, seed)
     label = f"{task} {method.name} s{seed}"
     if (pdir / "policy.json").exists():
@@ -246,15 +248,13 @@ def run_job(
                 tracker.say(f"train {label}: batch {i}/{cfg.n_batches}, loss {loss:.4f}", force=False)
 
         policy, stats = timed("train", lambda: train_bc(demos, cache, cfg, device=device, on_batch=on_batch))
-        save_policy(pdir, policy, cfg, {"stats": stats})
+        save_policy(pdir, policy, cfg, {"stats": stats, "env": env_base.to_dict()})
         if tracker is not None:
             tracker.end("train")
             val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
             tracker.say(
                 f"trained {label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
             )
-    env_base = cfg.env_config(task=task, pvr=pvr, device=device, dtype=dtype, camera=suite.camera,
-                              image_size=suite.image_size, render_profile=suite.render_profile)  # fmt: skip
     evaluated = 0
     for condition in suite.conditions:
         seeds = [s for c, s in todo if c == condition]

@@ -1,0 +1,132 @@
+"""``pvr-gym attention``: where an AFA policy looks, clean next to perturbed.
+
+Rolls a saved ``afa`` policy out in one episode (the same start with and without a perturbation),
+records each head's attention over the PVR's token grid at a few steps, and draws a strip: one row per
+(condition, head), one column per step, the attention upsampled onto the frame.
+
+Example:
+    >>> strip = attention_maps("results/.../policies/BinPicking/afa+te/seed0", "BinPicking", episode_seed=0,
+    ...                        perturbation="texture")
+    >>> plot_strip(strip, "attention.png")
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclasses.dataclass
+class AttentionRollout:
+    condition: str
+    steps: list[int]
+    frames: list[np.ndarray]  # [H, W, 3] uint8, the frame the policy acted on
+    attention: list[np.ndarray]  # [heads, grid, grid], each map sums to 1
+    success: bool
+
+
+def _afa_extractor(policy):
+    from .baselines.heads import AFAExtractor
+
+    for name in ("pi_features_extractor", "features_extractor"):
+        ext = getattr(policy, name, None)
+        if isinstance(ext, AFAExtractor):
+            return ext
+    return None
+
+
+def rollout_attention(policy, env_cfg, episode_seed: int, n_frames: int = 6) -> AttentionRollout:
+    """One deterministic episode of ``policy`` in the env ``env_cfg`` describes; ``n_frames`` evenly spaced steps."""
+    from .envs.pixel_env import MetaWorldPixelEnv
+    from .factory import encoder_for, wrap_features
+
+    extractor = _afa_extractor(policy)
+    if extractor is None:
+        raise ValueError("attention maps need a policy with the 'afa' head")
+    cfg = env_cfg.replace(terminate_on_success=True)
+    env = wrap_features(MetaWorldPixelEnv(**cfg.pixel_kwargs()), cfg, encoder_for(cfg))
+    horizon = cfg.resolved_horizon
+    wanted = set(np.linspace(0, horizon - 1, n_frames).round().astype(int).tolist())
+    frames, maps, steps, success = [], [], [], False
+    try:
+        obs, _ = env.reset(seed=episode_seed)
+        for t in range(horizon):
+            batch = {k: v[None] for k, v in obs.items()}
+            action, _ = policy.predict(batch, deterministic=True)
+            if t in wanted:
+                att = extractor.last_attention[0].mean(1).cpu().numpy()  # [heads, N] (mean over queries)
+                side = int(round(np.sqrt(att.shape[-1])))
+                frames.append(env.unwrapped.render().copy())
+                maps.append(att.reshape(att.shape[0], side, side))
+                steps.append(t)
+            obs, _, terminated, truncated, _ = env.step(np.clip(action[0], -1, 1))
+            if terminated or truncated:
+                success = bool(terminated)
+                break
+    finally:
+        env.close()
+    return AttentionRollout(cfg.perturbation or "clean", steps, frames, maps, success)
+
+
+def attention_maps(
+    policy_dir: str | Path,
+    task: str,
+    episode_seed: int = 0,
+    perturbation: str | None = None,
+    n_frames: int = 6,
+    **env_options,
+) -> list[AttentionRollout]:
+    """Clean (and, if ``perturbation``, perturbed) rollouts of the saved policy in ``policy_dir``."""
+    from .baselines import load_policy
+
+    policy, train_cfg, meta = load_policy(policy_dir)
+    if train_cfg.head != "afa":
+        raise ValueError(f"attention maps need an 'afa' policy; {policy_dir} has the {train_cfg.head!r} head")
+    saved_env = meta.get("env", {})
+    base = {k: saved_env[k] for k in ("pvr", "dtype", "render_profile", "camera", "image_size") if k in saved_env}
+    cfg = train_cfg.env_config(task=task, **{**base, **env_options})
+    out = [rollout_attention(policy, cfg, episode_seed, n_frames)]
+    if perturbation:
+        out.append(rollout_attention(policy, cfg.replace(perturbation=perturbation), episode_seed, n_frames))
+    return out
+
+
+def plot_strip(rollouts: list[AttentionRollout], path: str | Path, title: str = "") -> Path:
+    """Rows: (condition, head); columns: steps; each head's attention over the frame."""
+    import cv2
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    heads = rollouts[0].attention[0].shape[0]
+    cols = max(len(r.frames) for r in rollouts)
+    rows = [(r, h) for r in rollouts for h in range(heads)]
+    fig, axes = plt.subplots(len(rows), cols, figsize=(1.6 * cols, 1.6 * len(rows)), squeeze=False)
+    for i, (r, h) in enumerate(rows):
+        for j in range(cols):
+            ax = axes[i, j]
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if j >= len(r.frames):
+                ax.axis("off")
+                continue
+            frame = r.frames[j]
+            a = r.attention[j][h]
+            a = cv2.resize((a / a.max()).astype(np.float32), frame.shape[1::-1], interpolation=cv2.INTER_CUBIC)
+            ax.imshow(frame)
+            ax.imshow(np.clip(a, 0, 1), cmap="inferno", alpha=0.55, vmin=0, vmax=1)
+            if i == 0 or (h == 0):
+                ax.set_title(f"t={r.steps[j]}", fontsize=7)
+            if j == 0:
+                ax.set_ylabel(f"{r.condition}\nhead {h}" + (" (success)" if r.success and h == 0 else ""), fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
