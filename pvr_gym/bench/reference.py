@@ -21,6 +21,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from .jobs import _record_key as _key
+
 TOLERANCE = 0.15  # absolute mean success per (method, condition)
 MIN_AGREEMENT = 0.8  # fraction of paired episodes with the same success
 
@@ -49,10 +51,6 @@ class Comparison:
         if self.missing:
             lines.append(f"{self.missing} reference episodes are missing from this run (is it finished?)")
         return "\n".join(lines)
-
-
-def _key(r: dict[str, Any]) -> tuple:
-    return (r["task"], r["method"], r["seed"], r["condition"], r["episode_seed"])
 
 
 def compare(run: list[dict[str, Any]], reference: list[dict[str, Any]]) -> Comparison:

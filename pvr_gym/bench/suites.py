@@ -108,7 +108,6 @@ class Suite:
 
 
 PROSE_FIELDS = ("description",)
-TEST_SEED_LIMIT = 500_000  # test starts are 10,000 * seed + episode, below this
 DEV_SEED_BASE = 500_000  # dev (tuning) starts: [500,000, 1,000,000); demos start at 1,000,000
 
 
