@@ -10,24 +10,32 @@ Execution (the paper does not say): each predicted chunk is executed open-loop f
 ``execute_steps`` actions (default: the whole chunk, 12), then the model re-plans from the latest
 context; ``execute_steps=1`` is receding-horizon control.
 
+Each source may carry its task's horizon (``(demos, cache, horizon)``), so the ``progress`` input of
+tasks with different horizons is built as each task's env builds it; TE does not depend on it.
+
 Example:
     >>> model, stats = train_transformer([(demos_a, cache_a), (demos_b, cache_b)], CTConfig(temporal="te"))
-    >>> agent = ChunkingAgent(model, num_envs=4); actions = agent.act(obs)   # obs from a PVR vector env
+    >>> save_transformer("runs/ct", model, stats); model, meta = load_transformer("runs/ct")
+    >>> agent = ChunkingAgent(model); records, secs = evaluate(agent, model.cfg.env_config(task="BinPicking"), seeds)
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from pvr_gym.atomic import atomic_path, atomic_write_text
 from pvr_gym.config import PVREnvConfig
 
-from .bc import TrainConfig, episode_observations
+from .bc import TrainConfig, episode_observations, split_episodes
 
 OBS_KEYS = ("pvr", "proprio", "te", "progress")
 
@@ -40,6 +48,7 @@ class CTConfig:
     temporal: str = "te"
     te_frequencies: int = _ENV_DEFAULTS.te_frequencies
     te_scale: float = _ENV_DEFAULTS.te_scale
+    te_mode: str = _ENV_DEFAULTS.te_mode
     progress: bool = False
     horizon: int = 175
     context: int = 12
@@ -50,19 +59,25 @@ class CTConfig:
     lr: float = 1e-4
     batch_size: int = 64
     n_batches: int = 2000
+    val_fraction: float = 0.1  # demo episodes held out (per source) for the validation loss
     seed: int = 0
 
-    def obs_config(self) -> TrainConfig:
+    def obs_config(self, horizon: int | None = None) -> TrainConfig:
         return TrainConfig(
             temporal=self.temporal,
             te_frequencies=self.te_frequencies,
             te_scale=self.te_scale,
+            te_mode=self.te_mode,
             progress=self.progress,
-            horizon=self.horizon,
+            horizon=horizon or self.horizon,
         )
 
-    def env_kwargs(self) -> dict:
-        return self.obs_config().env_kwargs() | {"tokens": False}
+    def env_kwargs(self, horizon: int | None = None) -> dict:
+        return self.obs_config(horizon).env_kwargs() | {"tokens": False}
+
+    def env_config(self, **options: Any) -> PVREnvConfig:
+        """The env config whose observation matches this model (``options``: task, pvr, horizon, ...)."""
+        return PVREnvConfig.from_kwargs(**{**options, **self.env_kwargs(options.get("horizon"))})
 
 
 def _rotate_half(x: torch.Tensor) -> torch.Tensor:
@@ -134,21 +149,26 @@ def flatten_obs(obs: dict[str, np.ndarray]) -> np.ndarray:
 class _Windows:
     """Training windows: for each step t, the observations t-L+1..t and the action chunks of each."""
 
-    def __init__(self, sources, cfg: CTConfig):
+    def __init__(self, sources, cfg: CTConfig, split: str = "all"):
         self.cfg = cfg
-        ocfg = cfg.obs_config()
         self.episodes = []
-        for demos, cache in sources:
+        for source in sources:
+            demos, cache, horizon = (*source, None)[:3]
+            ocfg = cfg.obs_config(horizon)
+            train_eps, val_eps = split_episodes(len(demos), cfg.val_fraction, cfg.seed)
+            keep = set({"all": range(len(demos)), "train": train_eps, "val": val_eps}[split])
             for i, ep in enumerate(demos.episodes()):
+                if i not in keep:
+                    continue
                 T = len(ep["actions"])
                 obs = flatten_obs(episode_observations(cache.global_[cache.episode_slice(i)], ep["proprio"], ocfg))[:T]
                 self.episodes.append((obs, ep["actions"].astype(np.float32)))
         self.index = [(e, t) for e, (o, _) in enumerate(self.episodes) for t in range(len(o))]
-        self.obs_dim = self.episodes[0][0].shape[1]
+        self.obs_dim = self.episodes[0][0].shape[1] if self.episodes else 0
 
-    def batch(self, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+    def windows(self, picks) -> tuple[torch.Tensor, ...]:
+        """The windows ending at ``self.index[p]`` for each ``p`` in ``picks``."""
         L, C = self.cfg.context, self.cfg.chunk
-        picks = rng.integers(len(self.index), size=self.cfg.batch_size)
         obs = np.zeros((len(picks), L, self.obs_dim), np.float32)
         pad = np.ones((len(picks), L), bool)
         acts = np.zeros((len(picks), L, C, 4), np.float32)
@@ -165,53 +185,116 @@ class _Windows:
                 acts[b, j, :n], valid[b, j, :n] = a[s : s + n], True
         return tuple(map(torch.from_numpy, (obs, pad, acts, valid)))
 
+    def batch(self, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+        return self.windows(rng.integers(len(self.index), size=self.cfg.batch_size))
 
-def train_transformer(sources, cfg: CTConfig) -> tuple[CausalTransformer, dict]:
-    """Train on ``[(demos, cache), ...]`` (several tasks: multitask). Returns the model and stats."""
+
+def _chunk_mse(model: CausalTransformer, obs, pad, acts, valid) -> torch.Tensor:
+    err = ((model(obs, pad) - acts) ** 2).mean(-1)
+    return (err * valid).sum() / valid.sum().clamp(min=1)
+
+
+@torch.no_grad()
+def _mean_mse(model: CausalTransformer, data: _Windows, batch: int = 256) -> float:
+    """The chunk MSE over every window of ``data`` (weighted by valid actions)."""
+    total, count = 0.0, 0
+    for lo in range(0, len(data.index), batch):
+        obs, pad, acts, valid = data.windows(range(lo, min(lo + batch, len(data.index))))
+        err = ((model(obs, pad) - acts) ** 2).mean(-1)
+        total, count = total + float((err * valid).sum()), count + int(valid.sum())
+    return total / max(count, 1)
+
+
+def train_transformer(sources, cfg: CTConfig, on_batch=None) -> tuple[CausalTransformer, dict]:
+    """Train on ``[(demos, cache[, horizon]), ...]`` (several tasks: multitask). Returns the model and
+    stats, with the chunk MSE on the training windows and on held-out demo episodes (``val_loss``;
+    ``None`` when no episode is held out). ``on_batch(i, loss)`` is called after every batch."""
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    data = _Windows(sources, cfg)
+    data = _Windows(sources, cfg, "train")
+    val = _Windows(sources, cfg, "val")
     model = CausalTransformer(data.obs_dim, cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     losses, start = [], time.perf_counter()
-    for _ in range(cfg.n_batches):
-        obs, pad, acts, valid = data.batch(rng)
-        pred = model(obs, pad)
-        err = ((pred - acts) ** 2).mean(-1)
-        loss = (err * valid).sum() / valid.sum().clamp(min=1)
+    for i in range(cfg.n_batches):
+        loss = _chunk_mse(model, *data.batch(rng))
         opt.zero_grad()
         loss.backward()
         opt.step()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
+        if on_batch is not None:
+            on_batch(i + 1, losses[-1])
+    train_seconds = time.perf_counter() - start
+    model.eval()
     stats = {
-        "train_seconds": time.perf_counter() - start,
+        "train_seconds": train_seconds,
         "windows": len(data.index),
+        "val_windows": len(val.index),
+        "batches": cfg.n_batches,
         "loss_first": float(np.mean(losses[:20])),
         "loss_last": float(np.mean(losses[-20:])),
+        "train_loss": _mean_mse(model, data),
+        "val_loss": _mean_mse(model, val) if val.index else None,
     }
-    return model.eval(), stats
+    return model, stats
+
+
+def save_transformer(folder: str | Path, model: CausalTransformer, meta: dict[str, Any] | None = None) -> Path:
+    """Save a model as ``model.pt`` (a plain state dict: loads with ``weights_only=True``) and ``policy.json``
+    (its :class:`CTConfig`, input width and ``meta``). ``policy.json`` is written last: its presence
+    means the folder is complete."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    with atomic_path(folder / "model.pt", suffix=".pt") as tmp:
+        torch.save(model.state_dict(), tmp)
+    info = {"kind": "causal-transformer", "ct": dataclasses.asdict(model.cfg), "obs_dim": model.obs_dim,
+            "action_dim": model.action_dim, **(meta or {})}  # fmt: skip
+    atomic_write_text(folder / "policy.json", json.dumps(info, indent=1))
+    return folder
+
+
+def load_transformer(folder: str | Path) -> tuple[CausalTransformer, dict]:
+    """Load what :func:`save_transformer` wrote: ``(model in eval mode, meta)``."""
+    folder = Path(folder)
+    meta = json.loads((folder / "policy.json").read_text())
+    if meta.get("kind") != "causal-transformer":
+        raise ValueError(f"{folder} holds a {meta.get('kind', 'BC')!r} policy, not a causal transformer")
+    cfg = CTConfig(**meta.pop("ct"))
+    model = CausalTransformer(meta.pop("obs_dim"), cfg, meta.pop("action_dim"))
+    model.load_state_dict(torch.load(folder / "model.pt", map_location="cpu", weights_only=True))
+    return model.eval(), meta
 
 
 class ChunkingAgent:
     """Runs a :class:`CausalTransformer` in a vector env: keeps each env's context, executes chunks.
 
-    Call :meth:`reset` with the reset mask (all at the start), then :meth:`act` each step.
+    Call :meth:`reset` with the reset mask (all at the start), then :meth:`act` each step. Without
+    ``num_envs`` the agent takes its size from the first reset mask (what the evaluator passes).
     """
 
-    def __init__(self, model: CausalTransformer, num_envs: int, execute_steps: int | None = None):
+    def __init__(self, model: CausalTransformer, num_envs: int | None = None, execute_steps: int | None = None):
         self.model = model
-        self.n = num_envs
         self.execute = execute_steps or model.cfg.chunk
         if not 1 <= self.execute <= model.cfg.chunk:
             raise ValueError(f"execute_steps must be in 1..{model.cfg.chunk}, got {execute_steps}")
-        L = model.cfg.context
-        self.ctx = np.zeros((num_envs, L, model.obs_dim), np.float32)
+        self.n = 0
+        if num_envs is not None:
+            self._resize(num_envs)
+
+    def _resize(self, num_envs: int) -> None:
+        L = self.model.cfg.context
+        self.n = num_envs
+        self.ctx = np.zeros((num_envs, L, self.model.obs_dim), np.float32)
         self.pad = np.ones((num_envs, L), bool)
-        self.plan = np.zeros((num_envs, model.cfg.chunk, 4), np.float32)
+        self.plan = np.zeros((num_envs, self.model.cfg.chunk, 4), np.float32)
         self.cursor = np.full(num_envs, self.execute)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
-        mask = np.ones(self.n, bool) if mask is None else mask
+        if mask is not None and len(mask) != self.n:
+            if self.n and not np.all(mask):
+                raise ValueError(f"reset mask has {len(mask)} entries, the agent runs {self.n} envs")
+            self._resize(len(mask))  # a full reset may change the number of envs
+        mask = np.ones(self.n, bool) if mask is None else np.asarray(mask, bool)
         self.pad[mask] = True
         self.cursor[mask] = self.execute
 
@@ -222,6 +305,8 @@ class ChunkingAgent:
     @torch.inference_mode()
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         flat = flatten_obs(obs)
+        if self.n == 0:
+            self._resize(len(flat))
         if flat.shape[1] != self.model.obs_dim:
             raise ValueError(
                 f"observation has {flat.shape[1]} values, the model was trained on {self.model.obs_dim} "

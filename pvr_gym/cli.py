@@ -257,9 +257,11 @@ def _train(args: argparse.Namespace) -> None:
     from .envs.tasks import get_task
 
     temporal = "te" if args.te else args.temporal
+    if args.head == "ct":
+        return _train_transformer(args, temporal)
     horizon = get_task(args.task).horizon
     cfg = TrainConfig(head=args.head, temporal=temporal, loss=args.loss, n_batches=args.batches, seed=args.seed,
-                      horizon=horizon, batch_size=args.batch_size, lr=args.lr)  # fmt: skip
+                      horizon=horizon, batch_size=args.batch_size or 256, lr=args.lr)  # fmt: skip
     cfg.validate()
     demos = _demo_set(args)
     enc = encoders.load(args.pvr, device=args.device)
@@ -279,6 +281,50 @@ def _train(args: argparse.Namespace) -> None:
         (out / "eval.json").write_text(json.dumps([r.__dict__ for r in records], indent=1))
 
 
+def _train_transformer(args: argparse.Namespace, temporal: str) -> None:
+    """``pvr-gym train --head ct --task A,B``: one causal transformer over several tasks' demos."""
+    import json
+
+    from . import encoders
+    from .baselines import evaluate
+    from .baselines.transformer import ChunkingAgent, CTConfig, save_transformer, train_transformer
+    from .data import extract_features
+    from .envs.tasks import get_task
+
+    if temporal not in ("none", "te"):
+        raise ValueError(f"the causal transformer takes --temporal none or te, got {temporal!r}")
+    tasks = [get_task(t).display_name for t in args.task.split(",")]
+    cfg = CTConfig(
+        temporal=temporal, n_batches=args.batches, batch_size=args.batch_size or 64, lr=args.lr, seed=args.seed
+    )
+    enc = encoders.load(args.pvr, device=args.device)
+    sources, options = [], {}
+    for task in tasks:
+        demos = _demo_set(argparse.Namespace(**{**vars(args), "task": task}))
+        sources.append((demos, extract_features(demos, enc, tokens=False, progress=_say), get_task(task).horizon))
+        options[task] = dict(task=task, pvr=args.pvr, device=args.device, camera=demos.config["camera"],
+                             image_size=demos.config["image_size"], render_profile=demos.config["render_profile"],
+                             horizon=get_task(task).horizon)  # fmt: skip
+    model, stats = train_transformer(sources, cfg)
+    out = Path(args.out or f"runs/ct-{'-'.join(tasks)}-{args.pvr}-{temporal}-s{args.seed}")
+    envs = {t: model.cfg.env_config(**o).to_dict() for t, o in options.items()}
+    save_transformer(out, model, {"stats": stats, "tasks": tasks, "envs": envs})
+    val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
+    print(f"trained ct ({temporal}) on {stats['windows']} windows of {len(tasks)} task(s), {stats['batches']} batches "
+          f"in {stats['train_seconds']:.1f} s; train MSE {stats['train_loss']:.4f}, val {val}; saved {out}")  # fmt: skip
+    if args.episodes:
+        seeds = list(range(args.eval_seed, args.eval_seed + args.episodes))
+        results = {}
+        for task, o in options.items():
+            env_cfg = model.cfg.env_config(**o).replace(perturbation=args.perturbation)
+            records, secs = evaluate(ChunkingAgent(model), env_cfg, seeds, num_envs=args.num_envs)
+            results[task] = [r.__dict__ for r in records]
+            print(
+                f"{task}: {len(records)} episodes in {secs:.1f} s, success {np.mean([r.success for r in records]):.0%}"
+            )
+        (out / "eval.json").write_text(json.dumps(results, indent=1))
+
+
 def _bench(args: argparse.Namespace) -> None:
     from .bench import get_suite, plots, run_suite, tables
 
@@ -296,7 +342,8 @@ def _bench(args: argparse.Namespace) -> None:
     )  # fmt: skip
     print(tables(summary))
     runs = json.loads((out / "timings.json").read_text())["runs"]
-    print("\nwall time per stage (this run): " + ", ".join(f"{k} {v:.0f} s" for k, v in runs[-1].items()))
+    stages = {k: v for k, v in runs[-1].items() if k != "inference_ms_per_step"}
+    print("\nwall time per stage (this run): " + ", ".join(f"{k} {v:.0f} s" for k, v in stages.items()))
     for path in plots(summary, out):
         print(f"wrote {path}")
     print(f"wrote {out / 'summary.json'}")
@@ -458,12 +505,14 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="BC on cached features (imitation), save, and evaluate in the env")
     _add_demo_args(tr)
     tr.add_argument("--pvr", default="efficientnet-lite2")
-    tr.add_argument("--head", default="global", help="global, afa, spatial-softmax or tokenlearner")
+    tr.add_argument("--head", default="global",
+                    help="global, afa, spatial-softmax, tokenlearner, or ct (the causal transformer; --task A,B,... "
+                         "trains one model over several tasks)")  # fmt: skip
     tr.add_argument("--te", action="store_true", help="add the temporal encoding (same as --temporal te)")
     tr.add_argument("--temporal", default="none", help="none, te, flare or stack")
     tr.add_argument("--loss", default="mse", help="mse (the paper's L2) or nll (imitation's default)")
     tr.add_argument("--batches", type=int, default=2000)
-    tr.add_argument("--batch-size", type=int, default=256)
+    tr.add_argument("--batch-size", type=int, default=None, help="default: 256 (BC), 64 windows (ct)")
     tr.add_argument("--lr", type=float, default=1e-4)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--device", default="cpu")

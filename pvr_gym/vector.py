@@ -80,16 +80,51 @@ class FeaturePipeline:
     def features_rows(
         self, pixel_obs: dict[str, np.ndarray], rows: np.ndarray, previous: dict[str, np.ndarray]
     ) -> dict[str, np.ndarray]:
-        """Like :meth:`features`, but encode only ``rows`` (a partial reset); the other rows are
-        ``previous`` (their frames did not change). Image PVRs only."""
+        """Like :meth:`features`, but encode only ``rows`` (a partial reset: their windows are refilled
+        for a video PVR); the other rows are ``previous`` (their frames and windows did not change)."""
         feats = {k: v.copy() for k, v in previous.items()}
-        fresh = encode_images(self.encoder, pixel_obs["image"][rows], self.cfg.tokens)
+        images = pixel_obs["image"]
+        if self.frames is not None:
+            self.frames.reset(images, rows)
+            images = self.frames.window()
+        fresh = encode_images(self.encoder, images[rows], self.cfg.tokens)
         for key, value in fresh.items():
             feats[key][rows] = value
         for key, value in pixel_obs.items():
             if key != "image":
                 feats[key] = np.array(value, copy=True)
         return feats
+
+    def features_same_step(
+        self, pixel_obs: dict[str, np.ndarray], final_pixels: dict[str, np.ndarray], done: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """SameStep autoreset, where ``done`` sub-envs return their reset frame and keep the final one
+        aside: ``(step features, reset features)``. The step features are each env's real next
+        observation (the final frame where done); the reset features start the done envs' new episode
+        (a refilled window for a video PVR). ``final_pixels`` holds the done rows only."""
+        idx = np.flatnonzero(done)
+        if self.frames is None:
+            feats = self.features(pixel_obs)
+            final = encode_images(self.encoder, final_pixels["image"], self.cfg.tokens)
+            step = {k: v.copy() for k, v in feats.items()}
+            for key, value in final.items():
+                step[key][idx] = value
+        else:
+            images = pixel_obs["image"].copy()
+            images[idx] = final_pixels["image"]
+            self.frames.push(images)  # the final frame ends the done envs' windows
+            step = encode_images(self.encoder, self.frames.window(), self.cfg.tokens)
+            self.frames.reset(pixel_obs["image"], done)
+            fresh = encode_images(self.encoder, self.frames.window()[idx], self.cfg.tokens)
+            feats = {k: v.copy() for k, v in step.items()}
+            for key, value in fresh.items():
+                feats[key][idx] = value
+        for key, value in pixel_obs.items():
+            if key != "image":
+                feats[key] = np.array(value, copy=True)
+                step[key] = np.array(value, copy=True)
+                step[key][idx] = final_pixels[key]
+        return step, feats
 
     def observe(self, feats: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return self.stream.observe(feats)
@@ -99,12 +134,6 @@ class FeaturePipeline:
 
     def advance(self, feats: dict[str, np.ndarray], mask: np.ndarray) -> None:
         self.stream.advance(feats, mask)
-
-
-def _is_video(encoder, cfg: PVREnvConfig) -> bool:
-    from . import encoders
-
-    return encoder.is_video if encoder is not None else encoders.get_spec(cfg.pvr).frames > 1
 
 
 def render_devices_for(spec: str | list[int] | tuple[int, ...] | None, num_envs: int) -> list[int | None]:
@@ -209,11 +238,6 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         mode = AutoresetMode(autoreset_mode)
         if mode == AutoresetMode.DISABLED:
             raise ValueError("autoreset_mode 'Disabled' is not supported; use 'NextStep' or 'SameStep'")
-        if mode == AutoresetMode.SAME_STEP and _is_video(encoder, cfg):
-            raise ValueError(
-                f"video PVR {cfg.pvr!r} is supported with NextStep autoreset (gym.make_vec), not SameStep "
-                "(the SB3 VecEnv); use a DummyVecEnv of gym.make envs for SB3"
-            )
         self.cfg = cfg
         self.num_envs = int(num_envs)
         self.encoder = encoder if encoder is not None else encoder_for(cfg)
@@ -247,7 +271,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
             mask = np.asarray(options["reset_mask"], bool)
             options = {**options, "reset_mask": mask}
         pixel_obs, info = self.pixel_envs.reset(seed=seed, options=options)
-        if mask is not None and self._feats is not None and self.pipeline.frames is None:
+        if mask is not None and self._feats is not None:
             feats = self.pipeline.features_rows(pixel_obs, mask, self._feats)  # encode the new starts only
         else:
             feats = self.pipeline.features(pixel_obs, reset_mask=mask)
@@ -275,27 +299,22 @@ class PVRVectorEnv(gym.vector.VectorEnv):
             self.pipeline.advance(feats, ~self._autoreset)
             self.pipeline.reset(feats, self._autoreset)
             self._autoreset = done
+        elif done.any():  # SameStep: the returned obs is the reset obs; the final obs goes into info
+            feats, info = self._same_step_reset(pixel_obs, info, done)
         else:
             feats = self.pipeline.features(pixel_obs, reset_mask=np.zeros(self.num_envs, bool))
-            if done.any():  # SameStep: the returned obs is the reset obs; the final obs goes into info
-                info = self._final_obs_into_info(info, feats, done)
-            else:
-                self.pipeline.advance(feats, np.ones(self.num_envs, bool))
+            self.pipeline.advance(feats, np.ones(self.num_envs, bool))
         self._feats = feats
         obs = self.pipeline.observe(feats)
         return obs, reward, terminated, truncated, info
 
-    def _final_obs_into_info(self, info: dict, feats: dict[str, np.ndarray], done: np.ndarray) -> dict:
+    def _same_step_reset(self, pixel_obs: dict, info: dict, done: np.ndarray) -> tuple[dict[str, np.ndarray], dict]:
         idx = np.flatnonzero(done)
         final_pixels = {
             key: np.stack([info["final_obs"][i][key] for i in idx]) for key in info["final_obs"][idx[0]].keys()
         }
-        final_feats = encode_images(self.encoder, final_pixels["image"], self.cfg.tokens)
-        final_feats.update({k: np.array(v) for k, v in final_pixels.items() if k != "image"})
-        # Advance every env with its real next feature: terminal features for done envs.
-        step_feats = {k: v.copy() for k, v in feats.items()}
-        for key in step_feats:
-            step_feats[key][idx] = final_feats[key]
+        step_feats, feats = self.pipeline.features_same_step(pixel_obs, final_pixels, done)
+        # Advance every env with its real next feature (terminal features for done envs), then restart the done.
         self.pipeline.advance(step_feats, np.ones(self.num_envs, bool))
         final_obs = self.pipeline.observe(step_feats)
         info = dict(info)
@@ -303,7 +322,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         for i in idx:
             info["final_obs"][i] = {k: v[i] for k, v in final_obs.items()}
         self.pipeline.reset(feats, done)
-        return info
+        return feats, info
 
     def render(self):
         return self.pixel_envs.call("render")

@@ -385,6 +385,29 @@ def test_causal_transformer_rolls_out_in_the_env_multitask(demos, encoder, cache
     assert len(records) == 2 and all(r.steps <= 30 for r in records)
 
 
+def test_train_cli_fits_one_causal_transformer_over_several_tasks(demos, demo_root, tmp_path, capsys):
+    import json
+
+    from pvr_gym.baselines.transformer import load_transformer
+    from pvr_gym.cli import main
+
+    out = tmp_path / "ct"
+    argv = ["train", "--head", "ct", "--te", "--task", "DrawerOpen,ButtonPressWall", "--n", "2", "--size", "64",
+            "--render-profile", "fast", "--root", str(demo_root), "--batches", "5", "--episodes", "1",
+            "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "trained ct (te)" in printed and "2 task(s)" in printed
+    assert "DrawerOpen: 1 episodes" in printed and "ButtonPressWall: 1 episodes" in printed
+    model, meta = load_transformer(out)
+    assert meta["tasks"] == ["DrawerOpen", "ButtonPressWall"] and model.cfg.temporal == "te"
+    assert model.cfg.batch_size == 64 and meta["stats"]["batches"] == 5  # ct's own batch default
+    assert set(json.loads((out / "eval.json").read_text())) == {"DrawerOpen", "ButtonPressWall"}
+    assert (
+        main([*argv[:3], "--temporal", "flare", *argv[4:]]) == 2
+    )  # --temporal flare: the transformer takes none or te
+
+
 def test_attention_strip_of_an_afa_policy_clean_and_perturbed(demos, encoder, cache_root, tmp_path, capsys):
     from pvr_gym.attention import attention_maps
     from pvr_gym.cli import main

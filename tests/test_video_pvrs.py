@@ -153,3 +153,105 @@ def test_vivit_pixels_span_minus_one_to_one_as_in_scenic():
     x = enc.preprocess(clip)  # [B, T, 3, S, S]
     torch.testing.assert_close(x[:, :, 0].min(), torch.tensor(-1.0)) and None
     torch.testing.assert_close(x[:, :, 1].max(), torch.tensor(1.0))  # not the HF processor's [-3, 1]
+
+
+VIDEO_ENV = dict(render_profile="fast", image_size=64)
+
+
+@pytest.fixture(scope="module")
+def video_demos(tmp_path_factory):
+    from pvr_gym.data import collect_demos
+
+    return collect_demos("DrawerOpen", n=2, root=tmp_path_factory.mktemp("demos"), **VIDEO_ENV)
+
+
+def test_feature_cache_holds_each_steps_clip_as_the_env_builds_it(tiny_video_pvr, video_demos, tmp_path):
+    from pvr_gym.data import extract_features
+    from pvr_gym.data.features import step_clips
+
+    frames = np.arange(5)[:, None] * np.ones((5, 2), int)  # frame i holds i
+    assert step_clips(frames, 3, slice(0, 5))[:, :, 0].tolist() == [
+        [0, 0, 0],
+        [0, 0, 1],
+        [0, 1, 2],
+        [1, 2, 3],
+        [2, 3, 4],
+    ]
+    enc = encoders.load(tiny_video_pvr.name)
+    cache = extract_features(video_demos, enc, tokens=True, root=tmp_path, batch=4)  # batches cut across clips
+    assert cache.index["clip_frames"] == 3 and cache.tokens.shape[1:] == (enc.num_tokens, 32)
+    ep = video_demos.episode(0)
+    env = gym.make("PVR-DrawerOpen-v0", pvr=tiny_video_pvr.name, **VIDEO_ENV)
+    obs, _ = env.reset(seed=int(video_demos.manifest["episodes"][0]["seed"]))
+    sl = cache.episode_slice(0)
+    for t in range(6):  # the env's observation at step t = the cached feature of step t
+        np.testing.assert_allclose(obs["pvr"], cache.global_[sl][t].astype(np.float32), atol=2e-2, err_msg=f"step {t}")
+        obs, *_ = env.step(ep["actions"][t])
+    env.close()
+
+
+def test_partial_reset_restarts_only_the_masked_windows(tiny_video_pvr):
+    """The keep-busy evaluator resets finished sub-envs alone: the others' clips must not change."""
+    from pvr_gym.config import PVREnvConfig
+    from pvr_gym.vector import PVRVectorEnv
+
+    cfg = PVREnvConfig.from_kwargs(task="DrawerOpen", pvr=tiny_video_pvr.name, **VIDEO_ENV)
+    vec = PVRVectorEnv(cfg, 2)
+    singles = [gym.make("PVR-DrawerOpen-v0", pvr=tiny_video_pvr.name, **VIDEO_ENV) for _ in range(2)]
+    vec.reset(seed=[0, 1])
+    for i, e in enumerate(singles):
+        e.reset(seed=i)
+    act = np.full((2, 4), 0.5, np.float32)
+    for _ in range(2):
+        vec.step(act)
+        for i, e in enumerate(singles):
+            e.step(act[i])
+    vobs, _ = vec.reset(seed=[7, None], options={"reset_mask": np.array([True, False])})
+    fresh, _ = singles[0].reset(seed=7)
+    np.testing.assert_allclose(vobs["pvr"][0], fresh["pvr"], atol=1e-4)
+    vobs, *_ = vec.step(act)  # env 1 continued: its window holds its last 3 frames, no repeats
+    np.testing.assert_allclose(vobs["pvr"][1], singles[1].step(act[1])[0]["pvr"], atol=1e-4)
+    np.testing.assert_allclose(vobs["pvr"][0], singles[0].step(act[0])[0]["pvr"], atol=1e-4)
+    vec.close()
+    for e in singles:
+        e.close()
+
+
+def test_sb3_vec_env_runs_video_pvrs_with_terminal_clips(tiny_video_pvr):
+    """SameStep autoreset: the terminal observation ends the old clip, the returned one starts a new clip."""
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from pvr_gym.sb3 import make_sb3_vec_env
+
+    opts = dict(**VIDEO_ENV, horizon=3, pvr=tiny_video_pvr.name)
+    venv = make_sb3_vec_env("PVR-DrawerOpen-v0", num_envs=2, seed=0, **opts)
+    assert isinstance(venv, VecEnv)
+    singles = [gym.make("PVR-DrawerOpen-v0", **opts) for _ in range(2)]
+    obs = venv.reset()
+    sobs = [e.reset(seed=i)[0] for i, e in enumerate(singles)]  # SB3 seeds env i with seed + i
+    act = np.zeros((2, 4), np.float32)
+    for step in range(3):
+        np.testing.assert_allclose(obs["pvr"], np.stack([o["pvr"] for o in sobs]), atol=1e-4, err_msg=f"step {step}")
+        obs, _, dones, infos = venv.step(act)
+        sobs = [e.step(act[i])[0] for i, e in enumerate(singles)]
+    assert dones.all()
+    for i, e in enumerate(singles):
+        np.testing.assert_allclose(infos[i]["terminal_observation"]["pvr"], sobs[i]["pvr"], atol=1e-4)
+        assert infos[i]["TimeLimit.truncated"]
+        np.testing.assert_allclose(obs["pvr"][i], e.reset()[0]["pvr"], atol=1e-4)  # a new clip: first frame x 3
+    venv.close()
+    for e in singles:
+        e.close()
+
+
+def test_benchmark_runs_a_video_pvr_and_records_its_inference_time(tiny_video_pvr, tmp_path, monkeypatch):
+    from pvr_gym.bench import get_suite, run_suite, tables
+
+    monkeypatch.setenv("PVR_GYM_HOME", str(tmp_path / "home"))
+    suite = dataclasses.replace(get_suite("video"), tasks=("DrawerOpen",), demos=2, seeds=(0,), episodes=2,
+                                image_size=64, render_profile="fast", horizon=100, n_batches=10, batch_size=32)  # fmt: skip
+    summary = run_suite(suite, tmp_path / "video", pvr=tiny_video_pvr.name)
+    assert {r["method"] for r in summary["records"]} == {"global", "global+te"} and len(summary["records"]) == 4
+    assert summary["pvr"]["name"] == tiny_video_pvr.name and summary["inference_ms_per_step"] > 0
+    assert "ms per step (batch 1, cpu)" in tables(summary)
+    assert get_suite("video").hash != get_suite("paper").hash

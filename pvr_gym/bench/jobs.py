@@ -136,8 +136,11 @@ class ResultsFolder:
         self.done |= {_record_key(r) for r in records}
 
 
+MULTITASK_DIR = "_multitask"  # policies trained over all the suite's tasks (not a task name: those are CamelCase)
+
+
 def _policy_dir(results: ResultsFolder, task: str, method: Method, seed: int) -> Path:
-    return results.path / "policies" / task / method.name / f"seed{seed}"
+    return results.path / "policies" / (MULTITASK_DIR if method.multitask else task) / method.name / f"seed{seed}"
 
 
 def _timed(timings: dict[str, float], stage: str, fn):
@@ -155,7 +158,6 @@ def prepare_task(
     One extraction per task: with tokens if any of the suite's methods reads them (that cache serves
     the global-only methods too). Used by local runs and by the Ray executor's preparation stage.
     """
-    from ..baselines.heads import needs_tokens
     from ..data import collect_demos, extract_features
     from ..envs.tasks import get_task
 
@@ -178,7 +180,7 @@ def prepare_task(
     demos = _timed(timings, "collect", lambda: collect_demos(
         task, n=suite.demos, camera=suite.camera, image_size=suite.image_size,
         render_profile=suite.render_profile, horizon=horizon, progress=on_demo))  # fmt: skip
-    tokens = any(needs_tokens(m.head) for m in suite.methods)
+    tokens = any(m.needs_tokens for m in suite.methods)
     cache = _timed(timings, "extract", lambda: extract_features(demos, encoder, tokens=tokens, progress=on_features))
     if tracker is not None:
         tracker.end("prepare")
@@ -198,14 +200,14 @@ def run_job(
     progress: Callable[[str], None] | None = None,
     log_name: str | None = None,
     tracker: SuiteProgress | None = None,
-    prepared: Callable[[], tuple] | None = None,
+    prepared: Callable[[str], tuple] | None = None,
     dtype: str | None = None,
 ) -> int:
-    """One (task, method, seed) job: demos and features from the caches (or ``prepared()``), train
+    """One (task, method, seed) job: demos and features from the caches (or ``prepared(task)``), train
     (unless done), evaluate every condition's missing episodes. Returns how many episodes it
     evaluated. Safe to rerun."""
     from .. import encoders
-    from ..baselines import TrainConfig, evaluate, load_policy, save_policy, train_bc
+    from ..baselines import TrainConfig, load_policy, save_policy, train_bc
     from ..envs.tasks import get_task
 
     timings = timings if timings is not None else {}
@@ -226,7 +228,11 @@ def run_job(
     def timed(stage, fn):
         return _timed(timings, stage, fn)
 
-    demos, cache = prepared() if prepared is not None else prepare_task(suite, task, enc, timings, tracker)
+    if method.multitask:
+        policy, env_base = _multitask_policy(suite, task, method, seed, results, enc, pvr, device, dtype, timings,
+                                             say, tracker, prepared)  # fmt: skip
+        return _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker)
+    demos, cache = prepared(task) if prepared is not None else prepare_task(suite, task, enc, timings, tracker)
     cfg = TrainConfig(head=method.head, temporal=method.temporal, horizon=horizon, n_batches=suite.n_batches,
                       batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])), seed=seed)  # fmt: skip
     env_base = cfg.env_config(task=task, pvr=pvr, device=device, dtype=dtype, camera=suite.camera,
@@ -255,6 +261,57 @@ def run_job(
             tracker.say(
                 f"trained {label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
             )
+    return _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker)
+
+
+def _multitask_policy(suite, task, method, seed, results, enc, pvr, device, dtype, timings, say, tracker, prepared):
+    """The causal transformer for ``(method, seed)``, trained once over every task of the suite (then
+    loaded by each task's job), and the env config of ``task`` that matches it."""
+    from ..baselines.transformer import ChunkingAgent, CTConfig, load_transformer, save_transformer, train_transformer
+    from ..envs.tasks import get_task
+
+    pdir = _policy_dir(results, task, method, seed)
+    horizon = suite.horizon or get_task(task).horizon
+    env_options = dict(task=task, pvr=pvr, device=device, dtype=dtype, camera=suite.camera,
+                       image_size=suite.image_size, render_profile=suite.render_profile, horizon=horizon)  # fmt: skip
+    if (pdir / "policy.json").exists():
+        model, _ = load_transformer(pdir)
+        if tracker is not None:
+            tracker.skip("train")
+        return ChunkingAgent(model), model.cfg.env_config(**env_options)
+    sources = []
+    for t in suite.tasks:  # every task's demos: the model is trained once, over all of them
+        demos, cache = prepared(t) if prepared is not None else prepare_task(suite, t, enc, timings, tracker)
+        sources.append((demos, cache, suite.horizon or get_task(t).horizon))
+    cfg = CTConfig(temporal=method.temporal, n_batches=suite.n_batches, seed=seed)
+    label = f"{method.name} s{seed} ({len(suite.tasks)} tasks)"
+    say(f"train {label}")
+    if tracker is not None:
+        tracker.begin("train")
+        tracker.say(f"train {label}: {cfg.n_batches} batches of {cfg.batch_size} windows")
+
+    def on_batch(i: int, loss: float) -> None:
+        if tracker is not None:
+            tracker.say(f"train {label}: batch {i}/{cfg.n_batches}, loss {loss:.4f}", force=False)
+
+    model, stats = _timed(timings, "train", lambda: train_transformer(sources, cfg, on_batch=on_batch))
+    save_transformer(
+        pdir, model, {"stats": stats, "tasks": list(suite.tasks), "env": model.cfg.env_config(**env_options).to_dict()}
+    )
+    if tracker is not None:
+        tracker.end("train")
+        val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
+        tracker.say(
+            f"trained {label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
+        )
+    return ChunkingAgent(model), model.cfg.env_config(**env_options)
+
+
+def _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker) -> int:
+    """Evaluate every condition's missing episodes of one job; records are appended as episodes end."""
+    from ..baselines import evaluate
+
+    label = f"{task} {method.name} s{seed}"
     evaluated = 0
     for condition in suite.conditions:
         seeds = [s for c, s in todo if c == condition]
@@ -284,7 +341,7 @@ def run_job(
 
         if tracker is not None:
             tracker.begin("episode")
-        records, secs = timed("evaluate", lambda env_cfg=env_cfg, seeds=seeds, log=log: evaluate(
+        records, secs = _timed(timings, "evaluate", lambda env_cfg=env_cfg, seeds=seeds, log=log: evaluate(
             policy, env_cfg, seeds, num_envs=suite.num_envs, on_records=log))  # fmt: skip
         evaluated += len(records)
         if tracker is not None:

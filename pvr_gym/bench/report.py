@@ -18,6 +18,13 @@ def tables(summary: dict[str, Any]) -> str:
         f"suite {summary['suite']['name']} v{summary['suite']['version']} ({summary['suite']['hash'][:12]}), "
         f"PVR {summary['pvr']['name']}, {len(summary['tasks'])} task(s) x {len(summary['seeds'])} seed(s) x "
         f"{summary['episodes_per_run']} episodes; 95% stratified bootstrap CIs",
+        *(
+            [
+                f"encoder inference: {summary['inference_ms_per_step']:.1f} ms per step (batch 1, {summary['machine']['device']})"
+            ]
+            if "inference_ms_per_step" in summary
+            else []
+        ),
         "",
         "| method | condition | mean success | IQM |",
         "|---|---|---:|---:|",

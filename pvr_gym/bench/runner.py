@@ -82,10 +82,34 @@ def run_suite(
 
         for task, method, seed in all_jobs:
             run_job(suite, task, method, seed, out, pvr, device, timings, tracker=tracker,
-                    prepared=lambda task=task: prepare(task), dtype=dtype)  # fmt: skip
+                    prepared=prepare, dtype=dtype)  # fmt: skip
         tracker.say("all jobs done")
     timings["total"] = time.perf_counter() - start
+    timings["inference_ms_per_step"] = inference_ms_per_step(pvr, device, dtype or suite.dtype, suite.image_size)
     return finalize(out, timings)
+
+
+def inference_ms_per_step(pvr: str, device: str, dtype: str, image_size: int, reps: int = 3) -> float:
+    """The encoder's time for one env step at batch 1 (one frame, or a video PVR's clip of T frames),
+    median of ``reps`` after a warm-up: the first row of the paper's Table 1."""
+    import numpy as np
+
+    from .. import encoders
+
+    enc = encoders.load(pvr, device=device, dtype=dtype)
+    shape = (1, enc.frames, image_size, image_size, 3) if enc.is_video else (1, image_size, image_size, 3)
+    x = np.random.default_rng(0).integers(0, 256, shape, dtype=np.uint8)
+    enc(x)
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        enc(x)
+        if device.startswith("cuda"):
+            import torch
+
+            torch.cuda.synchronize()
+        times.append(time.perf_counter() - t0)
+    return 1000 * float(np.median(times))
 
 
 def finalize(out: str | Path, timings: dict[str, float] | None = None) -> dict[str, Any]:
@@ -102,6 +126,10 @@ def finalize(out: str | Path, timings: dict[str, float] | None = None) -> dict[s
         runs = old.get("runs", []) + [timings]
         atomic_write_text(out / "timings.json", json.dumps({"runs": runs}, indent=1))
     summary = {**meta, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **summarize(records)}
+    runs = json.loads((out / "timings.json").read_text())["runs"] if (out / "timings.json").exists() else []
+    measured = [r["inference_ms_per_step"] for r in runs if "inference_ms_per_step" in r]
+    if measured:  # the latest run's figure, on that run's machine (meta's "machine")
+        summary["inference_ms_per_step"] = measured[-1]
     summary["records"] = sorted(records, key=_record_key)
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary

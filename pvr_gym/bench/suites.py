@@ -17,10 +17,13 @@ import json
 
 from ..envs.tasks import PAPER_TASKS
 
+TRANSFORMER = "ct"  # the causal transformer of the paper's Table 2: one multitask model per seed
+
 
 @dataclasses.dataclass(frozen=True)
 class Method:
-    """A policy recipe: head + temporal input (e.g. ``afa`` + ``te``)."""
+    """A policy recipe: head + temporal input (e.g. ``afa`` + ``te``), or the causal transformer
+    (``ct``, ``ct+te``), trained once per seed over all the suite's tasks."""
 
     head: str = "global"
     temporal: str = "none"
@@ -28,6 +31,16 @@ class Method:
     @property
     def name(self) -> str:
         return self.head if self.temporal == "none" else f"{self.head}+{self.temporal}"
+
+    @property
+    def multitask(self) -> bool:
+        return self.head == TRANSFORMER
+
+    @property
+    def needs_tokens(self) -> bool:
+        from ..baselines.heads import needs_tokens
+
+        return not self.multitask and needs_tokens(self.head)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,7 +191,7 @@ SUITES: dict[str, Suite] = {
     ),
     "paper": Suite(
         name="paper",
-        version=1,
+        version=2,  # v2: the causal transformer (ct, ct+te) joined the methods
         tasks=tuple(t.display_name for t in PAPER_TASKS),
         demos=25,
         seeds=(0, 1, 2, 3, 4),
@@ -190,9 +203,43 @@ SUITES: dict[str, Suite] = {
             Method("afa", "te"),
             Method("spatial-softmax", "te"),
             Method("tokenlearner", "te"),
+            Method(TRANSFORMER, "none"),
+            Method(TRANSFORMER, "te"),
         ),
         conditions=(CLEAN, TEXTURE, LIGHT),
         description="the paper's protocol: 10 tasks, 25 demos, 5 seeds, clean + texture + light, every method",
+    ),
+    "ct": Suite(
+        name="ct",
+        version=1,
+        tasks=("PegInsertSide", "BinPicking", "Disassemble", "CoffeePull"),
+        demos=25,
+        seeds=(0, 1, 2),
+        episodes=20,
+        methods=(Method(TRANSFORMER, "none"), Method(TRANSFORMER, "te")),
+        conditions=(CLEAN,),
+        render_profile="fast",
+        num_envs=4,
+        description=(
+            "the paper's Table 2: one causal transformer per seed trained on the four tasks' demos together "
+            "(context 12, chunks of 12), CT vs CT + TE, clean scenes"
+        ),
+    ),
+    "video": Suite(
+        name="video",
+        version=1,
+        tasks=tuple(t.display_name for t in PAPER_TASKS),
+        demos=25,
+        seeds=(0, 1, 2),
+        episodes=20,
+        methods=(Method("global", "none"), Method("global", "te")),
+        conditions=(CLEAN,),
+        num_envs=4,
+        description=(
+            "the paper's Table 1: run once per video PVR (--pvr timesformer-b16, videomae-b16, vivit-b16) and once "
+            "for the single-frame vit-b16; each step's clip is the env's last T frames; the summary records the "
+            "encoder's inference time per step (the table's first row). GPU-sized"
+        ),
     ),
 }
 

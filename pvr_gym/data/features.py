@@ -5,6 +5,10 @@ task, camera, resolution, render profile and every episode file). Stored as floa
 (opened with ``mmap_mode="r"``, so ViT-B tokens never have to fit in memory) with an index that records
 their shapes and sha256. A truncated or corrupt file fails verification and the cache is rebuilt.
 
+Video PVRs (``encoder.frames = T > 1``) get one feature per step too: the clip of step t is the
+episode's frames ``t-T+1 .. t`` with the first frame repeated before the start (:func:`step_clips`),
+exactly the window the envs' frame history feeds the encoder.
+
 Example:
     >>> cache = extract_features(demos, encoders.load("efficientnet-lite2"), tokens=True)
     >>> cache.global_.shape, cache.tokens.shape          # [frames, 1280], [frames, 49, 1280]
@@ -98,9 +102,8 @@ def extract_features(
     batch: int = 32,
     progress: Callable[[str], None] | None = None,
 ) -> FeatureCache:
-    """Return the cached features of ``demos`` for ``encoder``, computing them if missing or corrupt."""
-    if encoder.is_video:
-        raise ValueError(f"the feature cache does not support video PVRs ({encoder.name}); use the envs directly")
+    """Return the cached features of ``demos`` for ``encoder``, computing them if missing or corrupt.
+    ``batch`` counts frames (for a video PVR, clips of ``T`` frames: ``max(1, batch * 8 // T)`` at a time)."""
     cached = find_cache(demos, encoder, tokens, root)
     if cached is not None:
         return cached
@@ -115,6 +118,14 @@ def extract_features(
     return FeatureCache(folder, index)
 
 
+def step_clips(frames: np.ndarray, clip_frames: int, steps: slice) -> np.ndarray:
+    """The clips ``[n, T, ...]`` of ``steps`` of an episode's ``frames``: step t sees frames
+    ``t-T+1 .. t``, the first frame repeated before the start (as the envs' frame history does)."""
+    t = np.arange(len(frames))[steps]
+    idx = np.maximum(t[:, None] + np.arange(1 - clip_frames, 1)[None, :], 0)
+    return frames[idx]
+
+
 def _write_cache(tmp: Path, demos, encoder, tokens: bool, batch: int, say) -> dict:
     lengths = [e["steps"] + 1 for e in demos.manifest["episodes"]]
     total = int(sum(lengths))
@@ -125,11 +136,15 @@ def _write_cache(tmp: Path, demos, encoder, tokens: bool, batch: int, say) -> di
             tmp / "tokens.npy", mode="w+", dtype=np.float16, shape=(total, encoder.num_tokens, encoder.token_dim)
         )
     start, pos, encode_s = time.perf_counter(), 0, 0.0
+    clip = int(encoder.frames) if encoder.is_video else 1
+    if clip > 1:  # a batch of clips holds T frames each: keep its memory near the image batch's
+        batch = max(1, batch * 8 // clip)
     for i, episode in enumerate(demos.episodes()):
         frames = episode["frames"]
         for b in range(0, len(frames), batch):
             t0 = time.perf_counter()
-            out = encoder(frames[b : b + batch], tokens=tokens)
+            inputs = step_clips(frames, clip, slice(b, b + batch)) if clip > 1 else frames[b : b + batch]
+            out = encoder(inputs, tokens=tokens)
             encode_s += time.perf_counter() - t0
             n = len(out.global_)
             g[pos : pos + n] = out.global_.cpu().numpy()
@@ -153,6 +168,7 @@ def _write_cache(tmp: Path, demos, encoder, tokens: bool, batch: int, say) -> di
         "weights_sha256": encoder.weights_sha256,
         "dtype": encoder.dtype_name,
         "tokens": bool(tokens),
+        "clip_frames": clip,
         "demos": str(demos.folder),
         "demos_hash": demos.content_hash,
         "offsets": np.cumsum([0, *lengths]).tolist(),

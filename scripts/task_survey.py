@@ -1,0 +1,142 @@
+"""Survey the paper's tasks: expert success and BC success at two demo counts (the quick suite's task choice).
+
+For each task: the scripted expert's success rate on ``--expert-starts`` dev starts (physics only: no
+frames are rendered, so it is cheap), the demo collector's keep rate (successes / attempts on the demo
+seeds), then BC (``--method``, seed 0, the default recipe) trained on the first ``d`` demos for each
+``d`` in ``--demos`` and evaluated on the suite's dev starts (never the reported test starts). The
+largest demo count is collected once; smaller counts train on its first episodes, so they share the
+feature cache. Rows are appended to ``--out`` as they finish; a rerun skips finished rows (resumable).
+
+    .venv/bin/python scripts/task_survey.py --demos 10 25 --episodes 10 --out results/task-survey.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+
+def expert_success(task: str, seeds: list[int]) -> tuple[float, float]:
+    """The scripted expert's success rate on ``seeds`` without rendering; returns (rate, seconds)."""
+    from metaworld.policies import ENV_POLICY_MAP
+
+    from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
+    from pvr_gym.envs.tasks import get_task
+
+    class PhysicsOnly(MetaWorldPixelEnv):
+        def _observe(self, state):  # skip the renderer: only the success flag matters here
+            return {"image": None, "proprio": state[:4].astype(np.float32)}
+
+    spec = get_task(task)
+    env = PhysicsOnly(spec, camera="corner4", image_size=64, render_profile="fast")
+    policy = ENV_POLICY_MAP[spec.env_name]()
+    t0 = time.perf_counter()
+    wins = 0
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Constant.*may be too high")
+        for seed in seeds:
+            _, info = env.reset(seed=seed)
+            for _ in range(env.horizon):
+                _, _, _, truncated, info = env.step(np.clip(policy.get_action(info["state"]), -1, 1))
+                if info["success"] > 0:
+                    wins += 1
+                    break
+                if truncated:
+                    break
+    env.close()
+    return wins / len(seeds), time.perf_counter() - t0
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--tasks", nargs="+", default=None, help="default: the paper's 10 tasks")
+    p.add_argument("--demos", nargs="+", type=int, default=[10, 25])
+    p.add_argument("--episodes", type=int, default=10, help="dev starts per BC cell")
+    p.add_argument("--expert-starts", type=int, default=50)
+    p.add_argument("--method", default="global+te")
+    p.add_argument("--render-profile", default="fast")
+    p.add_argument("--image-size", type=int, default=224)
+    p.add_argument("--num-envs", type=int, default=4)
+    p.add_argument("--out", default="results/task-survey.json")
+    args = p.parse_args()
+
+    from pvr_gym import encoders
+    from pvr_gym.baselines import TrainConfig, evaluate, train_bc
+    from pvr_gym.bench.suites import DEV_SEED_BASE
+    from pvr_gym.data import collect_demos, extract_features
+    from pvr_gym.data.demos import DemoSet
+    from pvr_gym.envs.tasks import PAPER_TASKS, get_task
+
+    tasks = args.tasks or [t.display_name for t in PAPER_TASKS]
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows: list[dict] = json.loads(out.read_text()) if out.exists() else []
+    done = {(r["task"], r["kind"], r.get("demos")) for r in rows}
+
+    def save(row: dict) -> None:
+        rows.append(row)
+        out.write_text(json.dumps(rows, indent=1))
+
+    enc = encoders.load("efficientnet-lite2")
+    head, _, temporal = args.method.partition("+")
+    dev_seeds = [DEV_SEED_BASE + e for e in range(args.episodes)]
+    expert_seeds = [DEV_SEED_BASE + 100_000 + e for e in range(args.expert_starts)]
+    for task in tasks:
+        horizon = get_task(task).horizon
+        if (task, "expert", None) not in done:
+            rate, secs = expert_success(task, expert_seeds)
+            save(dict(task=task, kind="expert", demos=None, success=rate, starts=len(expert_seeds), seconds=secs))
+            print(f"{task}: expert {rate:.0%} of {len(expert_seeds)} dev starts ({secs:.0f} s)", flush=True)
+        todo = [d for d in args.demos if (task, "bc", d) not in done]
+        if not todo:
+            continue
+        t0 = time.perf_counter()
+        full = collect_demos(task, n=max(args.demos), camera="corner4", image_size=args.image_size,
+                             render_profile=args.render_profile, horizon=horizon)  # fmt: skip
+        collect_s = time.perf_counter() - t0
+        attempted = full.manifest["attempted"]
+        keep_rate = sum(v == "kept" for v in attempted.values()) / len(attempted)
+        t0 = time.perf_counter()
+        cache = extract_features(full, enc, tokens=False)
+        extract_s = time.perf_counter() - t0
+        for d in todo:
+            demos = DemoSet(full.folder, {**full.manifest, "episodes": full.manifest["episodes"][:d]})
+            cfg = TrainConfig(head=head, temporal=temporal or "none", horizon=horizon, seed=0)
+            policy, stats = train_bc(demos, cache, cfg)
+            env = cfg.env_config(task=task, image_size=args.image_size, render_profile=args.render_profile)
+            records, secs = evaluate(policy, env, dev_seeds, num_envs=args.num_envs)
+            succ = [bool(r.success) for r in records]
+            save(dict(task=task, kind="bc", demos=d, method=args.method, success=float(np.mean(succ)),
+                      per_episode=succ, steps=[int(r.steps) for r in records], keep_rate=keep_rate,
+                      attempts=len(attempted), demo_steps=[e["steps"] for e in demos.manifest["episodes"]],
+                      train_loss=stats["train_loss"], val_loss=stats["val_loss"],
+                      collect_s=collect_s, extract_s=extract_s, train_s=stats["train_seconds"], eval_s=secs))  # fmt: skip
+            print(f"{task} {d} demos {args.method}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate "
+                  f"{keep_rate:.0%}, train {stats['train_loss']:.4f} val {stats['val_loss']:.4f}; collect "
+                  f"{collect_s:.0f} s, extract {extract_s:.0f} s, train {stats['train_seconds']:.0f} s, eval {secs:.0f} s",
+                  flush=True)  # fmt: skip
+            collect_s = extract_s = 0.0  # charged once per task
+    print_table(rows, tasks, args.demos)
+
+
+def print_table(rows: list[dict], tasks: list[str], demo_counts: list[int]) -> None:
+    by = {(r["task"], r["kind"], r.get("demos")): r for r in rows}
+    head = " | ".join(f"BC {d} demos" for d in demo_counts)
+    print(f"\n| task | expert (physics) | demo keep rate | {head} |")
+    print("|---|---:|---:|" + "---:|" * len(demo_counts))
+    for t in tasks:
+        e = by.get((t, "expert", None))
+        bc = [by.get((t, "bc", d)) for d in demo_counts]
+        keep = next((b["keep_rate"] for b in bc if b), None)
+        cells = " | ".join("-" if b is None else f"{b['success']:.0%}" for b in bc)
+        print(f"| {t} | {'-' if e is None else format(e['success'], '.0%')} | "
+              f"{'-' if keep is None else format(keep, '.0%')} | {cells} |")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
