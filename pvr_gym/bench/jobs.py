@@ -225,9 +225,6 @@ def run_job(
     if not todo:
         return 0
 
-    def timed(stage, fn):
-        return _timed(timings, stage, fn)
-
     if method.multitask:
         policy, env_base = _multitask_policy(suite, task, method, seed, results, enc, pvr, device, dtype, timings,
                                              say, tracker, prepared)  # fmt: skip
@@ -244,23 +241,11 @@ def run_job(
         if tracker is not None:
             tracker.skip("train")
     else:
-        say(f"train {label}")
-        if tracker is not None:
-            tracker.begin("train")
-            tracker.say(f"train {label}: {cfg.n_batches} batches of {cfg.batch_size}")
-
-        def on_batch(i: int, loss: float) -> None:
-            if tracker is not None:
-                tracker.say(f"train {label}: batch {i}/{cfg.n_batches}, loss {loss:.4f}", force=False)
-
-        policy, stats = timed("train", lambda: train_bc(demos, cache, cfg, device=device, on_batch=on_batch))
+        policy, stats = _train_tracked(
+            label, cfg.n_batches, f"{cfg.batch_size}", timings, say, tracker,
+            lambda on_batch: train_bc(demos, cache, cfg, device=device, on_batch=on_batch),
+        )  # fmt: skip
         save_policy(pdir, policy, cfg, {"stats": stats, "env": env_base.to_dict()})
-        if tracker is not None:
-            tracker.end("train")
-            val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
-            tracker.say(
-                f"trained {label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
-            )
     return _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker)
 
 
@@ -285,26 +270,35 @@ def _multitask_policy(suite, task, method, seed, results, enc, pvr, device, dtyp
         sources.append((demos, cache, suite.horizon or get_task(t).horizon))
     cfg = CTConfig(temporal=method.temporal, n_batches=suite.n_batches, seed=seed)
     label = f"{method.name} s{seed} ({len(suite.tasks)} tasks)"
+    model, stats = _train_tracked(
+        label, cfg.n_batches, f"{cfg.batch_size} windows", timings, say, tracker,
+        lambda on_batch: train_transformer(sources, cfg, on_batch=on_batch),
+    )  # fmt: skip
+    env_cfg = model.cfg.env_config(**env_options)
+    save_transformer(pdir, model, {"stats": stats, "tasks": list(suite.tasks), "env": env_cfg.to_dict()})
+    return ChunkingAgent(model), env_cfg
+
+
+def _train_tracked(label: str, n_batches: int, batch: str, timings, say, tracker, fit):
+    """Run ``fit(on_batch)`` (a trainer returning ``(policy, stats)``) timed as the ``train`` stage, with
+    the progress lines every fit prints: start, every batch, and the train / held-out MSE at the end."""
     say(f"train {label}")
     if tracker is not None:
         tracker.begin("train")
-        tracker.say(f"train {label}: {cfg.n_batches} batches of {cfg.batch_size} windows")
+        tracker.say(f"train {label}: {n_batches} batches of {batch}")
 
     def on_batch(i: int, loss: float) -> None:
         if tracker is not None:
-            tracker.say(f"train {label}: batch {i}/{cfg.n_batches}, loss {loss:.4f}", force=False)
+            tracker.say(f"train {label}: batch {i}/{n_batches}, loss {loss:.4f}", force=False)
 
-    model, stats = _timed(timings, "train", lambda: train_transformer(sources, cfg, on_batch=on_batch))
-    save_transformer(
-        pdir, model, {"stats": stats, "tasks": list(suite.tasks), "env": model.cfg.env_config(**env_options).to_dict()}
-    )
+    policy, stats = _timed(timings, "train", lambda: fit(on_batch))
     if tracker is not None:
         tracker.end("train")
         val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
         tracker.say(
             f"trained {label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
         )
-    return ChunkingAgent(model), model.cfg.env_config(**env_options)
+    return policy, stats
 
 
 def _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker) -> int:

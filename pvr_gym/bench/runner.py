@@ -85,18 +85,17 @@ def run_suite(
                     prepared=prepare, dtype=dtype)  # fmt: skip
         tracker.say("all jobs done")
     timings["total"] = time.perf_counter() - start
-    timings["inference_ms_per_step"] = inference_ms_per_step(pvr, device, dtype or suite.dtype, suite.image_size)
+    if ray_address is not None:  # the jobs ran elsewhere: load the encoder here to time it
+        encoder = encoders.load(pvr, device=device, dtype=dtype or suite.dtype)
+    timings["inference_ms_per_step"] = inference_ms_per_step(encoder, suite.image_size)
     return finalize(out, timings)
 
 
-def inference_ms_per_step(pvr: str, device: str, dtype: str, image_size: int, reps: int = 3) -> float:
+def inference_ms_per_step(enc, image_size: int, reps: int = 3) -> float:
     """The encoder's time for one env step at batch 1 (one frame, or a video PVR's clip of T frames),
     median of ``reps`` after a warm-up: the first row of the paper's Table 1."""
     import numpy as np
 
-    from .. import encoders
-
-    enc = encoders.load(pvr, device=device, dtype=dtype)
     shape = (1, enc.frames, image_size, image_size, 3) if enc.is_video else (1, image_size, image_size, 3)
     x = np.random.default_rng(0).integers(0, 256, shape, dtype=np.uint8)
     enc(x)
@@ -104,7 +103,7 @@ def inference_ms_per_step(pvr: str, device: str, dtype: str, image_size: int, re
     for _ in range(reps):
         t0 = time.perf_counter()
         enc(x)
-        if device.startswith("cuda"):
+        if enc.device.type == "cuda":
             import torch
 
             torch.cuda.synchronize()
