@@ -113,7 +113,7 @@ class FeatureTransitions:
         self.cfg = cfg
         obs, acts, rows = [], [], []
         keep = None if episodes is None else set(episodes)
-        for i, episode in enumerate(demos.episodes()):
+        for i, episode in enumerate(demos.episodes(keys=("actions", "proprio"))):
             if keep is not None and i not in keep:
                 continue
             sl = cache.episode_slice(i)

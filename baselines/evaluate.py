@@ -1,7 +1,8 @@
 """Rolling a policy out in PVR envs: success = the success flag at any step within the horizon.
 
 The evaluator keeps every sub-env busy: when an episode ends, that sub-env starts the next seed of the
-queue at once (a partial reset), instead of idling until the slowest episode of a batch ends.
+queue at once (a partial reset), instead of idling until the slowest episode of a batch ends. A sub-env
+with no seed left is parked: it is neither simulated, rendered nor encoded while the others finish.
 """
 
 from __future__ import annotations
@@ -136,7 +137,9 @@ class _Group:
                 self.slot[i] = self.queue.pop(0)
                 restart[i] = True
             else:
-                self.active[i] = False  # nothing left: this sub-env idles (its steps are ignored)
+                self.active[i] = False  # nothing left: this sub-env is parked (no physics, render or encode)
+        if not self.active.all():
+            self.vec.park(~self.active)
         if restart.any():
             reset_seeds = [self.seeds[self.slot[i]] if restart[i] else None for i in range(self.vec.num_envs)]
             self.obs, _ = self.vec.reset(seed=reset_seeds, options={"reset_mask": restart})

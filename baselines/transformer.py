@@ -157,7 +157,7 @@ class _Windows:
             ocfg = cfg.obs_config(horizon)
             train_eps, val_eps = split_episodes(len(demos), cfg.val_fraction, cfg.seed)
             keep = set({"all": range(len(demos)), "train": train_eps, "val": val_eps}[split])
-            for i, ep in enumerate(demos.episodes()):
+            for i, ep in enumerate(demos.episodes(keys=("actions", "proprio"))):
                 if i not in keep:
                     continue
                 T = len(ep["actions"])

@@ -125,6 +125,10 @@ class MetaWorldPixelEnv(gym.Env):
         self._t = 0
         self._episode_seed: int | None = None
         self._frame: np.ndarray | None = None
+        # A parked env (set by PVRVectorEnv.park for a sub-env with nothing left to run) answers
+        # step and reset with its last observation, without simulating or rendering.
+        self.parked = False
+        self._last: tuple[dict[str, np.ndarray], dict[str, Any]] | None = None
 
     # -- helpers -----------------------------------------------------------------------------
     @property
@@ -169,6 +173,8 @@ class MetaWorldPixelEnv(gym.Env):
 
     # -- Gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if self.parked and self._last is not None:
+            return self._last[0], dict(self._last[1])
         super().reset(seed=seed)
         if seed is not None:
             if not 0 <= int(seed) <= _SEED_MAX:
@@ -183,9 +189,12 @@ class MetaWorldPixelEnv(gym.Env):
         self._t = 0
         if self.perturbations:
             self._perturbation_info = self.perturbations.apply(self, episode_seed)
-        return self._observe(state), self._info(state)
+        self._last = (self._observe(state), self._info(state))
+        return self._last
 
     def step(self, action):
+        if self.parked and self._last is not None:
+            return self._last[0], 0.0, False, False, dict(self._last[1])
         if self._episode_seed is None:
             raise RuntimeError("call reset() before step()")
         if self._t >= self.horizon:
@@ -198,7 +207,8 @@ class MetaWorldPixelEnv(gym.Env):
         info = self._info(state, mw_info)
         terminated = bool(self.terminate_on_success and info["success"] > 0)
         truncated = self._t >= self.horizon
-        return self._observe(state), float(reward), terminated, truncated, info
+        self._last = (self._observe(state), info)
+        return self._last[0], float(reward), terminated, truncated, info
 
     def render(self):
         """The last observed frame (``render_mode='rgb_array'``)."""

@@ -200,7 +200,7 @@ def _demo_set(args: argparse.Namespace):
 
     return collect_demos(
         args.task, n=args.n, camera=args.camera, image_size=args.size, render_profile=args.render_profile,
-        stop=args.stop, root=args.root, progress=_say,
+        stop=args.stop, root=args.root, progress=_say, workers=getattr(args, "workers", None),
     )  # fmt: skip
 
 
@@ -489,6 +489,7 @@ def build_parser() -> argparse.ArgumentParser:
     demos_sub = demos.add_subparsers(dest="demos_command", required=True)
     dc = demos_sub.add_parser("collect", help="collect (or complete) successful demos; resumable")
     _add_demo_args(dc)
+    dc.add_argument("--workers", type=int, default=None, help="render processes (default: one per CPU core, at most 4)")
     dc.set_defaults(func=_demos_collect)
 
     feats = sub.add_parser("features", help="the feature cache")

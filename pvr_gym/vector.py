@@ -95,6 +95,31 @@ class FeaturePipeline:
                 feats[key] = np.array(value, copy=True)
         return feats
 
+    def features_active(
+        self, pixel_obs: dict[str, np.ndarray], active: np.ndarray, reset: np.ndarray, previous: dict[str, np.ndarray]
+    ) -> dict[str, np.ndarray]:
+        """Like :meth:`features`, but encode only the ``active`` rows (the others are parked: their
+        frames did not change and their rows stay ``previous``); ``reset`` rows start a new window.
+
+        A lone active row is encoded as a pair: the CPU convolutions pick another kernel for a batch
+        of one, and a sub-env's features must not depend on how many others are still running (rows
+        of batches of two or more are bitwise those of the full batch)."""
+        feats = {k: v.copy() for k, v in previous.items()}
+        images = pixel_obs["image"]
+        if self.frames is not None:
+            self.frames.reset(images, active & reset)
+            self.frames.push(images, active & ~reset)
+            images = self.frames.window()
+        idx = np.flatnonzero(active)
+        if len(idx):
+            fresh = encode_images(self.encoder, images[np.repeat(idx, 2) if len(idx) == 1 else idx], self.cfg.tokens)
+            for key, value in fresh.items():
+                feats[key][idx] = value[: len(idx)]
+        for key, value in pixel_obs.items():
+            if key != "image":
+                feats[key] = np.array(value, copy=True)
+        return feats
+
     def features_same_step(
         self, pixel_obs: dict[str, np.ndarray], final_pixels: dict[str, np.ndarray], done: np.ndarray
     ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
@@ -262,7 +287,27 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         self.metadata = {"autoreset_mode": mode, "render_modes": ["rgb_array"]}
         self.render_mode = cfg.render_mode
         self._autoreset = np.zeros(self.num_envs, bool)
+        self._parked = np.zeros(self.num_envs, bool)
         self._feats: dict[str, np.ndarray] | None = None  # this step's features (partial resets reuse them)
+
+    def park(self, mask) -> None:
+        """Stop the sub-envs in ``mask`` until they are reset: their workers answer with their last
+        frame without simulating or rendering, and their rows are not encoded (an evaluator's sub-envs
+        with no start left to run). Their step results are stale until a reset of their rows.
+
+        >>> vec.park([False, True, True, False])  # sub-envs 1 and 2 idle; 0 and 3 run on
+        """
+        mask = np.asarray(mask, bool)
+        if mask.shape != (self.num_envs,):
+            raise ValueError(f"park mask must have shape ({self.num_envs},), got {mask.shape}")
+        if self.metadata["autoreset_mode"] != AutoresetMode.NEXT_STEP:
+            raise ValueError("park needs the NextStep autoreset mode")
+        self._set_parked(self._parked | mask)
+
+    def _set_parked(self, parked: np.ndarray) -> None:
+        if not np.array_equal(parked, self._parked):
+            self.pixel_envs.set_attr("parked", [bool(p) for p in parked])
+            self._parked = parked.copy()
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         """Reset all sub-envs, or only those in ``options["reset_mask"]`` (the others keep their episode)."""
@@ -270,6 +315,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         if options is not None and "reset_mask" in options:
             mask = np.asarray(options["reset_mask"], bool)
             options = {**options, "reset_mask": mask}
+        self._set_parked(self._parked & ~mask if mask is not None else np.zeros(self.num_envs, bool))
         pixel_obs, info = self.pixel_envs.reset(seed=seed, options=options)
         if mask is not None and self._feats is not None:
             feats = self.pipeline.features_rows(pixel_obs, mask, self._feats)  # encode the new starts only
@@ -293,7 +339,13 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         """Wait for the workers' frames, encode them, and return what :meth:`step` returns."""
         pixel_obs, reward, terminated, truncated, info = self.pixel_envs.step_wait()
         done = np.logical_or(terminated, truncated)
-        if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+        if self._parked.any():
+            running = ~self._parked
+            feats = self.pipeline.features_active(pixel_obs, running, self._autoreset, self._feats)
+            self.pipeline.advance(feats, running & ~self._autoreset)
+            self.pipeline.reset(feats, running & self._autoreset)
+            self._autoreset = done & running
+        elif self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             feats = self.pipeline.features(pixel_obs, reset_mask=self._autoreset)
             # Sub-envs that finished last step were reset by this call, ignoring their action.
             self.pipeline.advance(feats, ~self._autoreset)

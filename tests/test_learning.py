@@ -71,6 +71,24 @@ def test_collection_resumes_repairs_and_never_duplicates(tmp_path):
     assert load_demo_set(again.folder).content_hash == two.content_hash
 
 
+def test_parallel_collection_keeps_the_episodes_a_serial_one_keeps(tmp_path):
+    serial = collect_demos(n=3, root=tmp_path / "serial", workers=1, **DEMO)
+    # 2 workers for 3 demos: the last round has one attempt too many, which must leave no trace
+    parallel = collect_demos(n=3, root=tmp_path / "parallel", workers=2, **DEMO)
+    assert [e["seed"] for e in parallel.manifest["episodes"]] == [e["seed"] for e in serial.manifest["episodes"]]
+    assert parallel.manifest["attempted"] == serial.manifest["attempted"]
+    for i in range(3):
+        a, b = serial.episode(i), parallel.episode(i)
+        assert a.keys() == b.keys()
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    files = sorted(p.name for p in parallel.folder.iterdir() if p.name != "manifest.json")
+    assert files == [e["file"] for e in parallel.manifest["episodes"]]
+    assert load_demo_set(parallel.folder).episode(0, keys=("actions",)).keys() == {"actions"}
+    with pytest.raises(ValueError, match="workers must be a positive integer, got 0"):
+        collect_demos(n=4, root=tmp_path / "serial", workers=0, **DEMO)
+
+
 def test_interrupted_collection_resumes(tmp_path):
     calls = []
 

@@ -80,7 +80,7 @@ def test_suite_hash_covers_the_protocol_not_the_description():
     reworded = dataclasses.replace(suite, description="a different sentence")
     assert reworded.hash == suite.hash
     assert dataclasses.replace(suite, episodes=suite.episodes + 1).hash != suite.hash
-    assert dataclasses.replace(suite, tasks=suite.tasks[:1]).hash != suite.hash
+    assert dataclasses.replace(suite, tasks=(*suite.tasks, "PegInsertSide")).hash != suite.hash
 
 
 def test_results_recorded_under_another_description_are_accepted(tmp_path):

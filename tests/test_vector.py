@@ -110,3 +110,34 @@ def test_imitation_rollout_and_bc_on_the_env_without_adapters():
     )
     trainer.train(n_batches=2)
     venv.close()
+
+
+def test_parked_sub_envs_are_not_simulated_and_leave_the_others_bitwise_unchanged():
+    """The evaluator parks sub-envs with no start left; the running ones must see exactly what they
+    would with every sub-env running (a lone running row too), and a reset brings a parked one back."""
+    n = 3
+    opts = dict(**FAST, horizon=20)
+    vec = gym.make_vec("PVR-BinPicking-TE-v0", num_envs=n, **opts)
+    twin = gym.make_vec("PVR-BinPicking-TE-v0", num_envs=n, **opts)
+    vec.reset(seed=5)
+    twin.reset(seed=5)
+    actions = np.random.default_rng(1).uniform(-1, 1, (4, n, 4)).astype(np.float32)
+    for step, parked in enumerate([[0, 1, 0], [0, 1, 0], [0, 1, 1], [0, 1, 1]]):
+        vec.park(np.array(parked, bool))
+        running = ~np.array(parked, bool)
+        vobs, *_ = vec.step(actions[step])
+        tobs, *_ = twin.step(actions[step])
+        for key in vobs:
+            np.testing.assert_array_equal(vobs[key][running], tobs[key][running], err_msg=f"{key} step {step}")
+    assert vec.pixel_envs.get_attr("elapsed_steps") == (4, 0, 2)
+    obs, _ = vec.reset(seed=[None, 9, None], options={"reset_mask": np.array([False, True, False])})
+    assert vec.pixel_envs.get_attr("parked") == (False, False, True)
+    single = gym.make("PVR-BinPicking-TE-v0", **opts)
+    _assert_obs_close(obs, 1, single.reset(seed=9)[0])
+    vobs, *_ = vec.step(actions[0])
+    _assert_obs_close(vobs, 1, single.step(actions[0, 1])[0])
+    assert vec.pixel_envs.get_attr("elapsed_steps") == (5, 1, 2)
+    with pytest.raises(ValueError, match=r"park mask must have shape \(3,\)"):
+        vec.park([True])
+    for env in (vec, twin, single):
+        env.close()

@@ -155,11 +155,11 @@ SUITES: dict[str, Suite] = {
     ),
     "quick": Suite(
         name="quick",
-        version=3,
-        tasks=("BinPicking", "PegInsertSide"),
+        version=4,
+        tasks=("BinPicking",),
         demos=25,
         seeds=(0,),
-        episodes=10,
+        episodes=12,
         methods=(Method("global", "none"), Method("global", "te")),
         conditions=(CLEAN, TEXTURE),
         render_profile="fast",
@@ -167,8 +167,8 @@ SUITES: dict[str, Suite] = {
         batch_size=256,
         num_envs=4,
         description=(
-            "the main job: two tasks with 25 demos (chosen by measurement: off the floor and the ceiling), "
-            "global vs global+TE, clean vs texture; 10 paired episodes per cell; ~12-15 min on 2 CPU cores"
+            "the main job: BinPicking with 25 demos (chosen by measurement: off the floor and the ceiling), "
+            "global vs global+TE, clean vs texture; 12 paired episodes per cell; ~12 min on a slow 2-core CPU"
         ),
     ),
     "standard": Suite(

@@ -5,7 +5,7 @@ Layout of a demo set (one folder per task, camera, resolution and render profile
     <root>/<Task>/<camera>-<size>px-<profile>/
         manifest.json            config, package versions, every attempted seed, kept episodes + sha256
         episode-00000.npz        frames uint8 [T+1, H, W, 3], actions [T, 4], proprio [T+1, 4],
-                                 states [T+1, 39], success [T] (np.savez_compressed: lossless)
+                                 states [T+1, 39], success [T] (a compressed .npz: lossless)
 
 Demo episodes use reset seeds ``DEMO_SEED_BASE + i``; evaluation uses seeds below
 ``DEMO_SEED_BASE``, so evaluation starts never coincide with demonstration starts. Failed expert
@@ -20,11 +20,15 @@ Example:
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import hashlib
+import itertools
 import json
+import os
 import platform
 import warnings
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -103,14 +107,16 @@ class DemoSet:
         payload = json.dumps([self.config, [e["sha256"] for e in self.manifest["episodes"]]], sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()
 
-    def episode(self, i: int) -> dict[str, np.ndarray]:
+    def episode(self, i: int, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+        """Episode ``i``'s arrays; ``keys`` reads only those (training needs no frames, and
+        decompressing them is most of the read)."""
         entry = self.manifest["episodes"][i]
         with np.load(self.folder / entry["file"]) as data:
-            return {k: data[k] for k in data.files}
+            return {k: data[k] for k in (data.files if keys is None else keys)}
 
-    def episodes(self):
+    def episodes(self, keys: tuple[str, ...] | None = None):
         for i in range(len(self)):
-            yield self.episode(i)
+            yield self.episode(i, keys)
 
     def to_trajectories(self) -> list:
         """The demos as ``imitation`` trajectories (Dict observations: image + proprio)."""
@@ -180,6 +186,126 @@ def _record_episode(env, policy, seed: int, stop: str) -> dict[str, np.ndarray] 
     }
 
 
+def write_episode(path: str | Path, episode: dict[str, np.ndarray]) -> None:
+    """Write an episode as ``np.savez_compressed`` does (``np.load`` reads it), at zlib level 1:
+    2.5x faster than its level 6 for ~8% more bytes (compression was a fifth of collection time)."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for key, value in episode.items():
+            with zf.open(f"{key}.npy", "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
+
+
+def _attempt(env, policy, folder: Path, seed: int, stop: str) -> dict[str, Any] | None:
+    """One expert episode from ``seed``: written to its file when it succeeds (its manifest entry is
+    returned), None when the expert failed."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Constant.*may be too high")
+        episode = _record_episode(env, policy, seed, stop)
+    if episode is None:
+        return None
+    name = f"episode-{seed - DEMO_SEED_BASE:05d}.npz"
+    with atomic_path(folder / name, suffix=".npz") as tmp:
+        write_episode(tmp, episode)
+    return {
+        "file": name,
+        "seed": seed,
+        "steps": int(len(episode["actions"])),
+        "success_step": int(episode["success_step"]),
+        "sha256": _sha256(folder / name),
+    }
+
+
+def _collection_workers(workers: int | None, missing: int) -> int:
+    if workers is None:
+        workers = min(os.cpu_count() or 1, 4)
+    if int(workers) != workers or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    return max(1, min(int(workers), missing))
+
+
+class _SerialAttempts:
+    """Expert episodes in this process, one at a time (run when its result is asked for)."""
+
+    def __init__(self, env, policy, folder: Path, stop: str):
+        self.env, self.policy, self.folder, self.stop = env, policy, folder, stop
+        self.seed: int | None = None
+
+    def room(self) -> bool:
+        return self.seed is None
+
+    def in_flight(self) -> int:
+        return int(self.seed is not None)
+
+    def submit(self, seed: int) -> None:
+        self.seed = seed
+
+    def next_result(self) -> tuple[int, dict | None]:
+        seed, self.seed = self.seed, None
+        return seed, _attempt(self.env, self.policy, self.folder, seed, self.stop)
+
+    def discard_rest(self) -> None:
+        self.seed = None
+
+    def close(self) -> None:
+        self.env.close()
+
+
+_WORKER: dict[str, Any] = {}  # a collection worker's env and expert
+
+
+def _init_worker(task: str, pixel_kwargs: dict[str, Any]) -> None:
+    from metaworld.policies import ENV_POLICY_MAP
+
+    from ..envs.pixel_env import MetaWorldPixelEnv
+    from ..envs.tasks import get_task
+
+    spec = get_task(task)
+    _WORKER["env"] = MetaWorldPixelEnv(spec, **pixel_kwargs)
+    _WORKER["policy"] = ENV_POLICY_MAP[spec.env_name]()
+
+
+def _worker_attempt(folder: str, seed: int, stop: str) -> tuple[int, dict | None]:
+    return seed, _attempt(_WORKER["env"], _WORKER["policy"], Path(folder), seed, stop)
+
+
+class _ParallelAttempts:
+    """Expert episodes in ``workers`` processes (each its own env and GL context), at most one per
+    worker in flight, their results taken in submission (seed) order."""
+
+    def __init__(self, workers: int, task: str, pixel_kwargs: dict[str, Any], folder: Path, stop: str):
+        import multiprocessing
+
+        from ..vector import default_context, workers_without_main
+
+        self.workers, self.folder, self.stop = workers, folder, stop
+        self.pending: collections.deque = collections.deque()
+        with workers_without_main():
+            ctx = multiprocessing.get_context(default_context())
+            self.pool = ctx.Pool(workers, initializer=_init_worker, initargs=(task, pixel_kwargs))
+
+    def room(self) -> bool:
+        return len(self.pending) < self.workers
+
+    def in_flight(self) -> int:
+        return len(self.pending)
+
+    def submit(self, seed: int) -> None:
+        self.pending.append(self.pool.apply_async(_worker_attempt, (str(self.folder), seed, self.stop)))
+
+    def next_result(self) -> tuple[int, dict | None]:
+        return self.pending.popleft().get()
+
+    def discard_rest(self) -> None:
+        while self.pending:
+            _, entry = self.pending.popleft().get()
+            if entry is not None:
+                (self.folder / entry["file"]).unlink(missing_ok=True)
+
+    def close(self) -> None:
+        self.pool.terminate() if self.pending else self.pool.close()
+        self.pool.join()
+
+
 def collect_demos(
     task: str,
     n: int = 25,
@@ -191,6 +317,7 @@ def collect_demos(
     root: str | Path | None = None,
     max_attempts: int | None = None,
     progress: Callable[[str], None] | None = None,
+    workers: int | None = None,
 ) -> DemoSet:
     """Collect (or complete) ``n`` successful scripted-expert demos; returns the verified set.
 
@@ -200,6 +327,8 @@ def collect_demos(
         stop: ``success`` (end at the first success) or ``horizon`` (record the full horizon).
         root: demo root folder (default ``$PVR_GYM_HOME/demos``).
         max_attempts: give up after this many expert episodes (default ``4 * n``).
+        workers: render processes (default: one per CPU core, at most 4). The kept set is the
+            first ``n`` successful seeds whatever the number: attempts are consumed in seed order.
     """
     from metaworld.policies import ENV_POLICY_MAP
 
@@ -235,44 +364,43 @@ def collect_demos(
                     manifest["episodes"].append(entry)
                 else:  # collect that seed again
                     manifest["attempted"].pop(str(entry["seed"]), None)
-    policy = ENV_POLICY_MAP[spec.env_name]()
     say = progress or (lambda _m: None)
     max_attempts = max_attempts or 4 * n
     kept = {e["seed"] for e in manifest["episodes"]}
-    i = 0
-    while len(manifest["episodes"]) < n:
-        seed = DEMO_SEED_BASE + i
-        i += 1
-        if seed in kept or manifest["attempted"].get(str(seed)) == "failed":
-            continue  # done before: kept and verified, or a known expert failure
-        if len(manifest["attempted"]) >= max_attempts:
-            raise RuntimeError(
-                f"only {len(manifest['episodes'])} of {n} expert episodes succeeded after {max_attempts} attempts"
-            )
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Constant.*may be too high")
-            episode = _record_episode(env, policy, seed, stop)
-        if episode is None:
-            manifest["attempted"][str(seed)] = "failed"
-            say(f"seed {seed}: expert failed, dropped")
-        else:
-            name = f"episode-{seed - DEMO_SEED_BASE:05d}.npz"
-            with atomic_path(folder / name, suffix=".npz") as tmp:
-                np.savez_compressed(tmp, **episode)
-            entry = {
-                "file": name,
-                "seed": seed,
-                "steps": int(len(episode["actions"])),
-                "success_step": int(episode["success_step"]),
-                "sha256": _sha256(folder / name),
-            }
-            manifest["episodes"].append(entry)
-            manifest["attempted"][str(seed)] = "kept"
-            kept.add(seed)
-            say(f"seed {seed}: kept ({entry['steps']} steps, success at {entry['success_step']})")
-        manifest["dropped"] = sum(v == "failed" for v in manifest["attempted"].values())
-        _atomic_write_json(manifest_path, manifest)
-    env.close()
+    candidates = (
+        seed
+        for seed in itertools.count(DEMO_SEED_BASE)
+        if seed not in kept and manifest["attempted"].get(str(seed)) != "failed"
+    )  # skipped: done before (kept and verified, or a known expert failure)
+    workers = _collection_workers(workers, n - len(kept))
+    pixel_kwargs = dict(camera=env.camera, image_size=env.height, horizon=env.horizon, render_profile=render_profile)
+    if workers > 1:
+        env.close()
+        attempts = _ParallelAttempts(workers, spec.display_name, pixel_kwargs, folder, stop)
+    else:
+        attempts = _SerialAttempts(env, ENV_POLICY_MAP[spec.env_name](), folder, stop)
+    try:
+        while len(manifest["episodes"]) < n:
+            while attempts.room() and len(manifest["attempted"]) + attempts.in_flight() < max_attempts:
+                attempts.submit(next(candidates))
+            if not attempts.in_flight():
+                raise RuntimeError(
+                    f"only {len(manifest['episodes'])} of {n} expert episodes succeeded after {max_attempts} attempts"
+                )
+            seed, entry = attempts.next_result()  # in seed order, whatever finishes first
+            if entry is None:
+                manifest["attempted"][str(seed)] = "failed"
+                say(f"seed {seed}: expert failed, dropped")
+            else:
+                manifest["episodes"].append(entry)
+                manifest["attempted"][str(seed)] = "kept"
+                kept.add(seed)
+                say(f"seed {seed}: kept ({entry['steps']} steps, success at {entry['success_step']})")
+            manifest["dropped"] = sum(v == "failed" for v in manifest["attempted"].values())
+            _atomic_write_json(manifest_path, manifest)
+        attempts.discard_rest()  # a serial collection would not have made them: same set either way
+    finally:
+        attempts.close()
     manifest["episodes"].sort(key=lambda e: e["seed"])
     manifest["dropped"] = sum(v == "failed" for v in manifest["attempted"].values())
     _atomic_write_json(manifest_path, manifest)
