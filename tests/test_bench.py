@@ -231,11 +231,33 @@ def test_progress_eta_prices_episodes_while_they_run(monkeypatch):
     p.begin("episode")
     clock[0] = 140.0
     p.episodes("BinPicking global s0 clean", [types.SimpleNamespace(success=True)] * 4)  # 5 s per episode
-    assert p.eta() == 6 * 5.0
-    assert "episodes 4/10 (4 successes)" in lines[-1] and "~0:30 left" in lines[-1]
+    w, typical = progress.EPISODE_PRIOR_WEIGHT, progress.DEFAULT_SECONDS["episode"]
+    per = (20.0 + w * typical) / (4 + w)  # the run's 5 s per episode, blended with the typical price
+    assert p.eta() == pytest.approx(6 * per)
+    assert "episodes 4/10 (4 successes)" in lines[-1] and f"~{int(round(6 * per)) // 60}:" in lines[-1]
     clock[0] = 170.0
     p.end("episode", count=0)
     assert p.spent["episode"] == 50.0 and p.done["episode"] == 4
+
+
+def test_progress_eta_does_not_jump_when_the_first_parallel_episode_ends(monkeypatch):
+    """Four episodes run at once; the first ends after the whole 23 s of its batch. Pricing it at 23 s
+    per episode would quadruple the ETA; the blend keeps it near the typical price."""
+    import types
+
+    from pvr_gym.bench import progress
+
+    clock = [0.0]
+    monkeypatch.setattr(progress.time, "perf_counter", lambda: clock[0])
+    p = progress.SuiteProgress(total_tasks=0, total_trainings=0, total_episodes=48, write=lambda _m: None)
+    before = p.eta()
+    p.begin("episode")
+    clock[0] = 23.0
+    p.episodes("BinPicking global s0 clean", [types.SimpleNamespace(success=True)])
+    assert p.eta() < 1.5 * before  # naive spent/done: 47 x 23 s = 4.5x before
+    clock[0] = 23.0 + 27 * 20.0  # then 27 more at 20 s each: the run's own price takes over
+    p.episodes("BinPicking global s0 clean", [types.SimpleNamespace(success=False)] * 27)
+    assert p.eta() == pytest.approx(20 * 19.0, rel=0.1)
 
 
 def test_a_suite_slice_runs_only_the_named_jobs_and_names_bad_choices():

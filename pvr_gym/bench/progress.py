@@ -3,7 +3,8 @@
 One line per event worth knowing (a stage starts or ends) and throttled lines in between (demos
 collected, frames encoded, training batches, evaluation episodes with their successes). The ETA is the
 remaining work (demo sets to prepare, policies to train, episodes to evaluate) priced at the seconds
-per unit measured so far in this run, or at this machine's typical figures before the first unit.
+per unit measured so far in this run, or at typical figures before the first unit (episodes blend the
+two until a few batches of them have ended, since parallel episodes end in bursts).
 
 Example:
     >>> tracker = SuiteProgress(suite, out, print)
@@ -15,8 +16,14 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-# Seconds per unit before anything was measured in this run (2-core CPU, fast profile, Lite2).
-DEFAULT_SECONDS = {"prepare": 120.0, "train": 30.0, "episode": 3.0}
+# Seconds per unit before anything was measured in this run: the quick suite's on the slower 2-core
+# machine kind (AMD EPYC, 2026-12-16: a 25-demo task prepared in 159 s, a 2,000-batch BC fit in 57 s, an
+# episode every 9.1 s at 4 envs), so a faster machine sees an ETA that falls rather than one that grows.
+DEFAULT_SECONDS = {"prepare": 160.0, "train": 57.0, "episode": 9.0}
+# Episodes run several at a time, so the first ones to end carry the whole wait of their batch (the
+# first of 4 parallel episodes "costs" 4 episodes' time); the typical price counts as this many
+# episodes until enough have ended.
+EPISODE_PRIOR_WEIGHT = 4
 
 
 class SuiteProgress:
@@ -84,7 +91,11 @@ class SuiteProgress:
         remaining = 0.0
         for kind, total in self.total.items():
             left = max(0, total - self.done[kind])
-            per = self.spent[kind] / self.done[kind] if self.done[kind] else DEFAULT_SECONDS[kind]
+            prior = EPISODE_PRIOR_WEIGHT if kind == "episode" else 0
+            if self.done[kind] + prior == 0:
+                per = DEFAULT_SECONDS[kind]
+            else:
+                per = (self.spent[kind] + prior * DEFAULT_SECONDS[kind]) / (self.done[kind] + prior)
             remaining += left * per
         return remaining
 
