@@ -249,8 +249,8 @@ class _FakeDemos:
     def __len__(self):
         return len(self._episodes)
 
-    def episodes(self):
-        return iter(self._episodes)
+    def episodes(self, keys=None):
+        return iter([{k: ep[k] for k in (keys or ep)} for ep in self._episodes])
 
 
 def test_bc_learns_a_synthetic_task_to_near_zero_loss():
@@ -391,6 +391,23 @@ def test_causal_transformer_learns_and_executes_chunks():
     assert replans == [True, False, False, True, False, False, True]  # a new chunk every 3 steps
     with pytest.raises(ValueError, match="execute_steps"):
         ChunkingAgent(model, 1, execute_steps=9)
+
+
+def test_causal_transformer_builds_each_tasks_progress_with_its_own_horizon():
+    """Multitask training: a 125-step task's progress input is t / 125, as its env gives it, not t / 175."""
+    from pvr_gym.baselines.transformer import _Windows
+    from pvr_gym.observation import ObservationBuilder
+
+    short, long_ = _fake_data(n_eps=2, T=20, seed=1), _fake_data(n_eps=2, T=20, seed=2)
+    cfg = CTConfig(temporal="none", progress=True, val_fraction=0.0, context=4, chunk=3)
+    windows = _Windows([(*short, 125), (*long_, 175)], cfg)
+    progress = [obs[:, -1] for obs, _ in windows.episodes]
+    t = np.arange(20)
+    for got, horizon in zip(progress, [125, 125, 175, 175], strict=True):
+        np.testing.assert_allclose(got, t / horizon, rtol=1e-6)
+    env_cfg = cfg.env_config(task="DrawerOpen", horizon=125)  # what the evaluation env of that task builds
+    env_side = ObservationBuilder(env_cfg, 16).episode(short[1].global_[:21].astype(np.float32), np.zeros((21, 4)))
+    np.testing.assert_allclose(progress[0], env_side["progress"][:20, 0], rtol=1e-6)
 
 
 def test_causal_transformer_rolls_out_in_the_env_multitask(demos, encoder, cache_root):
