@@ -1,11 +1,14 @@
-"""The evaluator's speed: batch-synchronous episodes (0.1.0) vs keeping every sub-env busy (now).
+"""The evaluator's speed: batch-synchronous episodes (0.1.0), keeping every sub-env busy, and parking
+the sub-envs that have no start left (now), at one or more ``num_envs``.
 
-Both run the same policy on the same starts in the same vector env; the batched loop resets all
-sub-envs together and waits for the slowest episode of each batch, the busy loop starts the next start
-in a sub-env as soon as its episode ends. Prints a table.
+All rows run the same policy on the same starts. ``batched`` resets all sub-envs together and waits for
+the slowest episode of each batch; ``busy`` starts the next start in a sub-env as soon as its episode
+ends, but keeps simulating, rendering and encoding sub-envs with nothing left while the last episodes
+run; ``parked`` (the evaluator as it is) stops those. Prints a table; the last column says whether a
+row's records (success and steps per start) equal the first row's.
 
-    .venv/bin/python scripts/eval_speed.py --policy results/quick-efficientnet-lite2/policies/BinPicking/global+te/seed0 \
-        --task BinPicking --episodes 20 --num-envs 4
+    .venv/bin/python scripts/eval_speed.py --policy results/quick-efficientnet-lite2/policies/BinPicking/global+te/seed0 \\
+        --task BinPicking --episodes 16 --num-envs 4 --rows batched,busy,parked
 """
 
 from __future__ import annotations
@@ -15,50 +18,85 @@ import time
 
 import numpy as np
 
+ROWS = ("batched", "busy", "parked")
+
 
 def batched(policy, cfg, seeds, n):
     from pvr_gym.vector import PVRVectorEnv
 
     vec = PVRVectorEnv(cfg, n)
-    steps, wins = 0, 0
+    records = {}
     t0 = time.perf_counter()
     for b in range(0, len(seeds), n):
         batch = list(seeds[b : b + n])
+        real = len(batch)
         batch += [batch[-1]] * (n - len(batch))
         obs, _ = vec.reset(seed=batch)
         done = np.zeros(n, bool)
+        t = 0
         while not done.all():
             action, _ = policy.predict(obs, deterministic=True)
             obs, _, term, trunc, _ = vec.step(np.clip(action, -1, 1))
-            steps += n
-            wins += int((~done & term)[: len(seeds) - b].sum())
+            t += 1
+            for i in np.flatnonzero(~done & (term | trunc)):
+                if i < real:  # the rest repeat the last start to fill the batch
+                    records[batch[i]] = (bool(term[i]), t if term[i] else cfg.resolved_horizon)
             done |= term | trunc
     vec.close()
-    return time.perf_counter() - t0, steps, wins
+    return time.perf_counter() - t0, records
+
+
+def busy(policy, cfg, seeds, n, park: bool):
+    from pvr_gym.baselines import evaluate
+    from pvr_gym.vector import PVRVectorEnv
+
+    original = PVRVectorEnv.park
+    if not park:
+        PVRVectorEnv.park = lambda self, mask: None  # the evaluator before parking
+    try:
+        out, secs = evaluate(policy, cfg, seeds, num_envs=n)
+    finally:
+        PVRVectorEnv.park = original
+    return secs, {r.episode_seed: (r.success, r.steps) for r in out}
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--policy", required=True)
     p.add_argument("--task", default="BinPicking")
-    p.add_argument("--episodes", type=int, default=20)
-    p.add_argument("--num-envs", type=int, default=4)
+    p.add_argument("--episodes", type=int, default=16)
+    p.add_argument("--num-envs", default="4", help="comma-separated, e.g. 2,4")
+    p.add_argument("--rows", default=",".join(ROWS), help=f"comma-separated from {', '.join(ROWS)}")
     p.add_argument("--seed-base", type=int, default=500_000, help="dev starts by default")
     args = p.parse_args()
+    rows = args.rows.split(",")
+    bad = [r for r in rows if r not in ROWS]
+    if bad:
+        p.error(f"unknown rows {bad}; valid: {', '.join(ROWS)}")
 
-    from pvr_gym.baselines import evaluate, load_policy
+    from pvr_gym.baselines import load_policy
 
     policy, train_cfg, _ = load_policy(args.policy)
     cfg = train_cfg.env_config(task=args.task, render_profile="fast").replace(terminate_on_success=True)
     seeds = list(range(args.seed_base, args.seed_base + args.episodes))
-    t_batch, steps_batch, wins_batch = batched(policy, cfg, seeds, args.num_envs)
-    records, t_busy = evaluate(policy, cfg, seeds, num_envs=args.num_envs)
-    wins_busy = sum(r.success for r in records)
-    print(f"| evaluator ({args.episodes} episodes, {args.num_envs} envs) | wall s | episodes/min | successes |")
-    print("|---|---:|---:|---:|")
-    print(f"| batch-synchronous (0.1.0) | {t_batch:.0f} | {60 * args.episodes / t_batch:.1f} | {wins_batch} |")
-    print(f"| every sub-env busy (now) | {t_busy:.0f} | {60 * args.episodes / t_busy:.1f} | {wins_busy} |")
-    print(f"speed-up {t_batch / t_busy:.2f}x; batched loop stepped {steps_batch} sub-env steps")
+    print(
+        f"| evaluator ({args.episodes} episodes, {args.task}) | num_envs | wall s | episodes/min | successes | episode steps | same records |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---|")
+    first = None
+    for n in [int(x) for x in args.num_envs.split(",")]:
+        for row in rows:
+            if row == "batched":
+                secs, rec = batched(policy, cfg, seeds, n)
+            else:
+                secs, rec = busy(policy, cfg, seeds, n, park=row == "parked")
+            first = rec if first is None else first
+            wins = sum(s for s, _ in rec.values())
+            steps = sum(t for _, t in rec.values())
+            print(
+                f"| {row} | {n} | {secs:.0f} | {60 * args.episodes / secs:.1f} | {wins} | {steps} | {rec == first} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -164,6 +164,22 @@ def test_sweep_on_a_local_ray_instance(smoke_run, tmp_path):
     assert sorted(map(key, summary["records"])) == sorted(map(key, smoke_run[1]["records"]))
 
 
+def test_ray_plan_trains_each_causal_transformer_once():
+    """On Ray, the jobs of one (ct method, seed) wait for the first, which trains the shared model."""
+    from pvr_gym.bench.distributed import job_plan
+    from pvr_gym.bench.runner import job_list
+
+    suite = get_suite("ct")
+    jobs = job_list(suite)
+    plan = job_plan(jobs)
+    trainers = {(m.name, s): i for i, ((_, m, s), w) in enumerate(zip(jobs, plan, strict=True)) if w is None}
+    assert len(trainers) == len(suite.methods) * len(suite.seeds)  # one per model, not one per task
+    for (task, method, seed), wait_for in zip(jobs, plan, strict=True):
+        if wait_for is not None:
+            assert wait_for == trainers[(method.name, seed)] and jobs[wait_for][0] != task
+    assert job_plan(job_list(get_suite("quick"))) == [None] * len(job_list(get_suite("quick")))
+
+
 def test_same_suite_twice_gives_identical_records_and_the_check_says_so(smoke_run, tmp_path):
     from pvr_gym.bench import run_suite
     from pvr_gym.bench.reference import compare

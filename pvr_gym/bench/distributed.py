@@ -1,7 +1,9 @@
 """Sweeps on Ray: independent (task, method, seed) jobs as Ray tasks, merged into one results folder.
 
 Stage 1 prepares each task once (demos and feature caches, so no two jobs race to write them);
-stage 2 runs every job as a Ray task that appends its episodes to its own ``jobs/<job>.jsonl``.
+stage 2 runs every job as a Ray task that appends its episodes to its own ``jobs/<job>.jsonl``. The
+causal transformer is trained once per (method, seed) over all tasks: the first of its jobs trains it,
+the others wait for that job and load the model (see :func:`job_plan`).
 ``address="local"`` starts a local instance; any other value is passed to ``ray.init(address=...)``
 (``"auto"`` joins the cluster this machine belongs to).
 """
@@ -35,6 +37,31 @@ def _job(
     return timings
 
 
+def _job_after(_trained: dict[str, float], *args) -> dict[str, float]:
+    """A job that needs another job's model (Ray resolves ``_trained`` first, so it runs after it)."""
+    return _job(*args)
+
+
+def job_plan(jobs: list[tuple[str, Method, int]]) -> list[int | None]:
+    """For each job, the index of the job it must wait for (None: it can start at once).
+
+    A multitask method's (method, seed) model is trained by its first job; its other jobs (one per
+    task) wait for that one instead of each training the same model.
+
+    >>> job_plan([("A", Method("ct"), 0), ("B", Method("ct"), 0), ("B", Method("global"), 0)])
+    [None, 0, None]
+    """
+    first: dict[tuple[str, int], int] = {}
+    plan: list[int | None] = []
+    for i, (_, method, seed) in enumerate(jobs):
+        if not method.multitask:
+            plan.append(None)
+            continue
+        plan.append(first.get((method.name, seed)))
+        first.setdefault((method.name, seed), i)
+    return plan
+
+
 def run_jobs_on_ray(
     suite: Suite,
     jobs: list[tuple[str, Method, int]],
@@ -64,7 +91,11 @@ def run_jobs_on_ray(
         ray.get([prepare.remote(suite, t, pvr, device, dtype) for t in suite.tasks])
         timings = {"prepare (collect + extract)": time.perf_counter() - t0}
         say(f"prepared {len(suite.tasks)} task(s); running {len(jobs)} jobs on Ray")
-        pending = [job.remote(suite, t, m, s, str(out), pvr, device, dtype) for t, m, s in jobs]
+        job_after = ray.remote(_job_after)
+        pending = []
+        for (t, m, s), wait_for in zip(jobs, job_plan(jobs), strict=True):
+            args = (suite, t, m, s, str(out), pvr, device, dtype)
+            pending.append(job.remote(*args) if wait_for is None else job_after.remote(pending[wait_for], *args))
         for part in ray.get(pending):
             for stage, secs in part.items():
                 timings[f"{stage} (sum over jobs)"] = timings.get(f"{stage} (sum over jobs)", 0.0) + secs
