@@ -4,8 +4,9 @@ the sub-envs that have no start left (now), at one or more ``num_envs``.
 All rows run the same policy on the same starts. ``batched`` resets all sub-envs together and waits for
 the slowest episode of each batch; ``busy`` starts the next start in a sub-env as soon as its episode
 ends, but keeps simulating, rendering and encoding sub-envs with nothing left while the last episodes
-run; ``parked`` (the evaluator as it is) stops those. Prints a table; the last column says whether a
-row's records (success and steps per start) equal the first row's.
+run; ``parked`` (the evaluator as it is) stops those. Prints a table with the wall time and the
+machine-wide CPU seconds each row used; the last column says whether a row's records (success and
+steps per start) equal the first row's.
 
     .venv/bin/python scripts/eval_speed.py --policy results/quick-efficientnet-lite2/policies/BinPicking/global+te/seed0 \\
         --task BinPicking --episodes 16 --num-envs 4 --rows batched,busy,parked
@@ -19,6 +20,18 @@ import time
 import numpy as np
 
 ROWS = ("batched", "busy", "parked")
+
+
+def cpu_seconds() -> tuple[float, float]:
+    """Machine-wide (busy, stolen) CPU seconds from /proc/stat: the work done, whatever the wall time
+    (on a shared VM the wall time of the same work varies; steal says how much the host took)."""
+    try:
+        fields = [float(x) for x in open("/proc/stat").readline().split()[1:]]
+    except OSError:
+        return float("nan"), float("nan")
+    tick = 100.0  # USER_HZ
+    user, nice, system, idle, iowait, irq, softirq, steal = fields[:8]
+    return (user + nice + system + irq + softirq) / tick, steal / tick
 
 
 def batched(policy, cfg, seeds, n):
@@ -66,7 +79,9 @@ def main() -> None:
     p.add_argument("--task", default="BinPicking")
     p.add_argument("--episodes", type=int, default=16)
     p.add_argument("--num-envs", default="4", help="comma-separated, e.g. 2,4")
-    p.add_argument("--rows", default=",".join(ROWS), help=f"comma-separated from {', '.join(ROWS)}")
+    p.add_argument(
+        "--rows", default=",".join(ROWS), help=f"comma-separated from {', '.join(ROWS)}; repeat one to rerun it"
+    )
     p.add_argument("--seed-base", type=int, default=500_000, help="dev starts by default")
     args = p.parse_args()
     rows = args.rows.split(",")
@@ -80,21 +95,23 @@ def main() -> None:
     cfg = train_cfg.env_config(task=args.task, render_profile="fast").replace(terminate_on_success=True)
     seeds = list(range(args.seed_base, args.seed_base + args.episodes))
     print(
-        f"| evaluator ({args.episodes} episodes, {args.task}) | num_envs | wall s | episodes/min | successes | episode steps | same records |"
+        f"| evaluator ({args.episodes} episodes, {args.task}) | num_envs | wall s | episodes/min | successes | episode steps | CPU s (busy) | CPU s stolen | same records |"
     )
-    print("|---|---:|---:|---:|---:|---:|---|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---|")
     first = None
     for n in [int(x) for x in args.num_envs.split(",")]:
         for row in rows:
+            cpu0, steal0 = cpu_seconds()
             if row == "batched":
                 secs, rec = batched(policy, cfg, seeds, n)
             else:
                 secs, rec = busy(policy, cfg, seeds, n, park=row == "parked")
+            cpu1, steal1 = cpu_seconds()
             first = rec if first is None else first
             wins = sum(s for s, _ in rec.values())
             steps = sum(t for _, t in rec.values())
             print(
-                f"| {row} | {n} | {secs:.0f} | {60 * args.episodes / secs:.1f} | {wins} | {steps} | {rec == first} |",
+                f"| {row} | {n} | {secs:.0f} | {60 * args.episodes / secs:.1f} | {wins} | {steps} | {cpu1 - cpu0:.0f} | {steal1 - steal0:.0f} | {rec == first} |",
                 flush=True,
             )
 
