@@ -82,18 +82,10 @@ class FeaturePipeline:
     ) -> dict[str, np.ndarray]:
         """Like :meth:`features`, but encode only ``rows`` (a partial reset: their windows are refilled
         for a video PVR); the other rows are ``previous`` (their frames and windows did not change)."""
-        feats = {k: v.copy() for k, v in previous.items()}
-        images = pixel_obs["image"]
         if self.frames is not None:
-            self.frames.reset(images, rows)
-            images = self.frames.window()
-        fresh = encode_images(self.encoder, images[rows], self.cfg.tokens)
-        for key, value in fresh.items():
-            feats[key][rows] = value
-        for key, value in pixel_obs.items():
-            if key != "image":
-                feats[key] = np.array(value, copy=True)
-        return feats
+            self.frames.reset(pixel_obs["image"], rows)
+        # A lone restarted row stays a batch of one, as the committed records were made.
+        return self._encode_rows(pixel_obs, rows, previous, pair_lone_row=False)
 
     def features_active(
         self, pixel_obs: dict[str, np.ndarray], active: np.ndarray, reset: np.ndarray, previous: dict[str, np.ndarray]
@@ -104,15 +96,22 @@ class FeaturePipeline:
         A lone active row is encoded as a pair: the CPU convolutions pick another kernel for a batch
         of one, and a sub-env's features must not depend on how many others are still running (rows
         of batches of two or more are bitwise those of the full batch)."""
-        feats = {k: v.copy() for k, v in previous.items()}
-        images = pixel_obs["image"]
         if self.frames is not None:
-            self.frames.reset(images, active & reset)
-            self.frames.push(images, active & ~reset)
-            images = self.frames.window()
-        idx = np.flatnonzero(active)
+            self.frames.reset(pixel_obs["image"], active & reset)
+            self.frames.push(pixel_obs["image"], active & ~reset)
+        return self._encode_rows(pixel_obs, active, previous, pair_lone_row=True)
+
+    def _encode_rows(
+        self, pixel_obs: dict[str, np.ndarray], rows: np.ndarray, previous: dict[str, np.ndarray], pair_lone_row: bool
+    ) -> dict[str, np.ndarray]:
+        """``previous`` with ``rows`` re-encoded from this step's frames (or windows) and every
+        non-image key taken from ``pixel_obs``."""
+        feats = {k: v.copy() for k, v in previous.items()}
+        images = pixel_obs["image"] if self.frames is None else self.frames.window()
+        idx = np.flatnonzero(rows)
         if len(idx):
-            fresh = encode_images(self.encoder, images[np.repeat(idx, 2) if len(idx) == 1 else idx], self.cfg.tokens)
+            pick = np.repeat(idx, 2) if pair_lone_row and len(idx) == 1 else idx
+            fresh = encode_images(self.encoder, images[pick], self.cfg.tokens)
             for key, value in fresh.items():
                 feats[key][idx] = value[: len(idx)]
         for key, value in pixel_obs.items():
@@ -339,18 +338,16 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         """Wait for the workers' frames, encode them, and return what :meth:`step` returns."""
         pixel_obs, reward, terminated, truncated, info = self.pixel_envs.step_wait()
         done = np.logical_or(terminated, truncated)
-        if self._parked.any():
-            running = ~self._parked
-            feats = self.pipeline.features_active(pixel_obs, running, self._autoreset, self._feats)
+        if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
+            running = ~self._parked  # parked sub-envs keep their features, counters and windows
+            if self._parked.any():
+                feats = self.pipeline.features_active(pixel_obs, running, self._autoreset, self._feats)
+            else:
+                feats = self.pipeline.features(pixel_obs, reset_mask=self._autoreset)
+            # Sub-envs that finished last step were reset by this call, ignoring their action.
             self.pipeline.advance(feats, running & ~self._autoreset)
             self.pipeline.reset(feats, running & self._autoreset)
             self._autoreset = done & running
-        elif self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
-            feats = self.pipeline.features(pixel_obs, reset_mask=self._autoreset)
-            # Sub-envs that finished last step were reset by this call, ignoring their action.
-            self.pipeline.advance(feats, ~self._autoreset)
-            self.pipeline.reset(feats, self._autoreset)
-            self._autoreset = done
         elif done.any():  # SameStep: the returned obs is the reset obs; the final obs goes into info
             feats, info = self._same_step_reset(pixel_obs, info, done)
         else:

@@ -195,6 +195,10 @@ def write_episode(path: str | Path, episode: dict[str, np.ndarray]) -> None:
                 np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
 
 
+def _episode_file(seed: int) -> str:
+    return f"episode-{seed - DEMO_SEED_BASE:05d}.npz"
+
+
 def _attempt(env, policy, folder: Path, seed: int, stop: str) -> dict[str, Any] | None:
     """One expert episode from ``seed``: written to its file when it succeeds (its manifest entry is
     returned), None when the expert failed."""
@@ -203,7 +207,7 @@ def _attempt(env, policy, folder: Path, seed: int, stop: str) -> dict[str, Any] 
         episode = _record_episode(env, policy, seed, stop)
     if episode is None:
         return None
-    name = f"episode-{seed - DEMO_SEED_BASE:05d}.npz"
+    name = _episode_file(seed)
     with atomic_path(folder / name, suffix=".npz") as tmp:
         write_episode(tmp, episode)
     return {
@@ -243,11 +247,8 @@ class _SerialAttempts:
         seed, self.seed = self.seed, None
         return seed, _attempt(self.env, self.policy, self.folder, seed, self.stop)
 
-    def discard_rest(self) -> None:
-        self.seed = None
-
     def close(self) -> None:
-        self.env.close()
+        self.env.close()  # a submitted seed was never run: nothing to undo
 
 
 _WORKER: dict[str, Any] = {}  # a collection worker's env and expert
@@ -278,7 +279,7 @@ class _ParallelAttempts:
         from ..vector import default_context, workers_without_main
 
         self.workers, self.folder, self.stop = workers, folder, stop
-        self.pending: collections.deque = collections.deque()
+        self.pending: collections.deque = collections.deque()  # (seed, result), in seed order
         with workers_without_main():
             ctx = multiprocessing.get_context(default_context())
             self.pool = ctx.Pool(workers, initializer=_init_worker, initargs=(task, pixel_kwargs))
@@ -290,20 +291,24 @@ class _ParallelAttempts:
         return len(self.pending)
 
     def submit(self, seed: int) -> None:
-        self.pending.append(self.pool.apply_async(_worker_attempt, (str(self.folder), seed, self.stop)))
+        self.pending.append((seed, self.pool.apply_async(_worker_attempt, (str(self.folder), seed, self.stop))))
 
     def next_result(self) -> tuple[int, dict | None]:
-        return self.pending.popleft().get()
-
-    def discard_rest(self) -> None:
-        while self.pending:
-            _, entry = self.pending.popleft().get()
-            if entry is not None:
-                (self.folder / entry["file"]).unlink(missing_ok=True)
+        return self.pending.popleft()[1].get()
 
     def close(self) -> None:
-        self.pool.terminate() if self.pending else self.pool.close()
+        """Stop the workers. Attempts still in flight (past the n-th success, or cut by an error or
+        Ctrl-C) are not waited for: they are killed and their files, whole or partial, removed."""
+        if not self.pending:
+            self.pool.close()
+            self.pool.join()
+            return
+        self.pool.terminate()
         self.pool.join()
+        for seed, _ in self.pending:
+            for path in self.folder.glob(f"{_episode_file(seed)}*"):  # the file and any .partial
+                path.unlink(missing_ok=True)
+        self.pending.clear()
 
 
 def collect_demos(
@@ -398,9 +403,8 @@ def collect_demos(
                 say(f"seed {seed}: kept ({entry['steps']} steps, success at {entry['success_step']})")
             manifest["dropped"] = sum(v == "failed" for v in manifest["attempted"].values())
             _atomic_write_json(manifest_path, manifest)
-        attempts.discard_rest()  # a serial collection would not have made them: same set either way
     finally:
-        attempts.close()
+        attempts.close()  # drops attempts still in flight: a serial collection would not have made them
     manifest["episodes"].sort(key=lambda e: e["seed"])
     manifest["dropped"] = sum(v == "failed" for v in manifest["attempted"].values())
     _atomic_write_json(manifest_path, manifest)
