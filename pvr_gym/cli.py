@@ -32,6 +32,12 @@ def _add_throughput_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--dtype", default="fp32", help="fp32, bf16 or fp16")
     p.add_argument(
+        "--runtime",
+        default=None,
+        choices=("auto", "torch", "onnx"),
+        help="encoder backbone runtime (default: the encoder rows show torch and onnx side by side, the env rows auto)",
+    )
+    p.add_argument(
         "--simulate-encoder-ms",
         type=float,
         default=None,
@@ -51,7 +57,7 @@ def _throughput(args: argparse.Namespace) -> None:
 
     print(
         f"throughput: task={args.task} pvr={args.pvr} envs={args.num_envs} profile={args.render_profile} "
-        f"device={args.device} dtype={args.dtype} ({args.seconds:g} s per row)",
+        f"device={args.device} dtype={args.dtype} runtime={args.runtime or 'auto'} ({args.seconds:g} s per row)",
         flush=True,
     )
     rows = measure(
@@ -62,6 +68,7 @@ def _throughput(args: argparse.Namespace) -> None:
         render_profile=args.render_profile,
         device=args.device,
         dtype=args.dtype,
+        runtime=args.runtime,
         progress=lambda msg: print(f"  measuring {msg} ...", file=sys.stderr, flush=True),
         simulate_encoder_ms=args.simulate_encoder_ms,
         rows_wanted=None if args.rows is None else tuple(r.strip() for r in args.rows.split(",") if r.strip()),
@@ -117,8 +124,10 @@ def _pvr_list(args: argparse.Namespace) -> None:
 def _pvr_sources(args: argparse.Namespace) -> None:
     from . import encoders
 
-    print("| name | paper name | upstream file | source | hash | known differences / notes |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| name | paper name | upstream file | source | hash | where the hash comes from | known differences / notes |"
+    )
+    print("|---|---|---|---|---|---|---|")
     for s in encoders.list():
         w = s.weights
         if s.random_weights or w is None:
@@ -139,7 +148,10 @@ def _pvr_sources(args: argparse.Namespace) -> None:
             status = f"prefix ({'sha256' if w.sha256_prefix else 'md5'} `{w.sha256_prefix or w.md5_prefix}`)"
         else:
             status = "trust on first use"
-        print(f"| {s.name} | {s.paper_name or '-'} | `{w.filename}` | {where} | {status} | {w.notes or '-'} |")
+        origin = w.hash_source or ("- (pinned at the first import or download, after a layout check)")
+        print(
+            f"| {s.name} | {s.paper_name or '-'} | `{w.filename}` | {where} | {status} | {origin} | {w.notes or '-'} |"
+        )
 
 
 def _pvr_download(args: argparse.Namespace) -> None:
@@ -224,7 +236,7 @@ def _features_extract(args: argparse.Namespace) -> None:
     from .data.features import find_cache
 
     demos = _demo_set(args)
-    enc = encoders.load(args.pvr, device=args.device, dtype=args.dtype)
+    enc = encoders.load(args.pvr, device=args.device, dtype=args.dtype, runtime=args.runtime)
     cached = find_cache(demos, enc, args.tokens)
     if cached is not None:
         print(f"{cached.folder}: reused ({cached.index['frames']} frames, verified; built at "
@@ -264,11 +276,11 @@ def _train(args: argparse.Namespace) -> None:
                       horizon=horizon, batch_size=args.batch_size or 256, lr=args.lr)  # fmt: skip
     cfg.validate()
     demos = _demo_set(args)
-    enc = encoders.load(args.pvr, device=args.device)
+    enc = encoders.load(args.pvr, device=args.device, runtime=args.runtime)
     cache = extract_features(demos, enc, tokens=needs_tokens(args.head), progress=_say)
     policy, stats = train_bc(demos, cache, cfg)
     out = Path(args.out or f"runs/{demos.config['task']}-{args.pvr}-{args.head}-{temporal}-s{args.seed}")
-    env_cfg = cfg.env_config(task=args.task, pvr=args.pvr, device=args.device, camera=demos.config["camera"],
+    env_cfg = cfg.env_config(task=args.task, pvr=args.pvr, device=args.device, runtime=enc.runtime, camera=demos.config["camera"],
                              image_size=demos.config["image_size"], render_profile=demos.config["render_profile"])  # fmt: skip
     save_policy(out, policy, cfg, {"env": env_cfg.to_dict(), "stats": stats, "demos": str(demos.folder)})
     print(f"trained {args.head} ({temporal}) on {stats['transitions']} transitions, {stats['batches']} batches "
@@ -297,12 +309,12 @@ def _train_transformer(args: argparse.Namespace, temporal: str) -> None:
     cfg = CTConfig(
         temporal=temporal, n_batches=args.batches, batch_size=args.batch_size or 64, lr=args.lr, seed=args.seed
     )
-    enc = encoders.load(args.pvr, device=args.device)
+    enc = encoders.load(args.pvr, device=args.device, runtime=args.runtime)
     sources, options = [], {}
     for task in tasks:
         demos = _demo_set(argparse.Namespace(**{**vars(args), "task": task}))
         sources.append((demos, extract_features(demos, enc, tokens=False, progress=_say), get_task(task).horizon))
-        options[task] = dict(task=task, pvr=args.pvr, device=args.device, camera=demos.config["camera"],
+        options[task] = dict(task=task, pvr=args.pvr, device=args.device, runtime=enc.runtime, camera=demos.config["camera"],
                              image_size=demos.config["image_size"], render_profile=demos.config["render_profile"],
                              horizon=get_task(task).horizon)  # fmt: skip
     model, stats = train_transformer(sources, cfg)
@@ -338,6 +350,7 @@ def _bench(args: argparse.Namespace) -> None:
     )
     summary = run_suite(
         suite, out, pvr=args.pvr, device=args.device, ray_address=args.ray, progress=_say, dtype=args.dtype,
+        runtime=args.runtime,
         tasks=_csv(args.tasks), methods=_csv(args.methods), seeds=_csv(args.seeds, int, "--seeds"),
     )  # fmt: skip
     print(tables(summary))
@@ -500,6 +513,7 @@ def build_parser() -> argparse.ArgumentParser:
     fe.add_argument("--tokens", action="store_true", help="also cache local tokens")
     fe.add_argument("--device", default="cpu")
     fe.add_argument("--dtype", default="fp32")
+    fe.add_argument("--runtime", default="auto", choices=("auto", "torch", "onnx"), help="encoder backbone runtime")
     fe.add_argument("--batch", type=int, default=32)
     fe.set_defaults(func=_features_extract)
 
@@ -517,6 +531,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--lr", type=float, default=1e-4)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--device", default="cpu")
+    tr.add_argument("--runtime", default="auto", choices=("auto", "torch", "onnx"), help="encoder backbone runtime")
     tr.add_argument("--out", default=None)
     tr.add_argument("--episodes", type=int, default=10, help="evaluation episodes after training (0: none)")
     tr.add_argument("--eval-seed", type=int, default=0, help="first evaluation reset seed (demos use >= 1e6)")
@@ -532,6 +547,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--dtype",
         default=None,
         help="encoder dtype (default: the suite's, fp32); bf16 on a GPU. One per results folder",
+    )
+    bench.add_argument(
+        "--runtime",
+        default=None,
+        choices=("torch", "onnx"),
+        help="encoder backbone runtime (default: the suite's; records differ by float rounding between runtimes, "
+        "so one per results folder)",
     )
     bench.add_argument("--out", default=None, help="results folder (default results/<suite>-<pvr>)")
     bench.add_argument(

@@ -32,8 +32,12 @@ class PVREnvConfig:
         pvr: encoder name in the zoo (``pvr_gym.encoders.list()``).
         pvr_weights: explicit weights file (else searched offline, see ``pvr_gym.encoders.weights``).
         allow_custom_weights: accept weights whose sha256 differs from the registry's.
+        allow_unsafe_pickle: fully unpickle (or open as TorchScript) a weights file whose full hash is
+            neither registered nor pinned; pickles run code, so only for files you trust.
         device: torch device for the encoder.
         dtype: ``fp32``, ``bf16`` or ``fp16`` autocast for the encoder.
+        runtime: ``auto``, ``torch`` or ``onnx``: what runs the encoder's backbone
+            (:mod:`pvr_gym.encoders.runtime`; ``auto`` picks ONNX Runtime for CNNs on a CPU in fp32).
         tokens: add the ``tokens`` key (local features ``[N, C]``).
         camera, image_size, horizon, render_profile, terminate_on_success: pixel env options.
         te_frequencies, te_scale, te_mode: TE's T, s and formula reading.
@@ -49,8 +53,10 @@ class PVREnvConfig:
     pvr: str = DEFAULT_PVR
     pvr_weights: str | None = None
     allow_custom_weights: bool = False
+    allow_unsafe_pickle: bool = False
     device: str = "cpu"
     dtype: str = "fp32"
+    runtime: str = "auto"
     tokens: bool = False
     camera: str | None = None
     image_size: int | None = None
@@ -118,6 +124,8 @@ class PVREnvConfig:
         encoders.get_spec(self.pvr)
         if self.dtype not in encoders.DTYPES:
             raise ValueError(f"unknown dtype {self.dtype!r}; valid: {', '.join(encoders.DTYPES)}")
+        spec = encoders.get_spec(self.pvr)
+        encoders.resolve_runtime(self.runtime, spec.family, self.device, self.dtype, spec.frames)
         if self.camera is not None and self.camera not in CAMERAS:
             raise ValueError(f"unknown camera {self.camera!r}; valid cameras: {', '.join(CAMERAS)}")
         if self.render_mode not in RENDER_MODES:

@@ -19,15 +19,25 @@ from .config import PVREnvConfig
 
 
 @functools.lru_cache(maxsize=4)
-def _cached_encoder(name, device, dtype, weights, allow_custom):
+def _cached_encoder(name, device, dtype, weights, allow_custom, runtime="auto", allow_unsafe_pickle=False):
     from . import encoders
 
-    return encoders.load(name, device=device, dtype=dtype, weights=weights, allow_custom_weights=allow_custom)
+    return encoders.load(
+        name,
+        device=device,
+        dtype=dtype,
+        weights=weights,
+        allow_custom_weights=allow_custom,
+        runtime=runtime,
+        allow_unsafe_pickle=allow_unsafe_pickle,
+    )
 
 
 def encoder_for(cfg: PVREnvConfig):
     """The encoder ``cfg`` asks for; one shared frozen copy per process and setting."""
-    return _cached_encoder(cfg.pvr, cfg.device, cfg.dtype, cfg.pvr_weights, cfg.allow_custom_weights)
+    return _cached_encoder(
+        cfg.pvr, cfg.device, cfg.dtype, cfg.pvr_weights, cfg.allow_custom_weights, cfg.runtime, cfg.allow_unsafe_pickle
+    )
 
 
 def wrap_features(env: gym.Env, cfg: PVREnvConfig, encoder=None) -> gym.Env:

@@ -201,7 +201,7 @@ def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             "pvr": data["pvr"]["name"],
             "weights": (data["pvr"]["weights_sha256"] or "random")[:12],
             "suite": f"{data['suite']['name']} v{data['suite']['version']}",
-            "device": data["machine"].get("device", "?"),
+            "device": f"{data['machine'].get('device', '?')}, {data['machine'].get('runtime', 'torch')}",
             "episodes": len(data["records"]),
             # One method per column group: clean, perturbed and drop are all the TE method's.
             "clean": table.aggregate(te, "clean")["mean"],
@@ -235,7 +235,7 @@ def render_markdown(rows: list[dict], paper: dict) -> str:
         "perturbed, and AFA gain = `afa+te` minus `global+te` (perturbed, paired). `-`: not in the suite.",
         "",
         "| rank | PVR | suite | global+te clean | global+te perturbed | global+te drop | TE gain (clean) "
-        "| afa+te perturbed | AFA gain (perturbed) | episodes | weights | device |",
+        "| afa+te perturbed | AFA gain (perturbed) | episodes | weights | device, runtime |",
         "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|",
     ]
     if not rows:
@@ -300,7 +300,7 @@ th {{ background: #eee; cursor: pointer; }}
 intervals). Click a column header to sort.</p>
 <table id="board"><thead><tr><th>rank</th><th>PVR</th><th>suite</th><th>global+te clean</th>
 <th>global+te perturbed</th><th>global+te drop</th><th>TE gain (clean)</th><th>afa+te perturbed</th>
-<th>AFA gain (perturbed)</th><th>episodes</th><th>weights</th><th>device</th></tr></thead>
+<th>AFA gain (perturbed)</th><th>episodes</th><th>weights</th><th>device, runtime</th></tr></thead>
 <tbody>{"".join(body) or '<tr><td colspan="12">no submissions yet</td></tr>'}</tbody></table>
 <h2>Reported by the paper (not reproduced here)</h2>
 <p class="note">{html.escape(paper["note"])}</p>

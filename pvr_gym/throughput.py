@@ -99,6 +99,7 @@ def measure(
     render_profile: str = "benchmark",
     device: str = "cpu",
     dtype: str = "fp32",
+    runtime: str | None = None,
     progress: Callable[[str], None] | None = None,
     simulate_encoder_ms: float | None = None,
     rows_wanted: tuple[str, ...] | None = None,
@@ -108,6 +109,8 @@ def measure(
     ``simulate_encoder_ms`` replaces the encoder by a :class:`~pvr_gym.overlap.SimulatedEncoder` that
     sleeps that many ms per batch of ``num_envs`` frames (no CPU, like an accelerator), so the
     overlapped pipeline can be measured on a CPU machine. ``rows_wanted`` picks the rows.
+    ``runtime`` (``auto``, ``torch``, ``onnx``) is the encoder's backbone runtime; None measures the
+    encoder row on both runtimes side by side (where ONNX Runtime applies) and runs the env rows on ``auto``.
     """
     from gymnasium.vector import AsyncVectorEnv
 
@@ -121,7 +124,9 @@ def measure(
     if unknown:
         raise ValueError(f"unknown throughput row(s) {sorted(unknown)}; valid: {', '.join(ROWS)}")
     say = progress or (lambda _msg: None)
-    cfg = PVREnvConfig.from_kwargs(task=task, pvr=pvr, render_profile=render_profile, device=device, dtype=dtype)
+    cfg = PVREnvConfig.from_kwargs(
+        task=task, pvr=pvr, render_profile=render_profile, device=device, dtype=dtype, runtime=runtime or "auto"
+    )
     rows: list[Row] = []
     rng = np.random.default_rng(0)
 
@@ -150,16 +155,17 @@ def measure(
     render_fps = r_steps * num_envs
     rows.append(Row(f"render workers alone (R), {num_envs} envs", r_steps, render_fps, "no encoding"))
 
-    say("encoder alone")
     real = encoder_for(cfg)
+    frames = _rendered_frames(cfg, num_envs)  # real frames: what the pipeline encodes
     if simulate_encoder_ms is not None:
+        say("encoder alone")
         encoder = SimulatedEncoder(simulate_encoder_ms, num_envs, real.global_dim)
         enc_note = f"simulated: sleeps {simulate_encoder_ms:g} ms per batch of {num_envs}, no CPU"
+        enc_ips = _rate(lambda: (encoder(frames, tokens=False), num_envs)[1], seconds)
+        rows.append(Row(f"encoder alone (E), batch {num_envs}", None, enc_ips, enc_note))
     else:
-        encoder, enc_note = real, f"{pvr}, {device}, {dtype}"
-    frames = _rendered_frames(cfg, num_envs)  # real frames: what the pipeline encodes
-    enc_ips = _rate(lambda: (encoder(frames, tokens=False), num_envs)[1], seconds)
-    rows.append(Row(f"encoder alone (E), batch {num_envs}", None, enc_ips, enc_note))
+        encoder = real
+        enc_ips = _encoder_rows(cfg, real, frames, num_envs, seconds, runtime is None, rows, say)
     off_cpu = simulate_encoder_ms is not None or device.startswith("cuda")
     ceiling = min(render_fps, enc_ips) if off_cpu else 1.0 / (1.0 / render_fps + 1.0 / enc_ips)
     rule = "min(R, E)" if off_cpu else "1/(1/R + 1/E)"
@@ -196,6 +202,39 @@ def measure(
         name = f"overlapped pipeline, {num_envs} envs in groups of {' + '.join(map(str, sizes))}"
         rows.append(Row(name, o_steps / num_envs, o_steps, note(o_steps)))
     return rows
+
+
+def _encoder_rows(cfg, real, frames, num_envs: int, seconds: float, both: bool, rows: list[Row], say) -> float:
+    """The encoder-alone row(s): the pipeline's runtime, and with ``both`` the other runtime beside it
+    (PyTorch eager vs ONNX Runtime, same frames, same batch, one run). Returns the pipeline encoder's img/s."""
+    from . import encoders
+    from .factory import encoder_for
+
+    spec = encoders.get_spec(cfg.pvr)
+    onnx_applies = encoders.resolve_runtime("auto", "cnn", cfg.device, cfg.dtype, spec.frames) == "onnx"
+    runtimes = ["torch", "onnx"] if both and onnx_applies else [real.runtime]
+    encs = {}
+    for rt in runtimes:
+        enc = real if rt == real.runtime else encoder_for(cfg.replace(runtime=rt))
+        encs[enc.runtime] = enc
+    # Interleaved rounds, median per runtime: a shared machine's speed drifts within seconds, and a
+    # side-by-side ratio must not be the drift's.
+    rounds = 3 if len(encs) > 1 else 1
+    samples: dict[str, list[float]] = {rt: [] for rt in encs}
+    for r in range(rounds):
+        for rt, enc in encs.items():
+            say(f"encoder alone ({rt}, round {r + 1}/{rounds})")
+            samples[rt].append(_rate(lambda enc=enc: (enc(frames, tokens=False), num_envs)[1], seconds / rounds))
+    rates = {rt: float(np.median(v)) for rt, v in samples.items()}
+    base = rates.get("torch")
+    for rt, ips in rates.items():
+        note = f"{cfg.pvr}, {cfg.device}, {cfg.dtype}, {rt} runtime"
+        if base and rt != "torch":
+            note += f": {ips / base:.2f}x PyTorch eager"
+        if rt == real.runtime and len(rates) > 1:
+            note += " (the env rows use this one)"
+        rows.append(Row(f"encoder alone (E), batch {num_envs}, {rt}", None, ips, note))
+    return rates[real.runtime]
 
 
 ROWS = ("physics", "pixel", "render", "encoder", "naive", "batched", "overlapped")

@@ -17,23 +17,32 @@ from pathlib import Path
 from .suites import Method, Suite
 
 
-def _prepare(suite: Suite, task: str, pvr: str, device: str, dtype: str | None = None) -> float:
-    from .. import encoders
-    from .jobs import prepare_task
+def _prepare(
+    suite: Suite, task: str, pvr: str, device: str, dtype: str | None = None, runtime: str | None = None
+) -> float:
+    from .jobs import load_suite_encoder, prepare_task
 
     t0 = time.perf_counter()
-    prepare_task(suite, task, encoders.load(pvr, device=device, dtype=dtype or suite.dtype))
+    prepare_task(suite, task, load_suite_encoder(suite, pvr, device, dtype, runtime))
     return time.perf_counter() - t0
 
 
 def _job(
-    suite: Suite, task: str, method: Method, seed: int, out: str, pvr: str, device: str, dtype: str | None = None
+    suite: Suite,
+    task: str,
+    method: Method,
+    seed: int,
+    out: str,
+    pvr: str,
+    device: str,
+    dtype: str | None = None,
+    runtime: str | None = None,
 ) -> dict[str, float]:
     from .jobs import run_job
 
     timings: dict[str, float] = {}
     run_job(suite, task, method, seed, out, pvr, device, timings, log_name=f"{task}-{method.name}-s{seed}",
-            dtype=dtype)  # fmt: skip
+            dtype=dtype, runtime=runtime)  # fmt: skip
     return timings
 
 
@@ -72,6 +81,7 @@ def run_jobs_on_ray(
     progress: Callable[[str], None] | None = None,
     num_cpus: int | None = None,
     dtype: str | None = None,
+    runtime: str | None = None,
 ) -> dict[str, float]:
     try:
         import ray
@@ -88,13 +98,13 @@ def run_jobs_on_ray(
         prepare = ray.remote(_prepare)
         job = ray.remote(_job)
         t0 = time.perf_counter()
-        ray.get([prepare.remote(suite, t, pvr, device, dtype) for t in suite.tasks])
+        ray.get([prepare.remote(suite, t, pvr, device, dtype, runtime) for t in suite.tasks])
         timings = {"prepare (collect + extract)": time.perf_counter() - t0}
         say(f"prepared {len(suite.tasks)} task(s); running {len(jobs)} jobs on Ray")
         job_after = ray.remote(_job_after)
         pending = []
         for (t, m, s), wait_for in zip(jobs, job_plan(jobs), strict=True):
-            args = (suite, t, m, s, str(out), pvr, device, dtype)
+            args = (suite, t, m, s, str(out), pvr, device, dtype, runtime)
             pending.append(job.remote(*args) if wait_for is None else job_after.remote(pending[wait_for], *args))
         for part in ray.get(pending):
             for stage, secs in part.items():

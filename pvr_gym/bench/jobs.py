@@ -27,12 +27,14 @@ RESULTS_SCHEMA = "pvr-gym/results"
 RESULTS_SCHEMA_VERSION = 1
 
 
-def machine_info(device: str, dtype: str | None = None) -> dict[str, Any]:
+def machine_info(device: str, dtype: str | None = None, runtime: str | None = None) -> dict[str, Any]:
     import torch
 
     info = {"platform": platform.platform(), "cpus": os.cpu_count(), "device": device, "torch": torch.__version__}
     if dtype is not None:
         info["dtype"] = dtype
+    if runtime is not None:
+        info["runtime"] = runtime
     if device.startswith("cuda") and torch.cuda.is_available():
         info["gpu"] = torch.cuda.get_device_name(0)
     return info
@@ -79,6 +81,7 @@ class ResultsFolder:
         device: str,
         log_name: str | None = None,
         dtype: str | None = None,
+        runtime: str | None = None,
     ):
         from ..data.demos import package_versions
 
@@ -91,7 +94,7 @@ class ResultsFolder:
             "suite": {"name": suite.name, "version": suite.version, "hash": suite.hash, "definition": suite.to_dict()},
             "pvr": {"name": pvr, "weights_sha256": weights_sha256},
             "versions": package_versions(),
-            "machine": machine_info(device, dtype or suite.dtype),
+            "machine": machine_info(device, dtype or suite.dtype, runtime or suite.runtime),
         }
         if meta_path.exists():
             old = json.loads(meta_path.read_text())
@@ -106,6 +109,13 @@ class ResultsFolder:
                 raise ValueError(
                     f"{self.path} holds results encoded in {old_dtype}, not {dtype or suite.dtype}: features differ "
                     "between dtypes, so one folder holds one; use another --out folder (or the same --dtype)"
+                )
+            old_runtime = old.get("machine", {}).get("runtime", "torch")
+            if old_runtime != (runtime or suite.runtime):
+                raise ValueError(
+                    f"{self.path} holds results encoded on the {old_runtime} runtime, not {runtime or suite.runtime}: "
+                    "features differ by float rounding between runtimes, so one folder holds one; use another --out "
+                    "folder (or the same --runtime)"
                 )
             if old["pvr"] != meta["pvr"]:
                 raise ValueError(
@@ -134,6 +144,18 @@ class ResultsFolder:
             f.flush()
             os.fsync(f.fileno())
         self.done |= {_record_key(r) for r in records}
+
+
+def load_suite_encoder(suite: Suite, pvr: str, device: str, dtype: str | None = None, runtime: str | None = None):
+    """The encoder a suite's jobs use: its dtype and runtime unless overridden (``runtime`` falls back to
+    ``torch`` on a GPU or in bf16/fp16, where ONNX Runtime does not run)."""
+    from .. import encoders
+
+    dtype = dtype or suite.dtype
+    runtime = runtime or suite.runtime
+    if runtime == "onnx" and (not device.startswith("cpu") or dtype != "fp32"):
+        runtime = "torch"
+    return encoders.load(pvr, device=device, dtype=dtype, runtime=runtime)
 
 
 MULTITASK_DIR = "_multitask"  # policies trained over all the suite's tasks (not a task name: those are CamelCase)
@@ -202,19 +224,19 @@ def run_job(
     tracker: SuiteProgress | None = None,
     prepared: Callable[[str], tuple] | None = None,
     dtype: str | None = None,
+    runtime: str | None = None,
 ) -> int:
     """One (task, method, seed) job: demos and features from the caches (or ``prepared(task)``), train
     (unless done), evaluate every condition's missing episodes. Returns how many episodes it
     evaluated. Safe to rerun."""
-    from .. import encoders
     from ..baselines import TrainConfig, load_policy, save_policy, train_bc
     from ..envs.tasks import get_task
 
     timings = timings if timings is not None else {}
     say = progress or (lambda _m: None)
     dtype = dtype or suite.dtype  # the suite's, unless overridden (bf16 on a GPU)
-    enc = encoders.load(pvr, device=device, dtype=dtype)
-    results = ResultsFolder(out, suite, pvr, enc.weights_sha256, device, log_name, dtype=dtype)
+    enc = load_suite_encoder(suite, pvr, device, dtype, runtime)
+    results = ResultsFolder(out, suite, pvr, enc.weights_sha256, device, log_name, dtype=dtype, runtime=enc.runtime)
     horizon = suite.horizon or get_task(task).horizon
     todo = [
         (c, s)
@@ -226,13 +248,13 @@ def run_job(
         return 0
 
     if method.multitask:
-        policy, env_base = _multitask_policy(suite, task, method, seed, results, enc, pvr, device, dtype, timings,
+        policy, env_base = _multitask_policy(suite, task, method, seed, results, enc, pvr, device, timings,
                                              say, tracker, prepared)  # fmt: skip
         return _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker)
     demos, cache = prepared(task) if prepared is not None else prepare_task(suite, task, enc, timings, tracker)
     cfg = TrainConfig(head=method.head, temporal=method.temporal, horizon=horizon, n_batches=suite.n_batches,
                       batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])), seed=seed)  # fmt: skip
-    env_base = cfg.env_config(task=task, pvr=pvr, device=device, dtype=dtype, camera=suite.camera,
+    env_base = cfg.env_config(task=task, pvr=pvr, device=device, dtype=dtype, runtime=enc.runtime, camera=suite.camera,
                               image_size=suite.image_size, render_profile=suite.render_profile)  # fmt: skip
     pdir = _policy_dir(results, task, method, seed)
     label = f"{task} {method.name} s{seed}"
@@ -249,7 +271,7 @@ def run_job(
     return _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker)
 
 
-def _multitask_policy(suite, task, method, seed, results, enc, pvr, device, dtype, timings, say, tracker, prepared):
+def _multitask_policy(suite, task, method, seed, results, enc, pvr, device, timings, say, tracker, prepared):
     """The causal transformer for ``(method, seed)``, trained once over every task of the suite (then
     loaded by each task's job), and the env config of ``task`` that matches it."""
     from ..baselines.transformer import ChunkingAgent, CTConfig, load_transformer, save_transformer, train_transformer
@@ -257,7 +279,7 @@ def _multitask_policy(suite, task, method, seed, results, enc, pvr, device, dtyp
 
     pdir = _policy_dir(results, task, method, seed)
     horizon = suite.horizon or get_task(task).horizon
-    env_options = dict(task=task, pvr=pvr, device=device, dtype=dtype, camera=suite.camera,
+    env_options = dict(task=task, pvr=pvr, device=device, dtype=enc.dtype_name, runtime=enc.runtime, camera=suite.camera,
                        image_size=suite.image_size, render_profile=suite.render_profile, horizon=horizon)  # fmt: skip
     if (pdir / "policy.json").exists():
         model, _ = load_transformer(pdir)

@@ -28,6 +28,7 @@ from .jobs import (  # noqa: F401  (re-exported: the results-folder API lives in
     _record_key,
     all_records,
     job_list,
+    load_suite_encoder,
     machine_info,
     prepare_task,
     read_records,
@@ -44,6 +45,7 @@ def run_suite(
     ray_address: str | None = None,
     progress: Callable[[str], None] | None = None,
     dtype: str | None = None,
+    runtime: str | None = None,
     tasks: list[str] | None = None,
     methods: list[str] | None = None,
     seeds: list[int] | None = None,
@@ -66,13 +68,15 @@ def run_suite(
     if ray_address is not None:
         from .distributed import run_jobs_on_ray
 
-        timings.update(run_jobs_on_ray(suite, all_jobs, out, pvr, device, ray_address, progress, dtype=dtype))
+        timings.update(
+            run_jobs_on_ray(suite, all_jobs, out, pvr, device, ray_address, progress, dtype=dtype, runtime=runtime)
+        )
     else:
         done = all_records(Path(out)) if (Path(out) / "meta.json").exists() else []
         tracker = SuiteProgress.for_suite(
             suite, {_record_key(r) for r in done}, progress or (lambda _m: None), all_jobs
         )
-        encoder = encoders.load(pvr, device=device, dtype=dtype or suite.dtype)
+        encoder = load_suite_encoder(suite, pvr, device, dtype, runtime)
         prepared: dict[str, tuple] = {}
 
         def prepare(task: str) -> tuple:  # once per task, and only for tasks with work left
@@ -82,11 +86,11 @@ def run_suite(
 
         for task, method, seed in all_jobs:
             run_job(suite, task, method, seed, out, pvr, device, timings, tracker=tracker,
-                    prepared=prepare, dtype=dtype)  # fmt: skip
+                    prepared=prepare, dtype=dtype, runtime=runtime)  # fmt: skip
         tracker.say("all jobs done")
     timings["total"] = time.perf_counter() - start
     if ray_address is not None:  # the jobs ran elsewhere: load the encoder here to time it
-        encoder = encoders.load(pvr, device=device, dtype=dtype or suite.dtype)
+        encoder = load_suite_encoder(suite, pvr, device, dtype, runtime)
     timings["inference_ms_per_step"] = inference_ms_per_step(encoder, suite.image_size)
     return finalize(out, timings)
 

@@ -71,6 +71,7 @@ class Suite:
     batch_size: int = 256
     num_envs: int = 2
     dtype: str = "fp32"  # the encoder's autocast dtype, for the demo features and evaluation alike
+    runtime: str = "torch"  # what runs the encoder's backbone (torch / onnx), pinned like the dtype
     description: str = ""
 
     def to_dict(self) -> dict:
@@ -88,12 +89,16 @@ class Suite:
     def accepts(self, digest: str, definition: dict | None = None) -> bool:
         """Whether results recorded with ``digest`` (and ``definition``) were made under this protocol.
 
-        Besides today's hash, a 0.1.0 results file is accepted: its hash covered the description too,
-        so it is checked against its own recorded definition, whose protocol must equal this one.
+        Besides today's hash, a file recorded before a field was added to ``Suite`` (``runtime``, ...) is
+        accepted when its hash is that of its own recorded definition (of the protocol part, or of the
+        whole definition for 0.1.0 files, whose hash covered the description too) and that definition,
+        with the new fields at their defaults, is this protocol.
         """
         if digest == self.hash:
             return True
-        return definition is not None and _digest(definition) == digest and self.same_protocol(definition)
+        if definition is None or digest not in (_digest(definition), _digest(protocol_of(definition))):
+            return False
+        return self.same_protocol(definition)
 
     def same_protocol(self, definition: dict) -> bool:
         """Whether a recorded definition describes this protocol. Fields added to ``Suite`` since it
@@ -155,7 +160,7 @@ SUITES: dict[str, Suite] = {
     ),
     "quick": Suite(
         name="quick",
-        version=4,
+        version=5,  # v5: the encoder on ONNX Runtime (v4's records were PyTorch eager's)
         tasks=("BinPicking",),
         demos=25,
         seeds=(0,),
@@ -166,6 +171,7 @@ SUITES: dict[str, Suite] = {
         n_batches=2000,
         batch_size=256,
         num_envs=4,
+        runtime="onnx",
         description=(
             "the main job: BinPicking with 25 demos (chosen by measurement: off the floor and the ceiling), "
             "global vs global+TE, clean vs texture; 12 paired episodes per cell; ~12 min on a slow 2-core CPU"

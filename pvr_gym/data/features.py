@@ -1,6 +1,6 @@
 """The feature cache: PVR features of a demo set, computed once, verified, memory-mapped.
 
-Keyed by (encoder name, weights sha256, dtype, tokens or not, demo set content hash -- which covers
+Keyed by (encoder name, weights sha256, dtype, runtime, tokens or not, demo set content hash -- which covers
 task, camera, resolution, render profile and every episode file). Stored as float16 ``.npy`` files
 (opened with ``mmap_mode="r"``, so ViT-B tokens never have to fit in memory) with an index that records
 their shapes and sha256. A truncated or corrupt file fails verification and the cache is rebuilt.
@@ -37,6 +37,7 @@ def cache_key(demos: DemoSet, encoder, tokens: bool) -> str:
         "pvr": encoder.name,
         "weights_sha256": encoder.weights_sha256,
         "dtype": encoder.dtype_name,
+        "runtime": getattr(encoder, "runtime", "torch"),
         "tokens": bool(tokens),
         "demos": demos.content_hash,
     }
@@ -167,6 +168,7 @@ def _write_cache(tmp: Path, demos, encoder, tokens: bool, batch: int, say) -> di
         "pvr": encoder.name,
         "weights_sha256": encoder.weights_sha256,
         "dtype": encoder.dtype_name,
+        "runtime": getattr(encoder, "runtime", "torch"),
         "tokens": bool(tokens),
         "clip_frames": clip,
         "demos": str(demos.folder),

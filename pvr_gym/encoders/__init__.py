@@ -17,7 +17,10 @@ from . import efficientnet, video, zoo  # noqa: F401  (register the built-in PVR
 from .base import DTYPES, EncoderOutput, Preprocessing, PVREncoder
 from .checkpoints import UnsafePickleError, trusted_pickle
 from .registry import ENTRY_POINT_GROUP, PVRSpec, get_spec, register_pvr, registered, reload_entry_points
+from .runtime import RUNTIMES, RuntimeFallbackWarning, resolve_runtime
+from .runtime import attach as attach_runtime
 from .weights import (
+    FULL_HASH_STATUSES,
     VERIFIED_STATUSES,
     WeightsChecksumError,
     WeightsLayoutError,
@@ -57,6 +60,7 @@ def load(
     seed: int = 0,
     arch_kwargs: dict | None = None,
     allow_unsafe_pickle: bool = False,
+    runtime: str = "auto",
 ) -> PVREncoder:
     """Build a frozen PVR by name with its weights, verified by sha256.
 
@@ -71,19 +75,25 @@ def load(
         arch_kwargs: overrides for the architecture constructor (smaller test models, custom variants);
             the checkpoint must then match the changed architecture, still with strict keys.
         allow_unsafe_pickle: fully unpickle a checkpoint that is not verified (no registered hash,
-            prefix or pin matched it) if it needs more than tensors. Pickles can run arbitrary code:
-            only for files you trust. Verified files never need it.
+            or pin matched its full sha256) if it needs more than tensors, or open a TorchScript archive
+            that is not. Pickles can run arbitrary code: only for files you trust. Files whose full
+            hash is registered or pinned never need it (an upstream hash *prefix* is not enough).
+        runtime: ``torch``, ``onnx`` (the backbone exported to ONNX Runtime once, verified against
+            PyTorch, cached; CPU fp32 only) or ``auto`` (ONNX Runtime for CNNs on a CPU in fp32, else
+            PyTorch; see :mod:`pvr_gym.encoders.runtime`). ``encoder.runtime`` says which one runs: an
+            ONNX Runtime that cannot be had warns and falls back to PyTorch.
     """
     import torch
 
     spec = get_spec(name)
     if dtype not in DTYPES:
         raise ValueError(f"unknown dtype {dtype!r}; valid: {', '.join(DTYPES)}")
+    wanted = resolve_runtime(runtime, spec.family, device, dtype, spec.frames)
     sha, status, path = None, "random", None
     if not spec.random_weights and spec.weights is not None:
         path = resolve(name, spec.weights, weights)
         sha, status = check(path, spec.weights, name, allow_mismatch=allow_custom_weights)
-    trusted = [path] if path is not None and (status in VERIFIED_STATUSES or allow_unsafe_pickle) else []
+    trusted = [path] if path is not None and (status in FULL_HASH_STATUSES or allow_unsafe_pickle) else []
     with torch.random.fork_rng(devices=[]), trusted_pickle(*trusted):
         torch.manual_seed(seed)
         backbone = spec.build(spec, path, arch_kwargs)
@@ -103,6 +113,7 @@ def load(
         frames=spec.frames,
     )
     encoder.weights_status = status
+    attach_runtime(encoder, wanted)
     return encoder
 
 
@@ -168,15 +179,20 @@ __all__ = [
     "DEFAULT_PVR",
     "ENTRY_POINT_GROUP",
     "EncoderOutput",
+    "FULL_HASH_STATUSES",
     "PVREncoder",
     "PVRSpec",
     "Preprocessing",
+    "RUNTIMES",
+    "RuntimeFallbackWarning",
     "UnsafePickleError",
+    "VERIFIED_STATUSES",
     "WeightsChecksumError",
     "WeightsLayoutError",
     "WeightsNotFoundError",
     "WeightsSource",
     "download_weights",
+    "resolve_runtime",
     "get_spec",
     "import_weights",
     "list",

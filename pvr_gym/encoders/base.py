@@ -124,6 +124,17 @@ class PVREncoder(nn.Module):
         self._num_tokens: int | None = None
         self.frames = int(frames)  # > 1: a video PVR taking clips [B, T, H, W, 3]
         self.max_batch = (8 if self.device.type == "cpu" else None) if max_batch == -1 else max_batch
+        self._onnx = None  # an OnnxBackbone when the encoder runs on ONNX Runtime (see encoders.runtime)
+
+    @property
+    def runtime(self) -> str:
+        """``torch`` or ``onnx``: what runs the backbone (preprocessing is PyTorch's either way)."""
+        return "torch" if self._onnx is None else "onnx"
+
+    def set_onnx(self, session) -> None:
+        """Run the backbone in ``session`` (a verified :class:`~pvr_gym.encoders.runtime.OnnxBackbone`),
+        or back in PyTorch with None."""
+        self._onnx = session
 
     def train(self, mode: bool = True) -> PVREncoder:
         """Always stays in eval mode: PVRs are frozen (BatchNorm statistics included)."""
@@ -202,10 +213,16 @@ class PVREncoder(nn.Module):
 
     def _forward_chunk(self, images: torch.Tensor, tokens: bool) -> EncoderOutput:
         x = self.preprocess(images)
+        if self._onnx is not None:
+            global_, toks = self._onnx(x)
+            return EncoderOutput(global_.to(self.device), toks.to(self.device) if tokens else None)
         use_autocast = self.dtype_name != "fp32"
         with torch.autocast(self.device.type, dtype=DTYPES[self.dtype_name], enabled=use_autocast):
             global_, toks = self.backbone(x)
         return EncoderOutput(global_.float(), toks.float() if tokens else None)
 
     def extra_repr(self) -> str:
-        return f"name={self.name!r}, device={self.device}, dtype={self.dtype_name}, global_dim={self.global_dim}"
+        return (
+            f"name={self.name!r}, device={self.device}, dtype={self.dtype_name}, runtime={self.runtime}, "
+            f"global_dim={self.global_dim}"
+        )

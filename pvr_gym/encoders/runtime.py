@@ -1,0 +1,267 @@
+"""Encoder runtimes: a PVR's backbone in PyTorch eager, or exported once to ONNX Runtime (CPU).
+
+On this project's CPUs the CNN PVRs are encoder-bound, and ONNX Runtime runs their backbones about
+twice as fast as PyTorch eager (``pvr-gym throughput`` prints both rows). The export happens once per
+(PVR, weights, input size, software versions) and is cached under ``$PVR_GYM_HOME/onnx``; every new
+export is **verified** against PyTorch on fixed inputs before it is used. A missing ``onnxruntime``,
+a failed export or a verification above :data:`ONNX_TOLERANCE` warns (:class:`RuntimeFallbackWarning`)
+and leaves the encoder on PyTorch: nothing is lost but speed.
+
+Preprocessing (resize, normalisation) stays in PyTorch either way; only the backbone changes.
+
+Example:
+    >>> enc = encoders.load("efficientnet-lite2", runtime="onnx")
+    >>> enc.runtime
+    'onnx'
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..atomic import atomic_path, atomic_write_text
+
+RUNTIMES = ("auto", "torch", "onnx")
+# What "auto" picks on a CPU in fp32, by PVR family (measured: `pvr-gym throughput`, README): CNN
+# backbones run ~2x faster in ONNX Runtime; ViT-B/16 is GEMM-bound and gains nothing at batch >= 4.
+CPU_RUNTIME_BY_FAMILY = {"cnn": "onnx", "vit": "torch", "video": "torch"}
+ONNX_OPSET = 17
+# Largest |onnx - torch| over the verification batch, relative to max |torch|, per output. Measured
+# on the offline CNNs: 1e-6 to 5e-6 (float32 reassociation); a wrong export is off by O(1).
+ONNX_TOLERANCE = 1e-4
+EXPORT_FORMAT = 1  # bump when the exported graph's interface changes
+SPIN_WAIT = False
+
+
+class RuntimeFallbackWarning(UserWarning):
+    """ONNX Runtime was asked for (or chosen by ``auto``) but the encoder stays on PyTorch."""
+
+
+def resolve_runtime(requested: str, family: str, device: str | torch.device, dtype: str, frames: int = 1) -> str:
+    """The runtime an encoder will try: ``torch`` or ``onnx`` (``auto``: by family on CPU fp32)."""
+    if requested not in RUNTIMES:
+        raise ValueError(f"unknown runtime {requested!r}; valid: {', '.join(RUNTIMES)}")
+    device_type = torch.device(device).type
+    if requested == "onnx":
+        if device_type != "cpu":
+            raise ValueError(f"runtime 'onnx' runs on the CPU only, not device {str(device)!r}; use runtime='torch'")
+        if dtype != "fp32":
+            raise ValueError(f"runtime 'onnx' runs fp32 only, not dtype {dtype!r}; use runtime='torch' for {dtype}")
+        if frames > 1:
+            raise ValueError("runtime 'onnx' supports image PVRs only; video PVRs run on runtime='torch'")
+        return "onnx"
+    if requested == "torch" or device_type != "cpu" or dtype != "fp32" or frames > 1:
+        return "torch"
+    return CPU_RUNTIME_BY_FAMILY.get(family, "torch")
+
+
+def onnx_cache_dir() -> Path:
+    from .weights import pvr_gym_home
+
+    return pvr_gym_home() / "onnx"
+
+
+def state_digest(module: torch.nn.Module) -> str:
+    """sha256 over a module's parameters and buffers (names, shapes, dtypes, bytes): identifies the
+    weights actually loaded, random-initialised ones and architecture overrides included."""
+    h = hashlib.sha256()
+    for name, tensor in sorted(module.state_dict().items()):
+        t = tensor.detach().cpu().contiguous()
+        h.update(f"{name}:{tuple(t.shape)}:{t.dtype}".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def export_key(encoder) -> dict[str, Any]:
+    """Everything an exported graph depends on (its sha256 names the cache file)."""
+    import onnxruntime
+
+    return {
+        "format": EXPORT_FORMAT,
+        "pvr": encoder.name,
+        "weights_sha256": encoder.weights_sha256,
+        "state": state_digest(encoder.backbone),
+        "input_size": encoder.preprocessing.input_size,
+        "torch": torch.__version__,
+        "onnxruntime": onnxruntime.__version__,
+        "opset": ONNX_OPSET,
+    }
+
+
+def verification_images(encoder, n: int = 3) -> np.ndarray:
+    """Fixed uint8 inputs for the check: seeded noise, a flat grey frame and a gradient."""
+    size = encoder.preprocessing.input_size
+    rng = np.random.default_rng(20_240_601)
+    images = [rng.integers(0, 256, (size, size, 3), dtype=np.uint8) for _ in range(max(1, n - 2))]
+    images.append(np.full((size, size, 3), 128, np.uint8))
+    ramp = np.linspace(0, 255, size, dtype=np.float32)
+    images.append(
+        np.stack([np.add.outer(ramp, ramp) / 2, np.tile(ramp, (size, 1)), np.tile(ramp[:, None], size)], -1).astype(
+            np.uint8
+        )
+    )
+    return np.stack(images[:n])
+
+
+def relative_errors(reference: tuple[torch.Tensor, ...], other: tuple[torch.Tensor, ...]) -> list[float]:
+    """Per output: max |other - reference| / max |reference|."""
+    out = []
+    for ref, val in zip(reference, other, strict=True):
+        ref, val = ref.float(), torch.as_tensor(val).float()
+        if ref.shape != val.shape:
+            return [float("inf")]
+        out.append(float((val - ref).abs().max() / ref.abs().max().clamp_min(1e-12)))
+    return out
+
+
+class OnnxBackbone:
+    """An exported backbone in an ONNX Runtime session: ``(x [B, 3, S, S]) -> (global, tokens)``."""
+
+    def __init__(self, path: Path, threads: int | None = None, spinning: bool = SPIN_WAIT):
+        import onnxruntime as ort
+
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = int(threads or torch.get_num_threads())
+        options.inter_op_num_threads = 1
+        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        options.log_severity_level = 3
+        # Idle pool threads busy-wait for the next call by default; beside render workers on the same
+        # cores that steals their CPU (measured: README, "Encoder runtime").
+        options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
+        self.path = Path(path)
+        self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+    def __call__(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # Preprocessing hands over channels-last memory; the graph takes contiguous NCHW.
+        pixels = np.ascontiguousarray(x.detach().cpu().float().numpy())
+        global_, tokens = self.session.run(None, {"pixels": pixels})
+        return torch.from_numpy(global_), torch.from_numpy(tokens)
+
+
+def _export(backbone: torch.nn.Module, size: int, dest: Path) -> None:
+    example = torch.zeros(2, 3, size, size)
+    with warnings.catch_warnings(), torch.inference_mode(False), torch.no_grad():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation and tracer notes
+        torch.onnx.export(
+            backbone,
+            (example,),
+            str(dest),
+            input_names=["pixels"],
+            output_names=["global", "tokens"],
+            dynamic_axes={"pixels": {0: "batch"}, "global": {0: "batch"}, "tokens": {0: "batch"}},
+            opset_version=ONNX_OPSET,
+            dynamo=False,
+        )
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(1 << 20):
+            h.update(block)
+    return h.hexdigest()
+
+
+def verify(encoder, session: OnnxBackbone) -> list[float]:
+    """Relative errors of ``session`` against the encoder's PyTorch backbone on the fixed inputs,
+    at batch 3 and batch 1 (the dynamic batch axis)."""
+    x = encoder.preprocess(verification_images(encoder))
+    with torch.inference_mode():
+        ref = encoder.backbone(x)
+    errors = relative_errors(ref, session(x))
+    errors += relative_errors(tuple(r[:1] for r in ref), session(x[:1]))
+    return errors
+
+
+def onnx_backbone(encoder) -> tuple[OnnxBackbone | None, str]:
+    """The verified ONNX Runtime backbone for ``encoder`` (exported and checked on first use, then
+    read from the cache), or ``(None, reason)`` when it cannot be had; never raises."""
+    try:
+        import onnxruntime  # noqa: F401
+    except ImportError as exc:
+        return None, f"onnxruntime is not importable ({exc}); install it with `pip install onnxruntime onnx`"
+    try:
+        key = export_key(encoder)
+    except Exception as exc:  # pragma: no cover - a backbone whose state cannot be read
+        return None, f"cannot identify the backbone for export ({type(exc).__name__}: {exc})"
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:24]
+    folder = onnx_cache_dir()
+    model = folder / f"{encoder.name}-{digest}.onnx"
+    record_path = model.with_suffix(".json")
+    record = _read_record(record_path)
+    if record is not None and record.get("key") == key:
+        if not record.get("verified"):
+            return None, record.get("reason", "an earlier export failed verification")
+        if model.is_file() and _file_sha256(model) == record.get("sha256"):
+            try:
+                return OnnxBackbone(model), "cached"
+            except Exception:  # unreadable despite its hash: export again below
+                pass
+    # Export, verify, then publish the file and its record (a kill leaves neither half-written).
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with atomic_path(model, suffix=".onnx") as tmp:
+            _export(encoder.backbone, encoder.preprocessing.input_size, tmp)
+            session = OnnxBackbone(tmp)
+            errors = verify(encoder, session)
+            worst = max(errors)
+            if not worst <= ONNX_TOLERANCE:
+                reason = (
+                    f"the ONNX export of {encoder.name} differs from PyTorch by {worst:.2e} (relative), above the "
+                    f"tolerance {ONNX_TOLERANCE:.0e}"
+                )
+                atomic_write_text(record_path, json.dumps({"key": key, "verified": False, "reason": reason}, indent=1))
+                raise _Refused(reason)
+            sha = _file_sha256(tmp)
+        session = OnnxBackbone(model)
+    except _Refused as exc:
+        return None, str(exc)
+    except Exception as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
+        return None, f"exporting {encoder.name} to ONNX failed ({type(exc).__name__}: {first})"
+    atomic_write_text(
+        record_path,
+        json.dumps(
+            {"key": key, "verified": True, "sha256": sha, "max_relative_error": worst, "tolerance": ONNX_TOLERANCE},
+            indent=1,
+        ),
+    )
+    return session, "exported"
+
+
+class _Refused(Exception):
+    pass
+
+
+def _read_record(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def attach(encoder, runtime: str) -> str:
+    """Put ``encoder`` on ``runtime`` (already resolved); returns the runtime it ends on (``onnx``, or
+    ``torch`` after a :class:`RuntimeFallbackWarning`)."""
+    if runtime != "onnx":
+        encoder.set_onnx(None)
+        return "torch"
+    session, reason = onnx_backbone(encoder)
+    if session is None:
+        warnings.warn(
+            f"{encoder.name}: staying on PyTorch: {reason}. Features are the same up to float rounding, only slower; "
+            "pass runtime='torch' to silence this.",
+            RuntimeFallbackWarning,
+            stacklevel=3,
+        )
+        encoder.set_onnx(None)
+        return "torch"
+    encoder.set_onnx(session)
+    return "onnx"

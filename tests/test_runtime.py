@@ -1,0 +1,185 @@
+"""The encoder runtimes: ONNX Runtime matches PyTorch, is cached and verified, and falls back safely."""
+
+from __future__ import annotations
+
+import json
+import sys
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from pvr_gym import encoders
+from pvr_gym.encoders import runtime as rt
+
+
+@pytest.fixture(scope="module")
+def frames():
+    import gymnasium as gym
+
+    env = gym.make("PVR-BinPicking-v0", render_profile="fast")
+    env.reset(seed=3)
+    out = [env.unwrapped.render()]
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+        out.append(env.unwrapped.render())
+    env.close()
+    return np.stack(out)
+
+
+@pytest.fixture(scope="module")
+def both():
+    return encoders.load("efficientnet-lite2", runtime="torch"), encoders.load("efficientnet-lite2", runtime="onnx")
+
+
+def _records(home):
+    return sorted((home / "onnx").glob("*.json"))
+
+
+def test_onnx_matches_pytorch_on_rendered_frames(both, frames):
+    torch_enc, onnx_enc = both
+    assert (torch_enc.runtime, onnx_enc.runtime) == ("torch", "onnx")
+    for batch in (frames[:1], frames[:4], np.concatenate([frames, frames])):  # 12 > max_batch: chunked
+        ref, out = torch_enc(batch), onnx_enc(batch)
+        assert out.global_.shape == ref.global_.shape and out.tokens.shape == ref.tokens.shape
+        assert out.global_.dtype == torch.float32
+        for a, b in ((ref.global_, out.global_), (ref.tokens, out.tokens)):
+            rel = float((a - b).abs().max() / a.abs().max())
+            assert rel < rt.ONNX_TOLERANCE, rel
+    assert onnx_enc(frames[:2], tokens=False).tokens is None
+
+
+def test_onnx_rows_do_not_depend_on_the_batch(both, frames):
+    """Records stay deterministic when the evaluator's batches change size (episodes ending at
+    different steps): a row's features are bitwise the same alone or in a batch, and run to run."""
+    _, enc = both
+    full = enc(frames[:4])
+    for i in range(4):
+        alone = enc(frames[i : i + 1])
+        assert torch.equal(alone.global_[0], full.global_[i])
+        assert torch.equal(alone.tokens[0], full.tokens[i])
+    assert torch.equal(enc(frames[:4]).global_, full.global_)
+
+
+def test_auto_picks_onnx_for_cnns_on_cpu_fp32_only():
+    assert rt.resolve_runtime("auto", "cnn", "cpu", "fp32") == "onnx"
+    assert rt.resolve_runtime("auto", "vit", "cpu", "fp32") == "torch"
+    assert rt.resolve_runtime("auto", "cnn", "cpu", "bf16") == "torch"
+    assert rt.resolve_runtime("auto", "cnn", "cuda", "fp32") == "torch"
+    assert rt.resolve_runtime("auto", "video", "cpu", "fp32", frames=8) == "torch"
+    assert encoders.load("random-vitb16", runtime="auto", arch_kwargs={"depth": 1}).runtime == "torch"
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(runtime="tensorrt"), "unknown runtime 'tensorrt'; valid: auto, torch, onnx"),
+        (dict(runtime="onnx", dtype="bf16"), "fp32 only"),
+    ],
+)
+def test_bad_runtime_is_a_clear_error(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        encoders.load("efficientnet-lite2", **kwargs)
+
+
+def test_bad_runtime_at_gym_make():
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match="unknown runtime 'fast'; valid: auto, torch, onnx"):
+        gym.make("PVR-BinPicking-v0", runtime="fast")
+
+
+def test_export_is_cached_verified_and_a_corrupt_file_is_rebuilt(pvr_home, frames):
+    enc = encoders.load("efficientnet-lite2", runtime="onnx")
+    assert enc.runtime == "onnx"
+    (record_path,) = _records(pvr_home)
+    record = json.loads(record_path.read_text())
+    assert record["verified"] and record["max_relative_error"] < rt.ONNX_TOLERANCE
+    model = record_path.with_suffix(".onnx")
+    assert rt._file_sha256(model) == record["sha256"]
+    assert not list((pvr_home / "onnx").glob("*partial*"))
+
+    again, how = rt.onnx_backbone(enc)
+    assert how == "cached"
+    model.write_bytes(model.read_bytes()[:1000])  # truncated, like a full disk or a killed copy
+    rebuilt, how = rt.onnx_backbone(enc)
+    assert how == "exported" and rebuilt is not None
+    assert rt._file_sha256(model) == json.loads(record_path.read_text())["sha256"]
+
+
+def test_random_weights_of_another_seed_get_their_own_export(pvr_home):
+    a = encoders.load("random-efficientnet-lite2", runtime="onnx", seed=0)
+    b = encoders.load("random-efficientnet-lite2", runtime="onnx", seed=1)
+    assert a.runtime == b.runtime == "onnx"
+    assert len(_records(pvr_home)) == 2
+    x = np.zeros((1, 224, 224, 3), np.uint8)
+    assert not torch.equal(a(x).global_, b(x).global_)
+
+
+def test_missing_onnxruntime_falls_back_to_torch(monkeypatch, frames):
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)  # import fails
+    with pytest.warns(rt.RuntimeFallbackWarning, match="onnxruntime is not importable.*pip install onnxruntime"):
+        enc = encoders.load("efficientnet-lite2", runtime="onnx")
+    assert enc.runtime == "torch"
+    assert enc(frames[:1]).global_.shape == (1, 1280)
+
+
+def test_failed_export_falls_back_and_leaves_no_file(pvr_home, monkeypatch):
+    def broken(*_a, **_k):
+        raise RuntimeError("Unsupported: ONNX export of operator foo")
+
+    monkeypatch.setattr(rt, "_export", broken)
+    with pytest.warns(rt.RuntimeFallbackWarning, match="exporting efficientnet-lite2 to ONNX failed.*operator foo"):
+        enc = encoders.load("efficientnet-lite2", runtime="onnx")
+    assert enc.runtime == "torch"
+    assert not list((pvr_home / "onnx").glob("*.onnx*"))
+
+
+def test_verification_mismatch_is_refused_once_and_remembered(pvr_home, monkeypatch):
+    monkeypatch.setattr(rt, "ONNX_TOLERANCE", 0.0)  # float rounding alone now exceeds it
+    with pytest.warns(rt.RuntimeFallbackWarning, match="differs from PyTorch by .* above the tolerance"):
+        enc = encoders.load("efficientnet-lite2", runtime="onnx")
+    assert enc.runtime == "torch"
+    assert not list((pvr_home / "onnx").glob("*.onnx"))  # the refused export is not kept
+    (record_path,) = _records(pvr_home)
+    assert json.loads(record_path.read_text())["verified"] is False
+    calls = []
+    monkeypatch.setattr(rt, "_export", lambda *a: calls.append(a))
+    with pytest.warns(rt.RuntimeFallbackWarning, match="above the tolerance"):
+        encoders.load("efficientnet-lite2", runtime="onnx")
+    assert calls == []  # the refusal is remembered for these versions: no re-export at every load
+
+
+def test_runtime_torch_is_silent():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", rt.RuntimeFallbackWarning)
+        assert encoders.load("efficientnet-lite2", runtime="torch").runtime == "torch"
+
+
+def test_feature_cache_key_and_env_spec_carry_the_runtime(both):
+    import gymnasium as gym
+
+    from pvr_gym.data.features import cache_key
+
+    class Demos:
+        content_hash = "abc"
+
+    torch_enc, onnx_enc = both
+    assert cache_key(Demos, torch_enc, True) != cache_key(Demos, onnx_enc, True)
+    env = gym.make("PVR-BinPicking-v0", runtime="torch", render_profile="fast")
+    assert env.unwrapped.spec is not None
+    assert env.get_wrapper_attr("cfg").runtime == "torch"
+    assert env.get_wrapper_attr("encoder").runtime == "torch"
+    env.close()
+
+
+def test_results_folder_holds_one_runtime(tmp_path):
+    from pvr_gym.bench import get_suite
+    from pvr_gym.bench.jobs import ResultsFolder
+
+    suite = get_suite("smoke")
+    ResultsFolder(tmp_path, suite, "efficientnet-lite2", None, "cpu", runtime="torch")
+    with pytest.raises(ValueError, match="encoded on the torch runtime, not onnx.*same --runtime"):
+        ResultsFolder(tmp_path, suite, "efficientnet-lite2", None, "cpu", runtime="onnx")
