@@ -59,7 +59,10 @@ class InputStandardizer(nn.Module):
     def forward(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         out = dict(obs)
         for key in self.keys:
-            out[key] = (obs[key].float() - getattr(self, f"mean_{key}")) / getattr(self, f"std_{key}")
+            mean, std = getattr(self, f"mean_{key}"), getattr(self, f"std_{key}")
+            if bool((mean == 0).all()) and bool((std == 1).all()):
+                continue  # unset (the default): skip two passes over a batch of tokens
+            out[key] = (obs[key].float() - mean) / std
         return out
 
 
@@ -93,7 +96,21 @@ class GlobalExtractor(BaseFeaturesExtractor):
 
 
 class AttentiveFeatureAggregation(nn.Module):
-    """Multi-head cross-attention of ``num_queries`` trainable query tokens over ``[B, N, C]`` tokens."""
+    """Multi-head cross-attention of ``num_queries`` trainable query tokens over ``[B, N, C]`` tokens.
+
+    The function is ``softmax(q_h K_h^T / sqrt(d)) V_h`` per head over ``LayerNorm(tokens)`` with
+    ``K_h = F W_K,h^T + b_K,h`` and ``V_h = F W_V,h^T + b_V,h`` (:meth:`reference_forward` computes it
+    so). :meth:`forward` computes the same function without projecting all N tokens, exactly:
+
+    * the logits are ``q_h . (W_K,h f_n + b_K,h) = (W_K,h^T q_h) . f_n + const``, and a constant per
+      (query, head) cancels in the softmax, so one C-vector per (query, head) scores the tokens;
+    * the attention weights sum to 1, so ``sum_n a_n (W_V,h f_n + b_V,h) = W_V,h (sum_n a_n f_n) + b_V,h``:
+      the value projection acts once on the pooled token;
+    * LayerNorm's affine ``gamma * x_hat + beta`` folds into both (its normalisation has no parameters).
+
+    Per batch of 64 x 49 x 1280 tokens that is ~40x fewer FLOPs (the projections of all tokens were
+    ~4 GFLOP forward). The parameters (and so saved policies) are those of the reference form.
+    """
 
     def __init__(self, token_dim: int, embed_dim: int = 256, num_heads: int = 4, num_queries: int = 1):
         super().__init__()
@@ -108,6 +125,24 @@ class AttentiveFeatureAggregation(nn.Module):
         self.last_attention: torch.Tensor | None = None
 
     def forward(self, tokens: torch.Tensor) -> torch.Tensor:
+        b, _, c = tokens.shape
+        h, d = self.num_heads, self.head_dim
+        x_hat = torch.nn.functional.layer_norm(tokens.float(), (c,), eps=self.norm.eps)  # [B, N, C], no affine
+        gamma = self.norm.weight if self.norm.weight is not None else torch.ones(c, device=tokens.device)
+        beta = self.norm.bias if self.norm.bias is not None else torch.zeros(c, device=tokens.device)
+        q = self.query.view(-1, h, d)  # [Q, H, d]
+        scorer = torch.einsum("qhd,hdc->qhc", q, self.key.weight.view(h, d, c)) * (gamma / math.sqrt(d))
+        logits = torch.einsum("bnc,qhc->bhqn", x_hat, scorer)
+        attn = torch.softmax(logits, dim=-1)  # [B, H, Q, N]
+        self.last_attention = attn.detach()
+        pooled = torch.einsum("bhqn,bnc->bqhc", attn, x_hat)  # [B, Q, H, C]
+        w_value = (self.value.weight * gamma).view(h, d, c)
+        bias = (self.value.weight @ beta + self.value.bias).view(h, d)
+        v = torch.einsum("bqhc,hdc->bqhd", pooled, w_value) + bias  # [B, Q, H, d]
+        return self.out(v.reshape(b, -1, h * d)).reshape(b, -1)
+
+    def reference_forward(self, tokens: torch.Tensor) -> torch.Tensor:
+        """The textbook form (keys and values of every token); :meth:`forward` equals it up to rounding."""
         b, n, _ = tokens.shape
         f = self.norm(tokens.float())
         k = self.key(f).view(b, n, self.num_heads, self.head_dim).transpose(1, 2)  # [B, H, N, d]
@@ -119,22 +154,35 @@ class AttentiveFeatureAggregation(nn.Module):
         return self.out(pooled.view(b, -1, self.num_heads * self.head_dim)).reshape(b, -1)
 
 
+AFA_IMPLEMENTATIONS = ("fast", "reference")
+
+
 class AFAExtractor(BaseFeaturesExtractor):
     """AFA over ``tokens``, concatenated with proprio and TE (see module docstring).
+
+    ``implementation="reference"`` computes the textbook form (for timing and checks; same parameters).
 
     ``last_attention`` (``[B, heads, queries, N]``) holds the latest attention maps; reshape N to the
     token grid to see where the policy looks.
     """
 
     def __init__(
-        self, observation_space: gym.spaces.Dict, embed_dim: int = 256, num_heads: int = 4, num_queries: int = 1
+        self,
+        observation_space: gym.spaces.Dict,
+        embed_dim: int = 256,
+        num_heads: int = 4,
+        num_queries: int = 1,
+        implementation: str = "fast",
     ):
+        if implementation not in AFA_IMPLEMENTATIONS:
+            raise ValueError(f"unknown AFA implementation {implementation!r}; valid: {', '.join(AFA_IMPLEMENTATIONS)}")
         _require(observation_space, "tokens", "AFAExtractor")
         token_dim = int(observation_space["tokens"].shape[-1])
         dim = embed_dim * num_queries + _side_dim(observation_space)
         super().__init__(observation_space, features_dim=dim)
         self.standardize = InputStandardizer(observation_space)
         self.afa = AttentiveFeatureAggregation(token_dim, embed_dim, num_heads, num_queries)
+        self.implementation = implementation
         self.norm = nn.LayerNorm(dim)
 
     @property
@@ -143,7 +191,8 @@ class AFAExtractor(BaseFeaturesExtractor):
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         obs = self.standardize(obs)
-        return self.norm(torch.cat([self.afa(obs["tokens"]), *_side(obs)], dim=-1))
+        aggregate = self.afa if self.implementation == "fast" else self.afa.reference_forward
+        return self.norm(torch.cat([aggregate(obs["tokens"]), *_side(obs)], dim=-1))
 
 
 class SpatialSoftmax(nn.Module):

@@ -184,7 +184,10 @@ def test_heads_shapes_and_gradients(head, kwargs, dim):
     out = ext(obs)
     assert out.shape == (5, dim) == (5, ext.features_dim)
     out.sum().backward()
-    assert all(p.grad is not None for p in ext.parameters() if p.requires_grad)
+    # AFA's key bias adds a constant per (query, head) to the logits, which the softmax cancels: its
+    # gradient is exactly zero, and the fast form (tests/test_afa.py) does not compute it at all.
+    exempt = {"afa.key.bias"} if head is AFAExtractor else set()
+    assert all(p.grad is not None for n, p in ext.named_parameters() if p.requires_grad and n not in exempt)
 
 
 def test_token_heads_explain_missing_tokens():
