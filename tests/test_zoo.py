@@ -164,7 +164,14 @@ def test_upstream_checkpoint_loads_strictly_and_computes_the_same(spec, tmp_path
     if needs_override:  # a test file cannot have the real file's hash
         with pytest.raises(WeightsChecksumError):
             encoders.load(spec.name, weights=path, arch_kwargs=small)
-    enc = encoders.load(spec.name, weights=path, arch_kwargs=small, allow_custom_weights=needs_override)
+    # A TorchScript archive (CLIP) is a program: one not vouched for by its full hash opens only on request.
+    jit = spec.checkpoint.file_type == "jit"
+    if jit:
+        with pytest.raises(encoders.UnsafePickleError, match="TorchScript"):
+            encoders.load(spec.name, weights=path, arch_kwargs=small, allow_custom_weights=True)
+    enc = encoders.load(
+        spec.name, weights=path, arch_kwargs=small, allow_custom_weights=needs_override, allow_unsafe_pickle=jit
+    )
     assert enc.weights_status == ("custom" if needs_override else "unpinned")
     out = enc(IMAGES)
     want_global, want_tokens = _expected(spec, ref, enc.preprocess(IMAGES))
@@ -232,7 +239,9 @@ def test_clip_matches_openais_forward_with_quickgelu(tmp_path):
     sd = _openai_clip(ref.state_dict())
     path = tmp_path / "ViT-B-16.pt"
     _write(encoders.get_spec("clip-vitb16"), sd, path)
-    enc = encoders.load("clip-vitb16", weights=path, arch_kwargs=SMALL_VIT, allow_custom_weights=True)
+    enc = encoders.load(
+        "clip-vitb16", weights=path, arch_kwargs=SMALL_VIT, allow_custom_weights=True, allow_unsafe_pickle=True
+    )  # a TorchScript archive the test made: opened on request only
     acts = {type(m.mlp.act) for m in enc.backbone.model.blocks}
     assert acts == {QuickGELU}
     x = enc.preprocess(IMAGES)
@@ -247,7 +256,6 @@ def test_published_hashes_are_registered():
         "dinov2-vitb14": ("0b8b82f85de91b424aded121c7e1dcc2b7bc6d0adeea651bf73a13307fad8c73", 346_378_731),
         "dino-vitb16": ("bf34ad0f424b9029b593e8dc3ed553bf26e88bcba0d32bf3e62a6209cb64c85e", 343_242_485),
         "mae-vitb16": ("aec5f0b68e5f3193a00b07bc65a37440db549c15b36b8bea242606cc40c4bc5d", 343_249_461),
-        "videomae-b16": ("2e0c3f4bc73c6d287b96c30975b43d60c9fc004c548150f252278f1becd89a7d", None),
         "vivit-b16": ("160c79526e796d6101c4d9d0fe4000e26a6098a4d8e97f4cb8935fa6deb060d0", None),
         "clip-vitb16": ("5806e77cd80f8b59890b7e101eabd078d9fb84e6937f9e85e4ecb61988df416f", None),
     }
@@ -255,6 +263,10 @@ def test_published_hashes_are_registered():
         w = encoders.get_spec(name).weights
         assert (w.sha256, w.size) == (sha, size), name
         assert w.hash_status == "registered"
+    # No source found for 0.1's VideoMAE hash (it matches a .pth release elsewhere): pinned on first use.
+    assert encoders.get_spec("videomae-b16").weights.hash_status == "trust on first use"
+    densecl = encoders.get_spec("densecl-rn50").weights
+    assert densecl.hf_repo == "xinlongwang/DenseCL" and densecl.filename == "densecl_r50_imagenet_200ep.pth"
     moco = encoders.get_spec("mocov2-rn50").weights
     assert moco.md5_prefix == "a04e12f8" and moco.hash_status == "prefix"
     assert encoders.get_spec("vfs-rn50").weights.sha256_prefix == "d7ce3ad0"
@@ -336,7 +348,7 @@ def test_import_refuses_what_is_not_the_pvrs_checkpoint(tmp_path, pvr_home):
     notes = tmp_path / "notes.txt"
     notes.write_text("not a checkpoint at all\n")
     assert main(["pvr", "import", "r3m-rn50", str(notes)]) != 0
-    with pytest.raises(encoders.WeightsLayoutError, match="not a checkpoint of resnet50"):
+    with pytest.raises(encoders.WeightsLayoutError, match="could not be read as plain tensors.*no checkpoint at all"):
         encoders.import_weights("r3m-rn50", notes, arch_kwargs=SMALL_RN)
     # Another PVR's file (MoCo's layout) is not R3M's either.
     moco = tmp_path / "moco.pth.tar"

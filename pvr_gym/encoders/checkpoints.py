@@ -8,10 +8,12 @@ architecture's state dict, which is then loaded with **strict** key matching.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import contextvars
 import dataclasses
 import re
+import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -41,7 +43,7 @@ class UnsafePickleError(ValueError):
     """A checkpoint needs full unpickling (arbitrary code) but its file was not verified."""
 
 
-# Files whose hash was verified (registered / prefix / pinned) or that the user opted into explicitly:
+# Files whose full hash was verified (registered / pinned) or that the user opted into explicitly:
 # only these may be fully unpickled. A context variable, so that builders keep their signature.
 _PICKLE_TRUSTED: contextvars.ContextVar[frozenset[str]] = contextvars.ContextVar("pickle_trusted", default=frozenset())
 
@@ -56,39 +58,60 @@ def trusted_pickle(*paths: str | Path) -> Iterator[None]:
         _PICKLE_TRUSTED.reset(token)
 
 
-def read_file(path: str | Path, file_type: str = "torch") -> dict:
-    """Load a checkpoint file without executing pickled code unless the file is trusted.
+# Non-tensor objects that real upstream checkpoints pickle beside their weights and that are plain
+# data (no code runs to rebuild them): allowed in the weights-only load of any file.
+SAFE_GLOBALS: tuple = (argparse.Namespace,)
 
-    ``torch.load(weights_only=True)`` is tried first; old checkpoints that pickle more than tensors
-    (argparse Namespaces, numpy scalars) are unpickled in full only for a file inside
-    :func:`trusted_pickle` (its sha256 matched the registry, the upstream prefix or the local pin,
-    or the user passed ``allow_unsafe_pickle``); otherwise :class:`UnsafePickleError`.
+
+def _unsafe_message(path: Path, detail: str) -> str:
+    return (
+        f"{path} could not be read as plain tensors ({detail}), and its full sha256 matches no registered or "
+        "locally pinned hash (an upstream hash prefix is not enough). It holds pickled Python objects or a "
+        "TorchScript program, or is no checkpoint at all; unpickling or opening it would run whatever code it "
+        "contains, so pvr-gym refuses. If you trust where it came from, opt in explicitly: "
+        "allow_unsafe_pickle=True (encoders.load, gym.make / gym.make_vec; CLI: --allow-unsafe-pickle), e.g. "
+        "`pvr-gym pvr import NAME FILE --allow-unsafe-pickle`, which checks its layout and pins its hash so "
+        "later loads are verified."
+    )
+
+
+def read_file(path: str | Path, file_type: str = "torch") -> dict:
+    """Load a checkpoint file without executing code from it unless the file is trusted.
+
+    Trusted means inside :func:`trusted_pickle`: its full sha256 matched the registry or the local pin,
+    or the user passed ``allow_unsafe_pickle``. An untrusted file is only ever read with
+    ``torch.load(weights_only=True)`` (plus :data:`SAFE_GLOBALS`); a TorchScript archive is opened
+    only when trusted. Any failure of the weights-only read of an untrusted file is refused with
+    :class:`UnsafePickleError`, whatever torch's wording of the failure.
     """
     path = Path(path)
     if file_type == "safetensors":
         from safetensors.torch import load_file
 
-        return load_file(str(path))
-    if file_type == "jit":
+        return load_file(str(path))  # no code in the format: nothing to trust
+    trusted = str(path.resolve()) in _PICKLE_TRUSTED.get()
+    if file_type == "jit" and trusted:
         try:
             return torch.jit.load(str(path), map_location="cpu").state_dict()
         except RuntimeError:  # a plain state dict saved under the JIT archive's name
             pass
     try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # old checkpoints pickle argparse Namespaces etc. next to the weights
-        if "Unsupported global" not in str(exc):  # not a pickle of objects: not a checkpoint at all
-            detail = next((ln.strip() for ln in str(exc).splitlines() if "Unsupported" in ln), type(exc).__name__)
-            raise ValueError(f"{path} is not a readable PyTorch checkpoint ({detail})") from None
-        if str(path.resolve()) not in _PICKLE_TRUSTED.get():
-            raise UnsafePickleError(
-                f"{path} holds pickled Python objects besides tensors, and its sha256 matches no registered, "
-                "upstream-prefix or locally pinned hash. Unpickling it would run whatever code it contains. "
-                "If you trust where it came from, opt in explicitly: allow_unsafe_pickle=True "
-                "(CLI: --allow-unsafe-pickle), e.g. `pvr-gym pvr import NAME FILE --allow-unsafe-pickle`, "
-                "which pins its hash so later loads are verified."
-            ) from None
-        return torch.load(path, map_location="cpu", weights_only=False)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*TorchScript archive")
+            with torch.serialization.safe_globals(list(SAFE_GLOBALS)):
+                return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+        detail = next((ln for ln in lines if "Unsupported" in ln or "TorchScript" in ln), lines[0] if lines else "")
+        detail = f"{type(exc).__name__}: {detail[:300]}"
+        if not trusted:
+            raise UnsafePickleError(_unsafe_message(path, detail)) from None
+        if file_type == "jit":
+            raise ValueError(f"{path} is neither a TorchScript archive nor a PyTorch checkpoint ({detail})") from None
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)  # trusted: a verified old-style pickle
+    except Exception as exc:
+        raise ValueError(f"{path} is not a readable PyTorch checkpoint ({type(exc).__name__}: {exc})") from None
 
 
 def extract_state_dict(raw: dict, fmt: CheckpointFormat) -> dict[str, torch.Tensor]:

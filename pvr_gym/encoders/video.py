@@ -96,7 +96,12 @@ VIDEO_SPECS = [
         preprocessing=KINETICS,
         frames=8,
         weights=WeightsSource(
-            filename="pytorch_model.bin", sha256=None, hf_repo="facebook/timesformer-base-finetuned-k400"
+            filename="pytorch_model.bin",
+            sha256=None,
+            hf_repo="facebook/timesformer-base-finetuned-k400",
+            notes="the hub page shows the file's sha256 (its LFS object id); not registered here (no hub access "
+            "from this project's machines to read it), so the first download checks the layout and pins it; a "
+            "plain state dict, read with weights_only=True",
         ),
         checkpoint=CheckpointFormat(prefix="timesformer.", drop=(r"^classifier\.",)),
         extra={
@@ -119,9 +124,11 @@ VIDEO_SPECS = [
         frames=16,
         weights=WeightsSource(
             filename="pytorch_model.bin",
-            sha256="2e0c3f4bc73c6d287b96c30975b43d60c9fc004c548150f252278f1becd89a7d",
+            sha256=None,
             hf_repo="MCG-NJU/videomae-base",
-            notes="built from the repo's config (use_mean_pooling=false: a final layernorm, in the file); "
+            notes="no source for a sha256 of this file was found (0.1's registered 2e0c3f4b... matches a VideoMAE "
+            ".pth release file elsewhere, not this pytorch_model.bin), so the first download checks the layout and "
+            "pins it. Built from the repo's config (use_mean_pooling=false: a final layernorm, in the file); "
             "no CLS token, so global = mean of the normed tokens; decoder keys dropped",
         ),
         checkpoint=CheckpointFormat(prefix="videomae.", drop=(r"^encoder_to_decoder", r"^decoder", r"^mask_token")),
@@ -146,6 +153,8 @@ VIDEO_SPECS = [
         weights=WeightsSource(
             filename="pytorch_model.bin",
             sha256="160c79526e796d6101c4d9d0fe4000e26a6098a4d8e97f4cb8935fa6deb060d0",
+            hash_source="the Hugging Face hub's LFS sha256 of the file at revision 8a7171a57f79 (as recorded by an "
+            "independent public audit of that revision)",
             hf_repo="google/vivit-b-16x2-kinetics400",
             notes="pixels are scaled to [-1, 1] as in the original Scenic code; the HF image processor maps them "
             "to [-3, 1] (rescale with offset, then mean/std 0.5 a second time)",

@@ -41,7 +41,11 @@ class WeightsLayoutError(ValueError):
     """A file offered for import / download is not a checkpoint of the PVR's layout."""
 
 
-VERIFIED_STATUSES = ("registered", "prefix", "pinned")
+VERIFIED_STATUSES = ("registered", "prefix", "pinned")  # integrity checked (what listings show)
+# Only a full-file sha256 vouches for a file enough to unpickle it in full (pickles run code): the
+# registry's, or the user's own pin made at import after a layout check. A 32-bit prefix does not
+# (forging one takes ~2^32 hashes), so ``prefix`` files load with ``weights_only=True`` or not at all.
+FULL_HASH_STATUSES = ("registered", "pinned")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +65,8 @@ class WeightsSource:
         size: the file's size in bytes, where published.
         where: where to get the file by hand when there is no direct URL (named in errors).
         notes: known differences from upstream or caveats about the source (shown in the zoo table).
+        hash_source: where the registered sha256 (or prefix) comes from, so a user can check it
+            (``pvr-gym pvr sources``); required wherever a hash or prefix is registered.
     """
 
     filename: str
@@ -75,6 +81,7 @@ class WeightsSource:
     size: int | None = None
     where: str | None = None
     notes: str | None = None
+    hash_source: str | None = None
 
     @property
     def hash_status(self) -> str:
@@ -120,10 +127,14 @@ def candidate_paths(pvr: str, source: WeightsSource) -> list[Path]:
 
 
 def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
-    """Hex sha256 of a file, memoised in a sidecar keyed by size and mtime (big checkpoints)."""
+    """Hex sha256 of a file, memoised in a sidecar (big checkpoints).
+
+    The memo is keyed by device, inode, size, mtime **and ctime**: rewriting a file's contents and
+    restoring its size and mtime (``os.utime``) still moves its ctime, which no unprivileged call can
+    set back, so a swapped file is always hashed again."""
     path = Path(path)
     st = path.stat()
-    key = f"{path.resolve()}:{st.st_size}:{st.st_mtime_ns}"
+    key = f"{path.resolve()}:{st.st_dev}:{st.st_ino}:{st.st_size}:{st.st_mtime_ns}:{st.st_ctime_ns}"
     memo_file = pvr_gym_home() / "sha256-memo.json"
     try:
         memo = json.loads(memo_file.read_text())
@@ -212,7 +223,8 @@ def check(path: str | Path, source: WeightsSource, pvr: str, allow_mismatch: boo
         else:
             have, want, hash_name = md5_file(path), source.md5_prefix, "md5"
         if have.startswith(want):
-            return actual, "prefix"
+            # Imported after a layout check: the user's pin of the full hash (the stronger statement).
+            return actual, "pinned" if read_pin(pvr, source.filename) == actual else "prefix"
         if not allow_mismatch:
             raise _mismatch(pvr, path, have, f"{want}...", f"upstream publishes the {hash_name} prefix", hash_name)
         return actual, "custom"
@@ -231,20 +243,21 @@ def import_file(
 ) -> tuple[Path, str, str]:
     """Copy a file the user has into the cache, verified first; never a half-written file there.
 
-    A file with a registered hash or prefix must match it. Without one, ``verify(path)`` must accept
-    the file (it raises :class:`WeightsLayoutError` for a file that is not a checkpoint of the PVR's
-    layout) before the file is copied and its hash pinned.
+    A file with a registered hash or prefix must match it. Unless its full sha256 is registered,
+    ``verify(path)`` must accept the file (it raises :class:`WeightsLayoutError` for a file that is not
+    a checkpoint of the PVR's layout) before the file is copied and its full hash pinned; a prefix match
+    alone never skips that check.
     """
 
     src = Path(src).expanduser()
     if not src.is_file():
         raise WeightsNotFoundError(f"no such file: {src}")
     digest, status = check(src, source, pvr)
-    if status == "unpinned" and verify is not None:
+    if status != "registered" and verify is not None:
         verify(src)
     dest = cache_path(pvr, source.filename)
     atomic_copy(src, dest)
-    if status == "unpinned":
+    if status in ("unpinned", "prefix"):
         write_pin(pvr, source.filename, digest)
         status = "pinned"
     return dest, digest, status

@@ -53,6 +53,7 @@ VIT_SPECS = [
         weights=WeightsSource(
             filename="dinov2_vitb14_pretrain.pth",
             sha256="0b8b82f85de91b424aded121c7e1dcc2b7bc6d0adeea651bf73a13307fad8c73",
+            hash_source="sha256 of the file the official URL serves; upstream publishes none, so it is taken from independent public lock files that pin this download (several agree)",
             size=346_378_731,
             urls=("https://dl.fbaipublicfiles.com/dinov2/dinov2_vitb14/dinov2_vitb14_pretrain.pth",),
             torch_hub="facebookresearch/dinov2:dinov2_vitb14",
@@ -72,6 +73,7 @@ VIT_SPECS = [
         weights=WeightsSource(
             filename="dino_vitbase16_pretrain.pth",
             sha256="bf34ad0f424b9029b593e8dc3ed553bf26e88bcba0d32bf3e62a6209cb64c85e",
+            hash_source="sha256 of the file the official URL serves; upstream publishes none, so it is taken from independent public lock files that pin this download (several agree)",
             size=343_242_485,
             urls=("https://dl.fbaipublicfiles.com/dino/dino_vitbase16_pretrain/dino_vitbase16_pretrain.pth",),
         ),
@@ -87,6 +89,7 @@ VIT_SPECS = [
         weights=WeightsSource(
             filename="mae_pretrain_vit_base.pth",
             sha256="aec5f0b68e5f3193a00b07bc65a37440db549c15b36b8bea242606cc40c4bc5d",
+            hash_source="sha256 of the file the official URL serves; upstream publishes none, so it is taken from independent public lock files that pin this download (several agree)",
             size=343_249_461,
             urls=("https://dl.fbaipublicfiles.com/mae/pretrain/mae_pretrain_vit_base.pth",),
         ),
@@ -103,6 +106,7 @@ VIT_SPECS = [
         weights=WeightsSource(
             filename="ViT-B-16.pt",
             sha256="5806e77cd80f8b59890b7e101eabd078d9fb84e6937f9e85e4ecb61988df416f",
+            hash_source="OpenAI's download URL carries the file's sha256, and OpenAI's clip.py checks it after download",
             urls=(
                 "https://openaipublic.azureedge.net/clip/models/"
                 "5806e77cd80f8b59890b7e101eabd078d9fb84e6937f9e85e4ecb61988df416f/ViT-B-16.pt",
@@ -125,6 +129,9 @@ VIT_SPECS = [
             filename="model.safetensors",
             sha256=None,
             hf_repo="timm/vit_base_patch16_224.augreg2_in21k_ft_in1k",
+            notes="the hub page shows the file's sha256 (its LFS object id); it is not registered here (no hub "
+            "access from this project's machines to read it), so the first download pins it. Safetensors hold "
+            "no code: nothing is ever unpickled from this file",
         ),
         checkpoint=CheckpointFormat(file_type="safetensors"),
         license="Apache-2.0",
@@ -175,7 +182,8 @@ RN50_SPECS = [
         weights=WeightsSource(
             filename="moco_v2_800ep_pretrain.pth.tar",
             sha256=None,
-            md5_prefix="a04e12f8",  # the MoCo README's published md5 prefix
+            md5_prefix="a04e12f8",
+            hash_source="the MoCo README publishes the md5 prefix of each release file",
             urls=("https://dl.fbaipublicfiles.com/moco/moco_checkpoints/moco_v2_800ep/moco_v2_800ep_pretrain.pth.tar",),
         ),
         checkpoint=CheckpointFormat(container=("state_dict",), prefix="module.encoder_q.", drop=(r"^fc\.",)),
@@ -202,10 +210,11 @@ RN50_SPECS = [
         weights=WeightsSource(
             filename="densecl_r50_imagenet_200ep.pth",
             sha256=None,
-            where="the DenseCL release (github.com/WXinlong/DenseCL, ImageNet 200-epoch ResNet-50 backbone)",
-            notes="the DenseCL README's download link (CloudStor) is dead since that service closed; ask the "
-            "authors or a colleague for the file (or take it from the PVM-Robotics release of Hu et al. 2023, "
-            "whose checkpoint names the paper's match) and register it with `pvr-gym pvr import densecl-rn50 FILE`",
+            hf_repo="xinlongwang/DenseCL",
+            where="the DenseCL README (github.com/WXinlong/DenseCL, ImageNet 200-epoch ResNet-50 backbone)",
+            notes="the README's CloudStor link died with that service; since 2023-12 it links this file on the "
+            "authors' Hugging Face repo xinlongwang/DenseCL. No hash is published: the first import or download "
+            "checks the layout and pins the sha256",
         ),
         checkpoint=CheckpointFormat(container=("state_dict",), drop=(r"^fc\.",)),
         license="GPL-3.0",
@@ -232,6 +241,7 @@ RN50_SPECS = [
             filename="r50_nc_sgd_cos_100e_r5_1xNx2_k400-d7ce3ad0.pth",
             sha256=None,
             sha256_prefix="d7ce3ad0",
+            hash_source="mmcv-style file name: its last 8 hex digits are the file's sha256 prefix",
             urls=(
                 "https://github.com/xvjiarui/VFS/releases/download/v0.1-rc1/"
                 "r50_nc_sgd_cos_100e_r5_1xNx2_k400-d7ce3ad0.pth",
