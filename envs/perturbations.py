@@ -34,21 +34,47 @@ from typing import Any
 
 import numpy as np
 
-from .textures import TEXTURE_FAMILIES, make_texture
+from .textures import MATERIAL_FAMILIES, TEXTURE_FAMILIES, make_texture
 
-LEVELS = ("easy", "medium", "hard")
+LEVELS = ("easy", "medium", "hard")  # the 0.1 named points (kept: their scenes are unchanged)
+SEVERITIES = ("1", "2", "3", "4", "5")  # the calibrated scale (ImageNet-C style): 1 mild .. 5 severe
+VALID_LEVELS = SEVERITIES + LEVELS
 SPLITS = ("train", "eval")
 MODES = ("episode", "fixed")
 _ROBOT_ROOTS = ("base", "mocap")
 _SCENE_BODIES = ("world", "tablelink", "RetainingWall")
 
 
-def _check(split: str, level: str) -> int:
+def _check(split: str, level: str) -> None:
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; valid: {', '.join(SPLITS)}")
-    if level not in LEVELS:
-        raise ValueError(f"unknown level {level!r}; valid: {', '.join(LEVELS)}")
-    return LEVELS.index(level)
+    if level not in VALID_LEVELS:
+        raise ValueError(
+            f"unknown level {level!r}; valid: severities {', '.join(SEVERITIES)} (1 mild .. 5 severe) or the "
+            f"named points {', '.join(LEVELS)}"
+        )
+
+
+def _at(split: str, level: str, named: tuple, severities: tuple):
+    """The value of a level: ``named[i]`` for easy / medium / hard, ``severities[k - 1]`` for severity k."""
+    _check(split, level)
+    if level in LEVELS:
+        return named[LEVELS.index(level)]
+    return severities[SEVERITIES.index(level)]
+
+
+# Texture severities: (families, alpha of the blend over the original table). Chosen on dev starts
+# (scripts/severity_sweep.py, README "Severities"): realistic materials are the mild end, the vivid
+# patterns (the paper's "vibrant" tabletops) the severe end.
+TEXTURE_SEVERITY = (
+    (("wood", "laminate"), 0.5),
+    (MATERIAL_FAMILIES, 1.0),
+    (TEXTURE_FAMILIES, 0.2),
+    (TEXTURE_FAMILIES, 0.4),
+    (TEXTURE_FAMILIES, 1.0),
+)
+TEXTURE_NAMED = tuple((TEXTURE_FAMILIES, a) for a in (0.5, 0.8, 1.0))
+LIGHT_SPREAD_SEVERITY = (0.2, 0.4, 0.6, 0.8, 1.0)
 
 
 def _split_sector(rng: np.random.Generator, split: str, sectors: int, low: float, high: float) -> float:
@@ -102,10 +128,10 @@ class TextureSwap(Perturbation):
         self._original = model.tex_data[self._slice].reshape(self._shape).copy()
 
     def sample(self, rng, split, level):
-        lvl = _check(split, level)
-        family = TEXTURE_FAMILIES[int(rng.integers(len(TEXTURE_FAMILIES)))]
+        families, alpha = _at(split, level, TEXTURE_NAMED, TEXTURE_SEVERITY)
+        family = families[int(rng.integers(len(families)))]
         seed = 2 * int(rng.integers(2**30)) + (0 if split == "train" else 1)
-        return {"family": family, "seed": seed, "alpha": (0.5, 0.8, 1.0)[lvl]}
+        return {"family": family, "seed": seed, "alpha": alpha}
 
     def pixels(self, params) -> np.ndarray:
         h, w, c = self._shape
@@ -138,8 +164,7 @@ class Lighting(Perturbation):
         self._main = int(casters[0]) if len(casters) else 0
 
     def sample(self, rng, split, level):
-        lvl = _check(split, level)
-        spread = (0.35, 0.6, 0.85)[lvl]
+        spread = _at(split, level, (0.35, 0.6, 0.85), LIGHT_SPREAD_SEVERITY)
         return {
             "azimuth_deg": _split_sector(rng, split, 8, 0.0, 360.0),
             "elevation_deg": float(rng.uniform(90 - 55 * spread - 10, 90 - 10 * spread)),
@@ -182,8 +207,10 @@ class CameraPose(Perturbation):
         self._quat = model.cam_quat[self._cam].copy()
 
     def sample(self, rng, split, level):
-        lvl = _check(split, level)
-        max_shift, max_angle = (0.015, 0.03, 0.045)[lvl], (2.0, 4.0, 6.0)[lvl]
+        max_shift, max_angle = _at(
+            split, level, ((0.015, 2.0), (0.03, 4.0), (0.045, 6.0)),
+            ((0.01, 1.5), (0.02, 3.0), (0.03, 4.0), (0.045, 6.0), (0.06, 8.0)),
+        )  # fmt: skip
         band = (0.0, 0.5) if split == "train" else (0.5, 1.0)  # disjoint magnitude bands
         direction = rng.normal(size=3)
         axis = rng.normal(size=3)
@@ -244,8 +271,7 @@ class ObjectColor(Perturbation):
         self._bodies = sorted({int(model.geom_bodyid[g]) for g in self._geoms})
 
     def sample(self, rng, split, level):
-        lvl = _check(split, level)
-        sat = (0.45, 0.7, 0.95)[lvl]
+        sat = _at(split, level, (0.45, 0.7, 0.95), (0.3, 0.45, 0.6, 0.75, 0.95))
         # One hue per task-object body, in body order (MetaWorld tasks have at most MAX_OBJECTS).
         return {"hues": [_split_sector(rng, split, 12, 0.0, 1.0) for _ in range(self.MAX_OBJECTS)], "saturation": sat}
 
@@ -318,8 +344,8 @@ class Distractors(Perturbation):
         ]
 
     def sample(self, rng, split, level):
-        lvl = _check(split, level)
-        count = int(rng.integers((1, 2, 4)[lvl], (2, 3, 5)[lvl] + 1))
+        low, high = _at(split, level, ((1, 2), (2, 3), (4, 5)), ((1, 1), (1, 2), (2, 3), (3, 4), (4, 5)))
+        count = int(rng.integers(low, high + 1))
         items = []
         for _ in range(count):
             shape = self.SHAPES[int(rng.integers(len(self.SHAPES)))]

@@ -195,7 +195,10 @@ def test_textures_are_deterministic_and_vibrant():
     [
         ({"perturbation": "fog"}, "unknown perturbation 'fog'; valid: texture, light"),
         ({"perturbation": "texture", "split": "test"}, "unknown split 'test'; valid: train, eval"),
-        ({"perturbation": "texture", "level": "extreme"}, "unknown level 'extreme'; valid: easy, medium, hard"),
+        (
+            {"perturbation": "texture", "level": "extreme"},
+            "unknown level 'extreme'; valid: severities 1, 2, 3, 4, 5 \\(1 mild .. 5 severe\\) or the named points easy, medium, hard",
+        ),
         ({"perturbation": "texture", "perturbation_mode": "step"}, "unknown perturbation mode 'step'"),
         ({"perturbation": "texture+texture"}, "names one twice"),
     ],
