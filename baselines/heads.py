@@ -132,13 +132,15 @@ class AttentiveFeatureAggregation(nn.Module):
         beta = self.norm.bias if self.norm.bias is not None else torch.zeros(c, device=tokens.device)
         q = self.query.view(-1, h, d)  # [Q, H, d]
         scorer = torch.einsum("qhd,hdc->qhc", q, self.key.weight.view(h, d, c)) * (gamma / math.sqrt(d))
-        logits = torch.einsum("bnc,qhc->bhqn", x_hat, scorer)
-        attn = torch.softmax(logits, dim=-1)  # [B, H, Q, N]
-        self.last_attention = attn.detach()
-        pooled = torch.einsum("bhqn,bnc->bqhc", attn, x_hat)  # [B, Q, H, C]
+        n_q = scorer.shape[0]
+        # Plain matmuls over the flattened batch (einsum's batched forms are several times slower here).
+        logits = (x_hat @ scorer.reshape(n_q * h, c).T).transpose(1, 2)  # [B, Q*H, N]
+        attn = torch.softmax(logits, dim=-1)
+        self.last_attention = attn.view(b, n_q, h, -1).transpose(1, 2).detach()  # [B, H, Q, N]
+        pooled = attn @ x_hat  # [B, Q*H, C]
         w_value = (self.value.weight * gamma).view(h, d, c)
         bias = (self.value.weight @ beta + self.value.bias).view(h, d)
-        v = torch.einsum("bqhc,hdc->bqhd", pooled, w_value) + bias  # [B, Q, H, d]
+        v = torch.einsum("bqhc,hdc->bqhd", pooled.view(b, n_q, h, c), w_value) + bias  # [B, Q, H, d]
         return self.out(v.reshape(b, -1, h * d)).reshape(b, -1)
 
     def reference_forward(self, tokens: torch.Tensor) -> torch.Tensor:

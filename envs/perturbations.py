@@ -1,4 +1,5 @@
-"""Visual perturbations of MetaWorld scenes: seeded, with disjoint train / eval splits and levels.
+"""Visual perturbations of MetaWorld scenes: seeded, with disjoint train / eval splits and levels
+(severities ``"1"`` .. ``"5"``, calibrated on dev starts, and the named points easy / medium / hard).
 
 Each perturbation has a parameter space, a sampler ``sample(rng, split, level) -> params`` (plain,
 JSON-able values reported in ``info["perturbation"]``), and ``apply(env, params)``, which changes
@@ -12,8 +13,8 @@ trained with: textures use even seeds for ``train`` and odd seeds for ``eval``; 
 
 | name | what changes | levels change |
 |---|---|---|
-| ``texture`` | table-top texture (vibrant procedural patterns) | blend with the wood: 0.5 / 0.8 / 1.0 |
-| ``light`` | direction of the shadow-casting light, brightness, colour, ambient, headlight | range of each |
+| ``texture`` | table-top texture: realistic materials (mild) or vibrant patterns (severe) | severities 1-5: see ``TEXTURE_SEVERITY``; easy / medium / hard: vivid at 0.5 / 0.8 / 1.0 |
+| ``light`` | direction of the shadow-casting light, brightness, colour, ambient, headlight | severities: how far from the scene's own light (``LIGHT_MIX_SEVERITY``); named: range of each |
 | ``camera`` | small camera position / orientation jitter (the task stays in view) | up to 1.5 / 3 / 4.5 cm, 2 / 4 / 6 deg |
 | ``floor``, ``wall`` | floor and table-wall textures | as ``texture`` |
 | ``color`` | colours of the task objects | saturation of the new colours |
@@ -67,14 +68,17 @@ def _at(split: str, level: str, named: tuple, severities: tuple):
 # (scripts/severity_sweep.py, README "Severities"): realistic materials are the mild end, the vivid
 # patterns (the paper's "vibrant" tabletops) the severe end.
 TEXTURE_SEVERITY = (
-    (("wood", "laminate"), 0.5),
-    (MATERIAL_FAMILIES, 1.0),
-    (TEXTURE_FAMILIES, 0.2),
-    (TEXTURE_FAMILIES, 0.4),
+    (("wood", "laminate"), 0.05),
+    (("wood", "laminate"), 0.1),
+    (MATERIAL_FAMILIES, 0.2),
+    (MATERIAL_FAMILIES, 0.4),
     (TEXTURE_FAMILIES, 1.0),
 )
 TEXTURE_NAMED = tuple((TEXTURE_FAMILIES, a) for a in (0.5, 0.8, 1.0))
-LIGHT_SPREAD_SEVERITY = (0.2, 0.4, 0.6, 0.8, 1.0)
+# Light severities: how far every light field moves from the scene's own values towards a draw of the
+# widest range (``mix``). The named points draw absolute values instead, none of which is the default:
+# even ``easy`` moves the default policy's feature as far as severity 5 does (README "Severities").
+LIGHT_MIX_SEVERITY = (0.1, 0.2, 0.35, 0.6, 1.0)
 
 
 def _split_sector(rng: np.random.Generator, split: str, sectors: int, low: float, high: float) -> float:
@@ -164,7 +168,16 @@ class Lighting(Perturbation):
         self._main = int(casters[0]) if len(casters) else 0
 
     def sample(self, rng, split, level):
-        spread = _at(split, level, (0.35, 0.6, 0.85), LIGHT_SPREAD_SEVERITY)
+        spread, mix = _at(
+            split, level, ((0.35, None), (0.6, None), (0.85, None)), [(1.0, m) for m in LIGHT_MIX_SEVERITY]
+        )
+        params = self._draw(rng, split, spread)
+        if mix is not None:
+            params["mix"] = mix
+        return params
+
+    @staticmethod
+    def _draw(rng, split, spread: float) -> dict[str, Any]:
         return {
             "azimuth_deg": _split_sector(rng, split, 8, 0.0, 360.0),
             "elevation_deg": float(rng.uniform(90 - 55 * spread - 10, 90 - 10 * spread)),
@@ -182,6 +195,7 @@ class Lighting(Perturbation):
         model.vis.headlight.ambient[:], model.vis.headlight.diffuse[:] = self._headlight
         if params is None:
             return
+        before = self._fields(model)
         az, el = math.radians(params["azimuth_deg"]), math.radians(params["elevation_deg"])
         model.light_dir[self._main] = [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el)]
         model.light_diffuse[:] = np.clip(
@@ -191,6 +205,27 @@ class Lighting(Perturbation):
         model.light_specular[:] = params["specular"]
         model.vis.headlight.diffuse[:] = params["headlight"]
         model.vis.headlight.ambient[:] = params["headlight"] / 2
+        mix = params.get("mix")
+        if mix is not None:  # a severity: only part of the way from the scene's own lighting
+            after = self._fields(model)
+            for name, old in before.items():
+                self._set(model, name, old + mix * (after[name] - old))
+            d = model.light_dir[self._main]
+            model.light_dir[self._main] = d / max(float(np.linalg.norm(d)), 1e-9)
+
+    @staticmethod
+    def _fields(model) -> dict[str, np.ndarray]:
+        out = {f: getattr(model, f).copy() for f in ("light_dir", "light_diffuse", "light_ambient", "light_specular")}
+        out["headlight_diffuse"] = model.vis.headlight.diffuse.copy()
+        out["headlight_ambient"] = model.vis.headlight.ambient.copy()
+        return out
+
+    @staticmethod
+    def _set(model, name: str, value: np.ndarray) -> None:
+        if name.startswith("headlight_"):
+            getattr(model.vis.headlight, name.split("_", 1)[1])[:] = value
+        else:
+            getattr(model, name)[:] = value
 
 
 class CameraPose(Perturbation):

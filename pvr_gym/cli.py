@@ -540,7 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.set_defaults(func=_train)
 
     bench = sub.add_parser("bench", help="run a benchmark suite (resumable) and print results with CIs")
-    bench.add_argument("--suite", default="quick", help="smoke, quick, standard or paper")
+    bench.add_argument("--suite", default="quick", help="smoke, quick, standard, robustness, paper, ct or video")
     bench.add_argument("--pvr", default="efficientnet-lite2")
     bench.add_argument("--device", default="cpu", help="encoder device: cpu, cuda, cuda:1, ...")
     bench.add_argument(

@@ -164,6 +164,8 @@ def validate(path: str | Path) -> list[str]:
     recomputed = json.loads(json.dumps(summarize(data["records"])))
     for key in ("tasks", "seeds", "episodes_per_run", "aggregates", "drops", "differences"):
         _compare(data[key], recomputed[key], f"$.{key}", problems)
+    if "factors" in data:  # per-factor aggregates (submissions made before them have none; the board recomputes)
+        _compare(data["factors"], recomputed["factors"], "$.factors", problems)
     return problems
 
 

@@ -66,7 +66,7 @@ def test_suites_are_hashed_paired_and_validated():
     assert len(paper.tasks) == 10 and paper.demos == 25 and len(paper.seeds) == 5
     assert {c.name for c in paper.conditions} == {"clean", "texture", "light"}
     with pytest.raises(
-        ValueError, match="unknown suite .fast.; valid suites: smoke, quick, standard, paper, ct, video"
+        ValueError, match="unknown suite .fast.; valid suites: smoke, quick, standard, robustness, paper, ct, video"
     ):
         get_suite("fast")
 
@@ -328,3 +328,41 @@ def test_causal_transformer_methods_train_one_multitask_model_per_seed(tmp_path,
     (out / "bc" / "policy.json").write_text(json.dumps({"train": {}}))  # what save_policy writes for BC
     with pytest.raises(ValueError, match="holds a 'BC' policy, not a causal transformer"):
         load_transformer(out / "bc")
+
+
+def test_factor_aggregates_pool_severities_and_pair_methods_by_hand():
+    """Per-factor means, retained shares and method differences against values computed by hand."""
+    from pvr_gym.bench.stats import summarize
+
+    rng = np.random.default_rng(0)
+    p = {("global+te", "clean"): 0.7, ("afa+te", "clean"): 0.7, ("global+te", "texture-2"): 0.2,
+         ("afa+te", "texture-2"): 0.4, ("global+te", "texture-4"): 0.0, ("afa+te", "texture-4"): 0.3,
+         ("global+te", "light-3"): 0.5, ("afa+te", "light-3"): 0.5}  # fmt: skip
+    records, success = [], {}
+    for (method, condition), rate in p.items():
+        for task in ("A", "B"):
+            for seed in (0, 1):
+                for e in range(10):
+                    ok = bool(rng.uniform() < rate)
+                    success.setdefault((method, condition), []).append(ok)
+                    records.append({"task": task, "method": method, "seed": seed, "condition": condition,
+                                    "episode_seed": 10_000 * seed + e, "success": ok, "steps": 1})  # fmt: skip
+    out = summarize(records, reps=500)["factors"]
+    assert set(out) == {"texture", "light", "perturbed"}
+    assert out["texture"]["conditions"] == ["texture-2", "texture-4"]
+    mean = {k: float(np.mean(v)) for k, v in success.items()}
+    for m in ("global+te", "afa+te"):
+        tex = (mean[(m, "texture-2")] + mean[(m, "texture-4")]) / 2
+        est, lo, hi = out["texture"]["methods"][m]["mean"]
+        assert est == pytest.approx(tex) and lo <= est <= hi
+        kept = out["texture"]["methods"][m]["retained"]
+        assert kept[0] == pytest.approx(tex / mean[(m, "clean")])
+        allp = np.mean([mean[(m, c)] for c in ("texture-2", "texture-4", "light-3")])
+        assert out["perturbed"]["methods"][m]["mean"][0] == pytest.approx(allp)
+    (diff,) = out["texture"]["differences"]
+    assert (diff["a"], diff["b"]) == ("afa+te", "global+te")
+    want = (mean[("afa+te", "texture-2")] + mean[("afa+te", "texture-4")]) / 2 - (
+        mean[("global+te", "texture-2")] + mean[("global+te", "texture-4")]
+    ) / 2
+    est, lo, hi = diff["mean_diff"]
+    assert est == pytest.approx(want) and lo <= est <= hi and lo > 0  # a 25-point gap over 80 pairs resolves

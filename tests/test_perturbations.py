@@ -226,3 +226,36 @@ def test_parse_and_env_ids():
     env = gym.make("PVR-BinPicking-TE-v0", perturbation="texture+light", split="eval", level="hard", **FAST)
     assert env.reset(seed=0)[1]["perturbation"]["level"] == "hard"
     env.close()
+
+
+@pytest.mark.parametrize("name", ["texture", "light"])
+def test_severities_grow_from_near_clean_to_severe(name):
+    """Severity k moves the frame further from the clean one than severity k - 2 (one start, fast profile)."""
+    frames = {}
+    for level in (None, "1", "3", "5"):
+        env = MetaWorldPixelEnv("BinPicking", render_profile="fast", perturbation=None if level is None else name,
+                                level=level or "medium")  # fmt: skip
+        obs, info = env.reset(seed=590_001)
+        frames[level] = obs["image"].astype(float)
+        if level is not None:
+            assert info["perturbation"]["level"] == level
+        env.close()
+    change = {lv: float(np.abs(frames[lv] - frames[None]).mean()) for lv in ("1", "3", "5")}
+    assert 0 < change["1"] < change["3"] < change["5"], change
+
+
+def test_material_textures_are_natural_and_deterministic():
+    from pvr_gym.envs.textures import MATERIAL_FAMILIES
+
+    for family in MATERIAL_FAMILIES:
+        a, b = make_texture(family, 3, 128), make_texture(family, 3, 128)
+        assert np.array_equal(a, b) and a.shape == (128, 128, 3)
+        hsv = _saturation(a)
+        assert hsv < 0.6, (family, hsv)  # natural colours: far from the vivid palette's >= 0.7
+
+
+def _saturation(img: np.ndarray) -> float:
+    """Mean HSV saturation of an RGB image."""
+    x = img.astype(float) / 255
+    mx, mn = x.max(-1), x.min(-1)
+    return float(np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-9), 0).mean())

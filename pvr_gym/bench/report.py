@@ -48,6 +48,23 @@ def tables(summary: dict[str, Any]) -> str:
         for m, drops in summary["drops"].items():
             for c, ci in drops.items():
                 lines.append(f"| {m} | {c} | {_fmt(ci)} |")
+    factors = summary.get("factors") or {}
+    if factors:
+        lines += [
+            "",
+            "| factor (severities pooled) | method | mean success | retained (perturbed / clean) |",
+            "|---|---|---:|---:|",
+        ]
+        for factor, f in factors.items():
+            for m, v in f["methods"].items():
+                kept = "-" if v["retained"] is None else _fmt(v["retained"])
+                lines.append(f"| {factor} ({', '.join(f['conditions'])}) | {m} | {_fmt(v['mean'])} | {kept} |")
+        lines += ["", "| factor | A | B | A - B | P(A > B) |", "|---|---|---|---:|---:|"]
+        for factor, f in factors.items():
+            for d in f["differences"]:
+                lines.append(
+                    f"| {factor} | {d['a']} | {d['b']} | {_fmt(d['mean_diff'])} | {_fmt(d['prob_improvement'])} |"
+                )
     lines += ["", "| A | B | condition | A - B | P(A > B) |", "|---|---|---|---:|---:|"]
     for d in summary["differences"]:
         lines.append(

@@ -102,7 +102,7 @@ class ScoreTable:
     def _ci(self, stat, arrays: list[np.ndarray], reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
         point = float(stat(*[a.mean(-1) for a in arrays]))
         boots = np.asarray(stat(*[self._resampled(a, reps, seed) for a in arrays]))
-        lo, hi = np.percentile(boots, [2.5, 97.5])
+        lo, hi = np.nanpercentile(boots, [2.5, 97.5])  # nan: a ratio whose replicate has a zero denominator
         return point, float(lo), float(hi)
 
     def aggregate(self, method: str, condition: str, reps: int = 2000) -> dict[str, Any]:
@@ -114,6 +114,15 @@ class ScoreTable:
             "runs": int(arr.shape[0] * arr.shape[1]),
             "episodes": int(arr.size),
         }
+
+    def retained(self, method: str, condition: str, reps: int = 2000) -> tuple[float, float, float] | None:
+        """Mean success in ``condition`` over that in ``clean`` for ``method`` (the share of its clean
+        success it keeps), with the bootstrap interval (training seeds resampled with the same indices for
+        both; None where clean success is 0: nothing to retain)."""
+        clean = self.data[(method, "clean")]
+        if clean.mean() == 0:
+            return None
+        return self._ci(_ratio, [self.data[(method, condition)], clean], reps)
 
     def difference(self, a: tuple[str, str], b: tuple[str, str], reps: int = 2000) -> dict[str, Any]:
         """Paired ``a - b`` of mean success (e.g. TE minus plain, or clean minus perturbed)."""
@@ -134,6 +143,7 @@ def summarize(records: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]
         for m in table.methods
         if (m, "clean") in table.data
     }
+    out["factors"] = factor_summary(table, reps)
     out["differences"] = [
         {"a": a, "b": b, "condition": c, **table.difference((a, c), (b, c), reps)}
         for c in table.conditions
@@ -141,3 +151,54 @@ def summarize(records: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]
         for b in table.methods[i + 1 :]
     ]
     return out
+
+
+def factor_of(condition: str) -> str:
+    """The perturbation factor of a condition name: ``texture-2`` -> ``texture``, ``light`` -> ``light``."""
+    return condition.split("-", 1)[0]
+
+
+def factor_summary(table: ScoreTable, reps: int = 2000) -> dict[str, Any]:
+    """Per perturbation factor (its conditions pooled: every severity the suite runs) and over every
+    perturbed condition (``perturbed``): each method's mean success, the share of its clean success it
+    retains, and the paired difference of every pair of methods, all with the hierarchical bootstrap.
+
+    Pooling concatenates the conditions' episodes per run, so a factor's mean is the mean over its
+    severities (each has the same episodes per run), and the resampling stays paired across methods."""
+    perturbed = [c for c in table.conditions if c != "clean"]
+    if not perturbed or not any((m, "clean") in table.data for m in table.methods):
+        return {}
+    groups: dict[str, list[str]] = {}
+    for c in perturbed:
+        groups.setdefault(factor_of(c), []).append(c)
+    if len(perturbed) > 1:
+        groups["perturbed"] = perturbed
+    pooled = ScoreTable(table.tasks, table.seeds, table.episodes, dict(table.data))
+    out: dict[str, Any] = {}
+    for factor, conditions in groups.items():
+        name = f"__{factor}"
+        pooled.merge_conditions(conditions, name)
+        methods = [m for m in table.methods if (m, "clean") in table.data]
+        out[factor] = {
+            "conditions": conditions,
+            "methods": {
+                m: {
+                    "mean": pooled._ci(lambda x: x.mean(axis=(-1, -2)), [pooled.data[(m, name)]], reps),
+                    "retained": pooled.retained(m, name, reps),
+                }
+                for m in methods
+            },
+            "differences": [
+                {"a": a, "b": b, **pooled.difference((a, name), (b, name), reps)}
+                for i, a in enumerate(methods)
+                for b in methods[i + 1 :]
+            ],
+        }
+    return out
+
+
+def _ratio(x, y):
+    """Ratio of mean run scores ``x / y`` over ``[..., tasks, seeds]`` (nan where ``y`` is 0)."""
+    num, den = x.mean(axis=(-1, -2)), y.mean(axis=(-1, -2))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(den > 0, num / np.where(den > 0, den, 1), np.nan)

@@ -142,6 +142,12 @@ CLEAN = Condition("clean")
 TEXTURE = Condition("texture", "texture")
 LIGHT = Condition("light", "light")
 
+
+def severity(factor: str, level: str) -> Condition:
+    """A perturbed condition at a calibrated severity, named ``<factor>-<level>`` (e.g. ``texture-2``)."""
+    return Condition(f"{factor}-{level}", factor, "eval", level)
+
+
 SUITES: dict[str, Suite] = {
     "smoke": Suite(
         name="smoke",
@@ -193,6 +199,33 @@ SUITES: dict[str, Suite] = {
         description=(
             "sized by a power analysis to resolve TE's effect: 2 tasks x 3 seeds x 75 = 450 paired episodes per "
             "method, clean scenes (80% power for a 7-point paired difference); ~75 min on 2 CPU cores (resumable)"
+        ),
+    ),
+    "robustness": Suite(
+        name="robustness",
+        version=1,
+        tasks=("BinPicking", "CoffeePull", "PegInsertSide"),
+        demos=25,
+        seeds=(0, 1),
+        episodes=10,
+        methods=(Method("global", "te"), Method("afa", "te")),
+        conditions=(
+            CLEAN,
+            severity("texture", "3"),
+            severity("texture", "4"),
+            severity("light", "2"),
+            severity("light", "3"),
+        ),
+        render_profile="fast",
+        n_batches=2000,
+        batch_size=256,
+        num_envs=4,
+        runtime="onnx",
+        description=(
+            "the paper's robustness comparison, AFA + TE vs global + TE, at two calibrated severities of texture and of "
+            "light (README 'Severities, measured'): 3 mid-range tasks x 2 seeds x 4 perturbed conditions x 10 = 240 "
+            "paired perturbed episodes per method (80% power for a 10-point paired difference); ~2 h on 2 CPU cores "
+            "(resumable)"
         ),
     ),
     "paper": Suite(
