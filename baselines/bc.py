@@ -34,6 +34,7 @@ from .heads import get_head, needs_tokens
 _ENV_DEFAULTS = PVREnvConfig()
 
 LOSSES = ("mse", "nll")
+TOKENS_IN_RAM_BYTES = 2 << 30  # above this, training reads tokens from the memory map per batch
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,6 +130,11 @@ class FeatureTransitions:
         self.tokens = cache.tokens if needs_tokens(cfg.head) else None
         if self.tokens is None and needs_tokens(cfg.head):
             raise ValueError(f"head {cfg.head!r} needs tokens: extract the features with tokens=True")
+        # This split's tokens as float32 in memory when they fit: a batch is then one gather, instead of a
+        # read from the float16 memory map and a conversion every batch (~half of a fast AFA step here).
+        self._tokens_ram = None
+        if self.tokens is not None and len(self.rows) * np.prod(self.tokens.shape[1:]) * 4 <= TOKENS_IN_RAM_BYTES:
+            self._tokens_ram = np.asarray(self.tokens[self.rows], np.float32)
         self.rng = np.random.default_rng(cfg.seed)
 
     def check_batch_size(self) -> None:
@@ -161,7 +167,9 @@ class FeatureTransitions:
         from imitation.data.types import DictObs
 
         obs = {k: v[idx] for k, v in self.obs.items()}
-        if self.tokens is not None:
+        if self._tokens_ram is not None:
+            obs["tokens"] = self._tokens_ram[idx]
+        elif self.tokens is not None:
             order = np.argsort(self.rows[idx])  # sorted reads from the memory map
             toks = np.empty((len(idx), *self.tokens.shape[1:]), np.float32)
             toks[order] = self.tokens[self.rows[idx][order]]

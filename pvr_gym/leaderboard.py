@@ -217,9 +217,36 @@ def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             if afa and perturbed
             else None,
             "methods": {"te": te, "afa": afa},
+            "factors": _factor_rows(table, te, afa),
         }
         rows.append(row)
     return sorted(rows, key=lambda r: (r["suite"], -r["clean"][0]))
+
+
+def _factor_rows(table, te: str, afa: str | None) -> list[dict[str, Any]]:
+    """Per perturbation factor (severities pooled): the TE method's success and retained share, and
+    AFA's success and gain over it (paired), recomputed from the records."""
+    from .bench.stats import factor_summary
+
+    out = []
+    for factor, f in factor_summary(table).items():
+        if factor == "perturbed" or te not in f["methods"]:
+            continue
+        gain = next((d for d in f["differences"] if {d["a"], d["b"]} == {te, afa}), None) if afa else None
+        if gain is not None and gain["a"] != afa:  # differences are a - b in sorted order: make it afa - te
+            est, lo, hi = gain["mean_diff"]
+            gain = {"mean_diff": (-est, -hi, -lo)}
+        out.append(
+            {
+                "factor": factor,
+                "conditions": f["conditions"],
+                "te": f["methods"][te]["mean"],
+                "te_retained": f["methods"][te]["retained"],
+                "afa": f["methods"][afa]["mean"] if afa in f["methods"] else None,
+                "afa_gain": gain["mean_diff"] if gain else None,
+            }
+        )
+    return out
 
 
 def _pct(ci) -> str:
@@ -251,6 +278,23 @@ def render_markdown(rows: list[dict], paper: dict) -> str:
             f"| {_pct(r['te_gain'])} | {_pct(r['afa_perturbed'])} | {_pct(r['afa_gain'])} | {r['episodes']} "
             f"| `{r['weights']}` | {r['device']} |"
         )
+    factor_rows = [(r, f) for r in rows for f in r["factors"]]
+    if factor_rows:
+        lines += [
+            "",
+            "## Per perturbation factor",
+            "",
+            "Each factor's severities pooled (the suite's conditions named); retained = perturbed / clean success of",
+            "the same method; AFA gain = `afa+te` minus `global+te` on the same episodes.",
+            "",
+            "| PVR | suite | factor (conditions) | global+te | global+te retained | afa+te | AFA gain |",
+            "|---|---|---|---:|---:|---:|---:|",
+        ]
+        for r, f in factor_rows:
+            lines.append(
+                f"| {r['pvr']} | {r['suite']} | {f['factor']} ({', '.join(f['conditions'])}) | {_pct(f['te'])} "
+                f"| {_pct(f['te_retained'])} | {_pct(f['afa'])} | {_pct(f['afa_gain'])} |"
+            )
     lines += [
         "",
         "## Reported by the paper (not reproduced here)",

@@ -469,3 +469,19 @@ def test_attention_strip_of_an_afa_policy_clean_and_perturbed(demos, encoder, ca
     global_cfg = dataclasses.replace(cfg, head="global", head_kwargs={})
     save_policy(tmp_path / "global", train_bc(demos, cache, global_cfg)[0], global_cfg)
     assert main(["attention", "--policy", str(tmp_path / "global"), "--task", "DrawerOpen"]) == 2
+
+
+def test_token_batches_from_memory_equal_the_memory_mapped_ones(demos, encoder, cache_root, monkeypatch):
+    from pvr_gym.baselines import bc
+
+    cache = extract_features(demos, encoder, tokens=True, root=cache_root)
+    cfg = TrainConfig(head="afa", temporal="te", batch_size=8)
+    in_ram = bc.FeatureTransitions(demos, cache, cfg)
+    monkeypatch.setattr(bc, "TOKENS_IN_RAM_BYTES", 0)
+    mapped = bc.FeatureTransitions(demos, cache, cfg)
+    assert in_ram._tokens_ram is not None and mapped._tokens_ram is None
+    idx = np.random.default_rng(0).permutation(len(in_ram))[:8]
+    a, b = in_ram.batch(idx), mapped.batch(idx)
+    assert a["obs"].get("tokens").dtype == np.float32
+    np.testing.assert_array_equal(a["obs"].get("tokens"), b["obs"].get("tokens"))
+    np.testing.assert_array_equal(a["acts"], b["acts"])
