@@ -258,6 +258,8 @@ def test_published_hashes_are_registered():
         "mae-vitb16": ("aec5f0b68e5f3193a00b07bc65a37440db549c15b36b8bea242606cc40c4bc5d", 343_249_461),
         "vivit-b16": ("160c79526e796d6101c4d9d0fe4000e26a6098a4d8e97f4cb8935fa6deb060d0", None),
         "clip-vitb16": ("5806e77cd80f8b59890b7e101eabd078d9fb84e6937f9e85e4ecb61988df416f", None),
+        "vit-b16": ("32aa17d6e17b43500f531d5f6dc9bc93e56ed8841b8a75682e1bb295d722405b", None),
+        "timesformer-b16": ("bdb264469ffc423fb86c78932268a290bfbd69bd768b7ce8595c047a2dc54089", None),
     }
     for name, (sha, size) in want.items():
         w = encoders.get_spec(name).weights

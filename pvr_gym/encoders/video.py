@@ -97,11 +97,11 @@ VIDEO_SPECS = [
         frames=8,
         weights=WeightsSource(
             filename="pytorch_model.bin",
-            sha256=None,
+            sha256="bdb264469ffc423fb86c78932268a290bfbd69bd768b7ce8595c047a2dc54089",
             hf_repo="facebook/timesformer-base-finetuned-k400",
-            notes="the hub page shows the file's sha256 (its LFS object id); not registered here (no hub access "
-            "from this project's machines to read it), so the first download checks the layout and pins it; a "
-            "plain state dict, read with weights_only=True",
+            hash_source="the Hugging Face hub's LFS sha256 of the file on main, as pinned (2026-10) by an independent "
+            "public project that downloads it (one source: if the hub's file changes, the refusal shows both hashes)",
+            notes="a plain state dict, read with weights_only=True",
         ),
         checkpoint=CheckpointFormat(prefix="timesformer.", drop=(r"^classifier\.",)),
         extra={

@@ -127,11 +127,11 @@ VIT_SPECS = [
         preprocessing=HALF,
         weights=WeightsSource(
             filename="model.safetensors",
-            sha256=None,
+            sha256="32aa17d6e17b43500f531d5f6dc9bc93e56ed8841b8a75682e1bb295d722405b",
             hf_repo="timm/vit_base_patch16_224.augreg2_in21k_ft_in1k",
-            notes="the hub page shows the file's sha256 (its LFS object id); it is not registered here (no hub "
-            "access from this project's machines to read it), so the first download pins it. Safetensors hold "
-            "no code: nothing is ever unpickled from this file",
+            hash_source="the Hugging Face hub's LFS sha256 of the file (revision 063c6c38a5d8), as pinned by two "
+            "independent public projects that download it",
+            notes="safetensors hold no code: nothing is ever unpickled from this file",
         ),
         checkpoint=CheckpointFormat(file_type="safetensors"),
         license="Apache-2.0",
