@@ -12,6 +12,7 @@ import torch
 
 from pvr_gym import encoders
 from pvr_gym.encoders import runtime as rt
+from pvr_gym.encoders.weights import sha256_file
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +99,7 @@ def test_export_is_cached_verified_and_a_corrupt_file_is_rebuilt(pvr_home, frame
     record = json.loads(record_path.read_text())
     assert record["verified"] and record["max_relative_error"] < rt.ONNX_TOLERANCE
     model = record_path.with_suffix(".onnx")
-    assert rt._file_sha256(model) == record["sha256"]
+    assert sha256_file(model) == record["sha256"]
     assert not list((pvr_home / "onnx").glob("*partial*"))
 
     again, how = rt.onnx_backbone(enc)
@@ -106,7 +107,7 @@ def test_export_is_cached_verified_and_a_corrupt_file_is_rebuilt(pvr_home, frame
     model.write_bytes(model.read_bytes()[:1000])  # truncated, like a full disk or a killed copy
     rebuilt, how = rt.onnx_backbone(enc)
     assert how == "exported" and rebuilt is not None
-    assert rt._file_sha256(model) == json.loads(record_path.read_text())["sha256"]
+    assert sha256_file(model) == json.loads(record_path.read_text())["sha256"]
 
 
 def test_random_weights_of_another_seed_get_their_own_export(pvr_home):

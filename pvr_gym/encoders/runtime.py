@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from ..atomic import atomic_path, atomic_write_text
+from .weights import sha256_file
 
 RUNTIMES = ("auto", "torch", "onnx")
 # What "auto" picks on a CPU in fp32, by PVR family (measured: `pvr-gym throughput`, README): CNN
@@ -161,14 +162,6 @@ def _export(backbone: torch.nn.Module, size: int, dest: Path) -> None:
         )
 
 
-def _file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(1 << 20):
-            h.update(block)
-    return h.hexdigest()
-
-
 def verify(encoder, session: OnnxBackbone) -> list[float]:
     """Relative errors of ``session`` against the encoder's PyTorch backbone on the fixed inputs,
     at batch 3 and batch 1 (the dynamic batch axis)."""
@@ -199,7 +192,7 @@ def onnx_backbone(encoder) -> tuple[OnnxBackbone | None, str]:
     if record is not None and record.get("key") == key:
         if not record.get("verified"):
             return None, record.get("reason", "an earlier export failed verification")
-        if model.is_file() and _file_sha256(model) == record.get("sha256"):
+        if model.is_file() and sha256_file(model) == record.get("sha256"):
             try:
                 return OnnxBackbone(model), "cached"
             except Exception:  # unreadable despite its hash: export again below
@@ -219,7 +212,7 @@ def onnx_backbone(encoder) -> tuple[OnnxBackbone | None, str]:
                 )
                 atomic_write_text(record_path, json.dumps({"key": key, "verified": False, "reason": reason}, indent=1))
                 raise _Refused(reason)
-            sha = _file_sha256(tmp)
+            sha = sha256_file(tmp)
         session = OnnxBackbone(model)
     except _Refused as exc:
         return None, str(exc)
