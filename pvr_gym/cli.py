@@ -448,6 +448,22 @@ def _lb_submit(args: argparse.Namespace) -> None:
     print(f"submitted: {submit(args.file)}; now run `pvr-gym leaderboard build`")
 
 
+def _lb_verify(args: argparse.Namespace) -> int:
+    from .bench.verify import EXIT_CODES, VerificationRefused, record, verify
+
+    try:
+        v = verify(
+            args.file, jobs=args.jobs, episodes=args.episodes, seed=args.seed, workdir=args.workdir, progress=_say
+        )
+    except VerificationRefused as exc:
+        print(f"pvr-gym: cannot verify: {exc}", file=sys.stderr)
+        return 2
+    print(v.format())
+    if not args.no_record:
+        print(f"recorded in {record(v)}; run `pvr-gym leaderboard build` to show it on the board")
+    return EXIT_CODES[v.verdict]
+
+
 def _lb_build(args: argparse.Namespace) -> None:
     from .leaderboard import build
 
@@ -610,6 +626,20 @@ def build_parser() -> argparse.ArgumentParser:
     sbm = lb_sub.add_parser("submit", help="validate and copy into leaderboard/submissions/")
     sbm.add_argument("file")
     sbm.set_defaults(func=_lb_submit)
+    ver = lb_sub.add_parser(
+        "verify",
+        help="rerun a random sample of a submission's jobs and episodes and compare (exit 0 identical, "
+        "3 within tolerance, 1 refuted, 2 cannot verify)",
+    )
+    ver.add_argument("file", help="a submission (leaderboard/submissions/*.json or a summary.json)")
+    ver.add_argument("--jobs", type=int, default=1, help="(task, method, seed) jobs to draw (default 1)")
+    ver.add_argument(
+        "--episodes", type=int, default=4, help="episode seeds per drawn job, in every condition (default 4)"
+    )
+    ver.add_argument("--seed", type=int, default=None, help="the verifier's seed (default: random, printed)")
+    ver.add_argument("--workdir", default=None, help="results folder of the rerun (default $PVR_GYM_HOME/verify/...)")
+    ver.add_argument("--no-record", action="store_true", help="do not add the outcome to leaderboard/verifications/")
+    ver.set_defaults(func=_lb_verify)
     b = lb_sub.add_parser("build", help="write leaderboard/README.md and index.html")
     b.add_argument("--check", action="store_true", help="only check that the built board is up to date")
     b.set_defaults(func=_lb_build)

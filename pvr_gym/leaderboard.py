@@ -218,9 +218,34 @@ def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             else None,
             "methods": {"te": te, "afa": afa},
             "factors": _factor_rows(table, te, afa),
+            "verification": _latest_verification(path),
         }
         rows.append(row)
-    return sorted(rows, key=lambda r: (r["suite"], -r["clean"][0]))
+    # A refuted submission is shown, last in its suite, and not ranked.
+    return sorted(rows, key=lambda r: (r["suite"], _refuted(r), -r["clean"][0]))
+
+
+def _latest_verification(path: Path) -> dict[str, Any] | None:
+    from .bench.verify import verifications_of
+
+    history = verifications_of(path, path.parent.parent)
+    return history[-1] if history else None
+
+
+def _refuted(row: dict[str, Any]) -> bool:
+    return bool(row["verification"]) and row["verification"]["verdict"] == "refuted"
+
+
+def _verified(row: dict[str, Any]) -> str:
+    """How the submission was verified: outcome, sample, date, machine kind, the verifier's seed."""
+    v = row["verification"]
+    if not v:
+        return "not verified"
+    m = v["machine"]
+    return (
+        f"{v['verdict']}: {len(v['jobs'])} job(s), {v['episodes']} episodes, {v['date'][:10]}, "
+        f"{m.get('cpus', '?')}-CPU {m.get('device', '?')}/{m.get('runtime', '?')}, seed {v['seed']}"
+    )
 
 
 def _factor_rows(table, te: str, afa: str | None) -> list[dict[str, Any]]:
@@ -253,6 +278,20 @@ def _pct(ci) -> str:
     return "-" if ci is None else f"{100 * ci[0]:.1f}% [{100 * ci[1]:.1f}, {100 * ci[2]:.1f}]"
 
 
+def _ranked(rows: list[dict]) -> list[tuple[str, dict]]:
+    """(rank, row) in board order: ranks restart per suite; a refuted row gets ``-``."""
+    out, rank, last_suite = [], 0, None
+    for r in rows:
+        rank = 0 if r["suite"] != last_suite else rank
+        last_suite = r["suite"]
+        if _refuted(r):
+            out.append(("-", r))
+        else:
+            rank += 1
+            out.append((str(rank), r))
+    return out
+
+
 def render_markdown(rows: list[dict], paper: dict) -> str:
     lines = [
         "# pvr-gym leaderboard",
@@ -263,20 +302,20 @@ def render_markdown(rows: list[dict], paper: dict) -> str:
         "(its own clean minus perturbed); TE gain = `global+te` minus `global` (clean, paired); `afa+te`",
         "perturbed, and AFA gain = `afa+te` minus `global+te` (perturbed, paired). `-`: not in the suite.",
         "",
+        "Verified: the latest `pvr-gym leaderboard verify` of the file (a rerun of a random sample of its",
+        "episodes); a refuted submission is listed last and not ranked.",
+        "",
         "| rank | PVR | suite | global+te clean | global+te perturbed | global+te drop | TE gain (clean) "
-        "| afa+te perturbed | AFA gain (perturbed) | episodes | weights | device, runtime |",
-        "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|",
+        "| afa+te perturbed | AFA gain (perturbed) | episodes | weights | device, runtime | verified |",
+        "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|---|",
     ]
     if not rows:
-        lines.append("| - | no submissions yet | | | | | | | | | | |")
-    rank, last_suite = 0, None
-    for r in rows:
-        rank = 1 if r["suite"] != last_suite else rank + 1
-        last_suite = r["suite"]
+        lines.append("| - | no submissions yet | | | | | | | | | | | |")
+    for rank, r in _ranked(rows):
         lines.append(
             f"| {rank} | {r['pvr']} | {r['suite']} | {_pct(r['clean'])} | {_pct(r['perturbed'])} | {_pct(r['drop'])} "
             f"| {_pct(r['te_gain'])} | {_pct(r['afa_perturbed'])} | {_pct(r['afa_gain'])} | {r['episodes']} "
-            f"| `{r['weights']}` | {r['device']} |"
+            f"| `{r['weights']}` | {r['device']} | {_verified(r)} |"
         )
     factor_rows = [(r, f) for r in rows for f in r["factors"]]
     if factor_rows:
@@ -318,14 +357,14 @@ def render_html(rows: list[dict], paper: dict) -> str:
         return f'<td data-v="{ci[0]:.6f}">{html.escape(_pct(ci))}</td>'
 
     body = []
-    for i, r in enumerate(rows, 1):
+    for i, (rank, r) in enumerate(_ranked(rows), 1):
         body.append(
             "<tr>"
-            f'<td data-v="{i}">{i}</td><td>{html.escape(r["pvr"])}</td><td>{html.escape(r["suite"])}</td>'
+            f'<td data-v="{i}">{rank}</td><td>{html.escape(r["pvr"])}</td><td>{html.escape(r["suite"])}</td>'
             + cell(r["clean"]) + cell(r["perturbed"]) + cell(r["drop"]) + cell(r["te_gain"])
             + cell(r["afa_perturbed"]) + cell(r["afa_gain"])
             + f'<td data-v="{r["episodes"]}">{r["episodes"]}</td><td><code>{html.escape(r["weights"])}</code></td>'
-            f"<td>{html.escape(r['device'])}</td></tr>"
+            f"<td>{html.escape(r['device'])}</td><td>{html.escape(_verified(r))}</td></tr>"
         )  # fmt: skip
     paper_rows = "".join(
         f"<tr><td>{html.escape(p['pvr'])}</td>" + "".join(f"<td>{p[k]}%</td>" for k in paper["columns"]) + "</tr>"
@@ -346,8 +385,8 @@ th {{ background: #eee; cursor: pointer; }}
 intervals). Click a column header to sort.</p>
 <table id="board"><thead><tr><th>rank</th><th>PVR</th><th>suite</th><th>global+te clean</th>
 <th>global+te perturbed</th><th>global+te drop</th><th>TE gain (clean)</th><th>afa+te perturbed</th>
-<th>AFA gain (perturbed)</th><th>episodes</th><th>weights</th><th>device, runtime</th></tr></thead>
-<tbody>{"".join(body) or '<tr><td colspan="12">no submissions yet</td></tr>'}</tbody></table>
+<th>AFA gain (perturbed)</th><th>episodes</th><th>weights</th><th>device, runtime</th><th>verified</th></tr></thead>
+<tbody>{"".join(body) or '<tr><td colspan="13">no submissions yet</td></tr>'}</tbody></table>
 <h2>Reported by the paper (not reproduced here)</h2>
 <p class="note">{html.escape(paper["note"])}</p>
 <table id="paper"><thead><tr><th>PVR</th>{"".join(f"<th>{html.escape(v)}</th>" for v in paper["columns"].values())}</tr></thead>

@@ -1,5 +1,6 @@
 """The benchmark: suites, statistics, running and resuming, reports, Ray sweeps."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -366,3 +367,94 @@ def test_factor_aggregates_pool_severities_and_pair_methods_by_hand():
     ) / 2
     est, lo, hi = diff["mean_diff"]
     assert est == pytest.approx(want) and lo <= est <= hi and lo > 0  # a 25-point gap over 80 pairs resolves
+
+
+def test_a_second_writer_is_refused_and_a_killed_ones_lock_does_not_block(tmp_path, capsys):
+    import signal
+    import subprocess
+    import sys
+
+    from pvr_gym.bench.lock import FolderInUseError, writer_lock
+    from pvr_gym.cli import main
+
+    out = tmp_path / "run"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time; from pvr_gym.bench.lock import writer_lock\n"
+         f"with writer_lock({str(out / 'results.jsonl')!r}):\n    print('held', flush=True); time.sleep(120)"],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(FolderInUseError, match=rf"is being written by another run \(pid {holder.pid} on host "):
+            with writer_lock(out / "results.jsonl"):
+                pass
+        assert main(["bench", "--suite", "smoke", "--out", str(out)]) == 2
+        assert f"pid {holder.pid}" in capsys.readouterr().err
+        assert not (out / "meta.json").exists()  # refused before writing anything
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+    with writer_lock(out / "results.jsonl"), writer_lock(out / "results.jsonl"):  # re-entrant in one process
+        pass
+
+
+def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_refuses_other_weights(
+    smoke_run, tmp_path, capsys
+):
+    from pvr_gym import leaderboard
+    from pvr_gym.bench import summarize
+    from pvr_gym.bench.verify import VerificationRefused, draw, record, verify
+    from pvr_gym.cli import main
+
+    out, _, _ = smoke_run
+    genuine = json.loads((out / "summary.json").read_text())
+    sub = tmp_path / "genuine.json"
+    sub.write_text(json.dumps(genuine))
+    work = tmp_path / "rerun"
+    # The draw depends only on the seed (printed by the verifier, so anyone can repeat it).
+    assert draw(genuine["records"], 1, 1, seed=5) == draw(genuine["records"], 1, 1, seed=5)
+    assert len({json.dumps(draw(genuine["records"], 1, 1, seed=s)) for s in range(8)}) > 1
+    v = verify(sub, jobs=2, episodes=2, seed=3, workdir=work)  # smoke: 2 jobs x 2 episodes = every episode
+    assert v.verdict == "identical" and v.episodes == len(genuine["records"]) and not v.differing, v.format()
+
+    # One episode's outcome flipped, the aggregates recomputed to match: validation cannot tell, a rerun can.
+    forged = json.loads(json.dumps(genuine))
+    victim = forged["records"][3]
+    victim["success"] = not victim["success"]
+    forged.update(json.loads(json.dumps(summarize(forged["records"]))))
+    sub_forged = tmp_path / "forged.json"
+    sub_forged.write_text(json.dumps(forged))
+    assert leaderboard.validate(sub_forged) == []
+    refuted = verify(sub_forged, jobs=2, episodes=2, seed=3, workdir=work)  # reuses the rerun: no retraining
+    assert refuted.verdict == "refuted"
+    (d,) = refuted.differing
+    assert (d["method"], d["condition"], d["episode_seed"]) == (
+        victim["method"],
+        victim["condition"],
+        victim["episode_seed"],
+    )
+    assert main(["leaderboard", "verify", str(sub_forged), "--jobs", "2", "--episodes", "2", "--seed", "3",
+                 "--workdir", str(work), "--no-record"]) == 1  # fmt: skip
+    assert f"episode {victim['episode_seed']}" in capsys.readouterr().out
+
+    # The board shows each verification; a refuted submission is listed and not ranked.
+    board = tmp_path / "lb"
+    (board / "submissions").mkdir(parents=True)
+    paths = [leaderboard.submit(p, root=board) for p in (sub, sub_forged)]
+    record(dataclasses.replace(v, submission=paths[0].name), root=board)
+    record(dataclasses.replace(refuted, submission=paths[1].name), root=board)
+    leaderboard.build(root=board)
+    rows = [line for line in (board / "README.md").read_text().splitlines() if "| smoke v" in line][:2]
+    assert rows[0].startswith("| 1 |") and "identical: 2 job(s)" in rows[0] and "seed 3" in rows[0]
+    assert rows[1].startswith("| - |") and "refuted: 2 job(s)" in rows[1]
+
+    other = json.loads(json.dumps(genuine))
+    other["pvr"]["weights_sha256"] = "c" * 64
+    sub_other = tmp_path / "other.json"
+    sub_other.write_text(json.dumps(other))
+    with pytest.raises(VerificationRefused, match="are not the submission's"):
+        verify(sub_other, workdir=tmp_path / "other-rerun")
+    other["pvr"]["name"] = "not-a-pvr"
+    sub_other.write_text(json.dumps(other))
+    assert main(["leaderboard", "verify", str(sub_other), "--no-record"]) == 2
+    assert "cannot verify" in capsys.readouterr().err

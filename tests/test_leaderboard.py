@@ -160,18 +160,42 @@ def test_page_in_a_headless_browser(tmp_path, board):
     if chromium is None:
         pytest.skip("chromium is not installed (apt-get install chromium)")
     leaderboard.submit(_write(tmp_path, _submission()), root=board)
+    other = _submission(success=lambda m, c, e: m == "global+te" or e == 0)  # higher clean success: ranked first
+    other["pvr"]["name"] = "other-pvr"
+    leaderboard.submit(_write(tmp_path, other, "other.json"), root=board)
     leaderboard.build(root=board)
     flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
              "--disable-background-networking", "--disable-component-update", "--disable-sync",
              f"--user-data-dir={tmp_path / 'profile'}", "--enable-logging=stderr", "--v=0"]  # fmt: skip
     url = (board / "index.html").as_uri()
     dom = subprocess.run([chromium, *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120)
-    assert 'data-rows="1"' in dom.stdout, dom.stderr[-2000:]  # the page's script ran and counted the rows
+    assert 'data-rows="2"' in dom.stdout, dom.stderr[-2000:]  # the page's script ran and counted the rows
     assert "my-pvr" in dom.stdout
     console_errors = [
         line for line in dom.stderr.splitlines() if "CONSOLE" in line and ("Error" in line or "Uncaught" in line)
     ]
     assert not console_errors, console_errors
+    # Click column headers in the browser (the page's own handlers sort): PVR twice, then clean success.
+    clicks = """<script>
+const order = () => Array.from(document.querySelectorAll("table#board tbody tr")).map(r => r.children[1].textContent);
+const ths = document.querySelectorAll("table#board th"), seen = [order()];
+for (const col of [1, 1, 3]) { ths[col].click(); seen.push(order()); }
+document.body.dataset.orders = JSON.stringify(seen);
+</script></body>"""
+    clicked = tmp_path / "clicked.html"
+    clicked.write_text((board / "index.html").read_text().replace("</body>", clicks))
+    dom = subprocess.run(
+        [chromium, *flags, "--dump-dom", clicked.as_uri()], capture_output=True, text=True, timeout=120
+    )
+    found = re.search(r'data-orders="([^"]*)"', dom.stdout)
+    assert found, dom.stderr[-2000:]
+    orders = json.loads(found.group(1).replace("&quot;", '"'))
+    assert orders == [
+        ["other-pvr", "my-pvr"],  # as built: clean success, descending
+        ["my-pvr", "other-pvr"],  # PVR ascending
+        ["other-pvr", "my-pvr"],  # PVR again: descending
+        ["my-pvr", "other-pvr"],  # global+te clean, ascending: 50% before 100%
+    ], orders
     shot = tmp_path / "board.png"
     subprocess.run(
         [chromium, *flags, f"--screenshot={shot}", "--window-size=1200,900", url], capture_output=True, timeout=120

@@ -15,11 +15,12 @@ import json
 import os
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Any
 
 from ..atomic import atomic_write_text
+from .lock import writer_lock
 from .progress import SuiteProgress
 from .suites import Condition, Method, Suite
 
@@ -126,7 +127,7 @@ class ResultsFolder:
             atomic_write_text(meta_path, json.dumps(meta, indent=1))
         self.meta = meta
         # Distributed jobs each append to their own file under jobs/ (merged by finalize).
-        self.log = self.path / "jobs" / f"{log_name}.jsonl" if log_name else self.path / "results.jsonl"
+        self.log = results_log(self.path, log_name)
         self.log.parent.mkdir(parents=True, exist_ok=True)
         self.done = {_record_key(r) for r in all_records(self.path)}
 
@@ -225,10 +226,24 @@ def run_job(
     prepared: Callable[[str], tuple] | None = None,
     dtype: str | None = None,
     runtime: str | None = None,
+    episode_seeds: Collection[int] | None = None,
 ) -> int:
     """One (task, method, seed) job: demos and features from the caches (or ``prepared(task)``), train
     (unless done), evaluate every condition's missing episodes. Returns how many episodes it
-    evaluated. Safe to rerun."""
+    evaluated (only ``episode_seeds`` of the suite's, when given: a verifier's sample). Safe to rerun; refused (:class:`~pvr_gym.bench.lock.FolderInUseError`) while another
+    process writes the same results log."""
+    with writer_lock(results_log(out, log_name)):
+        return _run_job(suite, task, method, seed, out, pvr, device, timings, progress, log_name, tracker, prepared,
+                        dtype, runtime, episode_seeds)  # fmt: skip
+
+
+def results_log(out: str | Path, log_name: str | None = None) -> Path:
+    """The log a run appends to: ``results.jsonl``, or ``jobs/<log_name>.jsonl`` for a distributed job."""
+    return Path(out) / "jobs" / f"{log_name}.jsonl" if log_name else Path(out) / "results.jsonl"
+
+
+def _run_job(suite, task, method, seed, out, pvr, device, timings, progress, log_name, tracker, prepared, dtype,
+             runtime, episode_seeds) -> int:  # fmt: skip
     from ..baselines import TrainConfig, load_policy, save_policy, train_bc
     from ..envs.tasks import get_task
 
@@ -242,7 +257,7 @@ def run_job(
         (c, s)
         for c in suite.conditions
         for s in suite.episode_seeds(seed)
-        if (task, method.name, seed, c.name, s) not in results.done
+        if (task, method.name, seed, c.name, s) not in results.done and (episode_seeds is None or s in episode_seeds)
     ]
     if not todo:
         return 0

@@ -32,8 +32,10 @@ from .jobs import (  # noqa: F401  (re-exported: the results-folder API lives in
     machine_info,
     prepare_task,
     read_records,
+    results_log,
     run_job,
 )
+from .lock import writer_lock
 from .suites import Suite
 
 
@@ -84,9 +86,10 @@ def run_suite(
                 prepared[task] = prepare_task(suite, task, encoder, timings, tracker)
             return prepared[task]
 
-        for task, method, seed in all_jobs:
-            run_job(suite, task, method, seed, out, pvr, device, timings, tracker=tracker,
-                    prepared=prepare, dtype=dtype, runtime=runtime)  # fmt: skip
+        with writer_lock(results_log(out)):  # the whole run: no other bench slips in between two jobs
+            for task, method, seed in all_jobs:
+                run_job(suite, task, method, seed, out, pvr, device, timings, tracker=tracker,
+                        prepared=prepare, dtype=dtype, runtime=runtime)  # fmt: skip
         tracker.say("all jobs done")
     timings["total"] = time.perf_counter() - start
     if ray_address is not None:  # the jobs ran elsewhere: load the encoder here to time it

@@ -166,13 +166,16 @@ SUITES: dict[str, Suite] = {
     ),
     "quick": Suite(
         name="quick",
-        version=5,  # v5: the encoder on ONNX Runtime (v4's records were PyTorch eager's)
+        # v5: the encoder on ONNX Runtime (v4's records were PyTorch eager's). v6: texture at calibrated
+        # severity 4 (a realistic material at alpha 0.4; dev starts 2/12 against 6/12 clean) instead of
+        # the old "medium" level, where every method scored 0.
+        version=6,
         tasks=("BinPicking",),
         demos=25,
         seeds=(0,),
         episodes=12,
         methods=(Method("global", "none"), Method("global", "te")),
-        conditions=(CLEAN, TEXTURE),
+        conditions=(CLEAN, severity("texture", "4")),
         render_profile="fast",
         n_batches=2000,
         batch_size=256,
@@ -180,7 +183,7 @@ SUITES: dict[str, Suite] = {
         runtime="onnx",
         description=(
             "the main job: BinPicking with 25 demos (chosen by measurement: off the floor and the ceiling), "
-            "global vs global+TE, clean vs texture; 12 paired episodes per cell; ~12 min on a slow 2-core CPU"
+            "global vs global+TE, clean vs texture at severity 4; 12 paired episodes per cell; ~13 min on a slow 2-core CPU"
         ),
     ),
     "standard": Suite(

@@ -1,0 +1,261 @@
+"""``pvr-gym leaderboard verify``: rerun a random sample of a submission's jobs and episodes.
+
+A submission's records are self-reported; validation only checks that they are complete and that the
+aggregates follow from them. Verification checks the records themselves: with a seed of the
+verifier's (printed, so anyone can repeat the draw, and unknown to the submitter in advance) it draws
+``jobs`` (task, method, seed) jobs and ``episodes`` of each drawn job's episode seeds (the same ones in
+every condition), reruns them from the submission's provenance through the library path
+``pvr-gym bench`` uses (demos, features, training, evaluation; caches reused), and compares episode
+by episode:
+
+* ``identical``: every drawn episode has the submitted success and step count (expected on the same
+  software and machine kind: the benchmark is deterministic);
+* ``within tolerance``: outcomes differ, within :mod:`~pvr_gym.bench.reference`'s tolerance (expected
+  across GL drivers and CPUs, where a few borderline episodes flip);
+* ``refuted``: beyond that; the episodes whose outcome differs are named.
+
+What it proves: that this install, given the submission's suite, PVR weights (same sha256), dtype and
+runtime, produces the drawn episodes' outcomes. What it does not: that the submitted code is the code
+that ran beyond what the package versions say, or anything about the episodes not drawn (a sample of
+k of n episodes catches a submission with a share f of altered episodes with probability about
+1 - (1 - f)^k).
+
+Example:
+    >>> v = verify("leaderboard/submissions/efficientnet-lite2-quick-....json", jobs=1, episodes=4, seed=7)
+    >>> v.verdict
+    'identical'
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import hashlib
+import json
+import secrets
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+VERDICTS = ("identical", "within tolerance", "refuted")
+EXIT_CODES = {"identical": 0, "refuted": 1, "within tolerance": 3}  # 2: cannot verify (see VerificationRefused)
+
+
+class VerificationRefused(RuntimeError):
+    """This machine cannot verify the submission (says what is needed)."""
+
+
+@dataclasses.dataclass
+class Verification:
+    submission: str
+    submission_sha256: str
+    verdict: str
+    seed: int
+    jobs: list[dict[str, Any]]
+    episodes: int
+    identical: int
+    differing: list[dict[str, Any]]
+    date: str
+    machine: dict[str, Any]
+    versions: dict[str, str]
+    version_differences: dict[str, list]
+    seconds: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def format(self) -> str:
+        lines = [
+            f"verification of {self.submission}: {self.verdict.upper()} ({self.identical}/{self.episodes} episodes "
+            f"identical; verifier's seed {self.seed}; {self.seconds:.0f} s)",
+            "drawn: "
+            + "; ".join(f"{j['task']} {j['method']} s{j['seed']} episodes {j['episode_seeds']}" for j in self.jobs),
+        ]
+        if self.version_differences:
+            lines.append(
+                "package versions differ from the submission's (so outcomes may too): "
+                + ", ".join(f"{k} {v[0]} -> {v[1]}" for k, v in self.version_differences.items())
+            )
+        for d in self.differing:
+            lines.append(
+                f"  differs: {d['task']} {d['method']} s{d['seed']} {d['condition']} episode {d['episode_seed']}: "
+                f"submitted success={d['submitted']['success']} steps={d['submitted']['steps']}, "
+                f"rerun success={d['rerun']['success']} steps={d['rerun']['steps']}"
+            )
+        return "\n".join(lines)
+
+
+def draw(records: list[dict[str, Any]], jobs: int, episodes: int, seed: int) -> list[dict[str, Any]]:
+    """The verifier's sample: ``jobs`` distinct (task, method, seed) jobs and, per drawn job, ``episodes``
+    of its episode seeds (used in every condition). Depends only on the records' keys and ``seed``.
+
+    >>> recs = [{"task": "T", "method": "m", "seed": 0, "condition": "clean", "episode_seed": e} for e in range(6)]
+    >>> draw(recs, 1, 2, seed=0) == draw(recs, 1, 2, seed=0)
+    True
+    """
+    if jobs < 1 or episodes < 1:
+        raise ValueError(f"--jobs and --episodes must be >= 1, got {jobs} and {episodes}")
+    rng = np.random.default_rng(seed)
+    all_jobs = sorted({(r["task"], r["method"], int(r["seed"])) for r in records})
+    picked = sorted(rng.choice(len(all_jobs), size=min(jobs, len(all_jobs)), replace=False).tolist())
+    out = []
+    for i in picked:
+        task, method, s = all_jobs[i]
+        seeds = sorted(
+            {int(r["episode_seed"]) for r in records if (r["task"], r["method"], r["seed"]) == (task, method, s)}
+        )
+        chosen = sorted(int(seeds[j]) for j in rng.choice(len(seeds), size=min(episodes, len(seeds)), replace=False))
+        out.append({"task": task, "method": method, "seed": s, "episode_seeds": chosen})
+    return out
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _check_provenance(data: dict[str, Any]):
+    """The suite, the encoder (same weights) and the device the submission needs, or a refusal naming
+    what is missing."""
+    import torch
+
+    from .. import encoders
+    from ..encoders.weights import WeightsNotFoundError
+    from .jobs import load_suite_encoder
+    from .suites import get_suite
+
+    suite = get_suite(data["suite"]["name"])
+    pvr = data["pvr"]["name"]
+    try:
+        encoders.get_spec(pvr)
+    except ValueError:
+        raise VerificationRefused(
+            f"PVR {pvr!r} is not installed here: install the package that registers it (a pvr-gym plugin), then retry"
+        ) from None
+    machine = data.get("machine", {})
+    device = machine.get("device", "cpu")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise VerificationRefused(
+            f"the submission ran on {device} ({machine.get('gpu', 'a GPU')}); this machine has no CUDA GPU. "
+            "Verify it on a GPU machine"
+        )
+    try:
+        enc = load_suite_encoder(suite, pvr, device, machine.get("dtype"), machine.get("runtime"))
+    except WeightsNotFoundError as exc:
+        raise VerificationRefused(f"the weights of {pvr!r} are not here: {exc}") from None
+    if enc.weights_sha256 != data["pvr"]["weights_sha256"]:
+        raise VerificationRefused(
+            f"the local weights of {pvr!r} (sha256 {str(enc.weights_sha256)[:12]}) are not the submission's "
+            f"({str(data['pvr']['weights_sha256'])[:12]}): its episodes cannot be rerun with them"
+        )
+    return suite, enc, device, machine
+
+
+def verify(
+    path: str | Path,
+    jobs: int = 1,
+    episodes: int = 4,
+    seed: int | None = None,
+    workdir: str | Path | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Verification:
+    """Rerun a random sample of the submission at ``path`` and compare (see module docstring).
+
+    ``workdir`` holds the rerun's results folder (default: under ``PVR_GYM_HOME/verify``): an
+    interrupted verification resumes, and a second one of the same submission reuses what is done.
+    """
+    from ..data.demos import package_versions
+    from ..encoders.weights import pvr_gym_home
+    from ..leaderboard import validate
+    from .jobs import _record_key, all_records, machine_info, run_job
+    from .reference import compare
+
+    path = Path(path)
+    problems = validate(path)
+    if problems:
+        raise VerificationRefused(
+            f"{path} is not a valid submission, so there is nothing to verify: " + "; ".join(problems)
+        )
+    data = json.loads(path.read_text())
+    digest = _sha256(path)
+    suite, enc, device, machine = _check_provenance(data)
+    seed = secrets.randbelow(2**31) if seed is None else int(seed)
+    say = progress or (lambda _m: None)
+    sample = draw(data["records"], jobs, episodes, seed)
+    say(
+        f"verifier's seed {seed}: "
+        + "; ".join(f"{j['task']} {j['method']} s{j['seed']} {j['episode_seeds']}" for j in sample)
+    )
+    out = (
+        Path(workdir)
+        if workdir
+        else pvr_gym_home() / "verify" / f"{data['suite']['name']}-{data['pvr']['name']}-{digest[:12]}"
+    )
+    start = time.perf_counter()
+    for j in sample:
+        run_job(suite, j["task"], suite.method(j["method"]), j["seed"], out, data["pvr"]["name"], device,
+                progress=say, dtype=machine.get("dtype"), runtime=enc.runtime, episode_seeds=j["episode_seeds"])  # fmt: skip
+    drawn = {
+        (j["task"], j["method"], j["seed"], c.name, e)
+        for j in sample
+        for c in suite.conditions
+        for e in j["episode_seeds"]
+    }
+    rerun = [r for r in all_records(out) if _record_key(r) in drawn]
+    submitted = [r for r in data["records"] if _record_key(r) in drawn]
+    report = compare(rerun, submitted)
+    if report.verdict == "incomplete":
+        raise RuntimeError(f"the rerun in {out} is missing {report.missing} drawn episodes; run verify again to resume")
+    mine = {_record_key(r): r for r in rerun}
+    differing = [
+        {
+            **dict(zip(("task", "method", "seed", "condition", "episode_seed"), _record_key(r), strict=True)),
+            "submitted": {"success": r["success"], "steps": r["steps"]},
+            "rerun": {"success": mine[_record_key(r)]["success"], "steps": mine[_record_key(r)]["steps"]},
+        }  # fmt: skip
+        for r in sorted(submitted, key=_record_key)
+        if (r["success"], r["steps"]) != (mine[_record_key(r)]["success"], mine[_record_key(r)]["steps"])
+    ]
+    local = package_versions()
+    version_differences = {
+        k: [v, local.get(k)] for k, v in sorted(data.get("versions", {}).items()) if local.get(k) != v
+    }
+    return Verification(
+        submission=path.name,
+        submission_sha256=digest,
+        verdict="refuted" if report.verdict == "different" else report.verdict,
+        seed=seed,
+        jobs=sample,
+        episodes=report.episodes,
+        identical=report.identical,
+        differing=differing,
+        date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        machine=machine_info(device, enc.dtype_name, enc.runtime),
+        versions=local,
+        version_differences=version_differences,
+        seconds=time.perf_counter() - start,
+    )
+
+
+def record(v: Verification, root: Path | None = None) -> Path:
+    """Add ``v`` to ``<leaderboard>/verifications/<submission stem>.json`` (a list, oldest first)."""
+    from ..atomic import atomic_write_text
+    from ..leaderboard import ROOT
+
+    path = (root or ROOT) / "verifications" / (Path(v.submission).stem + ".json")
+    history = json.loads(path.read_text()) if path.exists() else []
+    history.append(v.to_dict())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(history, indent=1) + "\n")
+    return path
+
+
+def verifications_of(submission: Path, root: Path) -> list[dict[str, Any]]:
+    """The recorded verifications of this exact submission file (matched by its sha256), oldest first."""
+    path = root / "verifications" / (submission.stem + ".json")
+    if not path.exists():
+        return []
+    digest = _sha256(submission)
+    return [v for v in json.loads(path.read_text()) if v.get("submission_sha256") == digest]
