@@ -2,7 +2,7 @@
 
 Rolls a saved ``afa`` policy out in one episode (the same start with and without a perturbation),
 records each head's attention over the PVR's token grid at a few steps, and draws a strip: one row per
-(condition, head), one column per step, the attention upsampled onto the frame.
+(condition, head), one column per step, the attention upsampled onto the frame in grey as a translucent tint.
 
 Example:
     >>> strip = attention_maps("results/.../policies/BinPicking/afa+te/seed0", "BinPicking", episode_seed=0,
@@ -93,8 +93,30 @@ def attention_maps(
     return out
 
 
+FULL_TINT = 4.0  # attention at this multiple of uniform (or more) gets the full tint
+
+
+def attention_overlay(frame: np.ndarray, ratio: np.ndarray, max_alpha: float = 0.7) -> np.ndarray:
+    """The frame in grey with attention as a translucent red tint.
+
+    ``ratio`` (same height and width as the frame) is the attention relative to uniform: 1 where a head
+    spreads its weight evenly over the token grid. Only attention above uniform is tinted, its opacity
+    growing up to ``max_alpha`` at ``FULL_TINT`` times uniform, so a head that looks everywhere leaves
+    the scene plainly visible and one that settles on an object tints that object (still visible under it).
+
+    >>> attention_overlay(np.full((2, 2, 3), 200, np.uint8), np.array([[1.0, 1.0], [1.0, 4.0]])).shape
+    (2, 2, 3)
+    """
+    grey = frame.astype(np.float32) @ np.array([0.299, 0.587, 0.114], np.float32)
+    grey = np.repeat(0.35 * 255 + 0.55 * grey[..., None], 3, axis=-1)  # lighter, lower contrast: the tint shows
+    weight = np.clip((ratio - 1.0) / (FULL_TINT - 1.0), 0, 1)[..., None] * max_alpha
+    tint = np.array([230.0, 20.0, 20.0], np.float32)
+    return np.clip((1 - weight) * grey + weight * tint, 0, 255).astype(np.uint8)
+
+
 def plot_strip(rollouts: list[AttentionRollout], path: str | Path, title: str = "") -> Path:
-    """Rows: (condition, head); columns: steps; each head's attention over the frame."""
+    """Rows: (condition, head); columns: steps; each head's attention above uniform as a red tint over
+    the frame in grey (``attention_overlay``), with a cyan contour where it reaches twice uniform."""
     import cv2
     import matplotlib
 
@@ -114,10 +136,11 @@ def plot_strip(rollouts: list[AttentionRollout], path: str | Path, title: str = 
                 ax.axis("off")
                 continue
             frame = r.frames[j]
-            a = r.attention[j][h]
-            a = cv2.resize((a / a.max()).astype(np.float32), frame.shape[1::-1], interpolation=cv2.INTER_CUBIC)
-            ax.imshow(frame)
-            ax.imshow(np.clip(a, 0, 1), cmap="inferno", alpha=0.55, vmin=0, vmax=1)
+            grid = r.attention[j][h].astype(np.float32)
+            ratio = cv2.resize(grid * grid.size, frame.shape[1::-1], interpolation=cv2.INTER_CUBIC)  # 1 = uniform
+            ax.imshow(attention_overlay(frame, ratio))
+            if ratio.max() > 2.0:
+                ax.contour(ratio, levels=[2.0], colors="cyan", linewidths=0.6)
             if i == 0 or (h == 0):
                 ax.set_title(f"t={r.steps[j]}", fontsize=7)
             if j == 0:

@@ -11,7 +11,7 @@
 #      render workers (R), encoder (E), naive, batched (render, then encode) and overlapped pipelines
 #   4. a slice of the paper suite: BinPicking, global+te and afa+te, seed 0, on cuda in bf16
 #      (resumable: rerunning the script continues it)
-# --dry-run runs on a CPU-only machine: the GPU tests skip, the throughput uses a simulated encoder
+# --dry-run runs on a CPU-only machine: the GPU tests skip (recorded as skipped, with the reason), the throughput uses a simulated encoder
 # (no CPU, like an accelerator) at a small size, and the paper slice is skipped. The tests run it.
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -58,7 +58,37 @@ else
 fi
 
 step doctor 90 "$BIN/pvr-gym" doctor --no-verify --json "$OUT/doctor.json"
-step gpu-tests 150 "$BIN/python" -m pytest -q -m gpu tests/test_gpu.py -p no:cacheprovider
+step gpu-tests 150 "$BIN/python" -m pytest -q -rs -m gpu tests/test_gpu.py -p no:cacheprovider
+# pytest exits 0 when every GPU test skips: that is no check. Say why no GPU test ran (a CPU-only torch
+# build, or a CUDA build that sees no GPU: driver too old or absent) and count it as a failure on a real run.
+GPU_PASSED=$(grep -Eo '[0-9]+ passed' "$OUT/gpu-tests.txt" | tail -n 1 | cut -d' ' -f1)
+if [ "${GPU_PASSED:-0}" = 0 ] && [ "$(tail -n 1 "$OUT/steps.tsv" | cut -f2)" = 0 ]; then
+  WHY=$("$BIN/python" - <<'PY' 2>&1 | tail -n 1
+import torch
+if torch.version.cuda is None:
+    print(f"torch {torch.__version__} is a CPU-only build (install a CUDA build of torch)")
+elif not torch.cuda.is_available():
+    try:
+        torch.cuda.init()
+        detail = ""
+    except Exception as e:  # the driver's own words, e.g. "found no NVIDIA driver" or "driver too old"
+        detail = ": " + str(e).splitlines()[0][:200]
+    print(f"torch {torch.__version__} is built for CUDA {torch.version.cuda} but sees no usable GPU (driver missing or too old?){detail}")
+else:
+    print("CUDA is available, yet every GPU test skipped (see gpu-tests.txt)")
+PY
+)
+  WHY=${WHY//$'\t'/ }
+  SECS=$(tail -n 1 "$OUT/steps.tsv" | cut -f3)
+  sed -i '$d' "$OUT/steps.tsv"
+  if [ "$DRY" = 1 ]; then
+    printf 'gpu-tests\tskipped (dry run, no GPU test ran: %s)\t%s\n' "$WHY" "$SECS" >> "$OUT/steps.tsv"
+  else
+    printf 'gpu-tests\t3 (no GPU test ran: %s)\t%s\n' "$WHY" "$SECS" >> "$OUT/steps.tsv"
+    FAILED=1
+    echo "[device-check] gpu-tests: FAILED, no GPU test ran: $WHY" >&2
+  fi
+fi
 for pvr in "${PVRS[@]}"; do
   step "throughput-$pvr" 100 "$BIN/pvr-gym" throughput --pvr "$pvr" --device "$DEVICE" --dtype "$DTYPE" \
     --num-envs "$ENVS" --render-profile fast --seconds "$SECONDS_PER_ROW" \

@@ -21,7 +21,10 @@ def test_device_check_dry_run_completes_and_writes_one_folder(tmp_path):
     summary = (out / "summary.md").read_text()
     steps = [line.split("\t") for line in (out / "steps.tsv").read_text().splitlines()]
     assert [s[0] for s in steps] == ["doctor", "gpu-tests", "throughput-efficientnet-lite2", "paper-slice"]
-    assert all(s[1] == "0" for s in steps[:3]) and steps[3][1].startswith("skipped")
+    assert steps[0][1] == steps[2][1] == "0" and steps[3][1].startswith("skipped")
+    # No GPU test can run here: the dry run records that as skipped, with the reason, never as a pass.
+    assert steps[1][1].startswith("skipped (dry run, no GPU test ran: torch ")
+    assert "CPU-only build" in steps[1][1] or "sees no usable GPU" in steps[1][1]
     assert "overlapped pipeline, 2 envs in groups of 1 + 1" in summary and "of min(R, E)" in summary
     assert "llvmpipe" in summary or "cuda:0" in summary
 

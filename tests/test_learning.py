@@ -471,6 +471,27 @@ def test_attention_strip_of_an_afa_policy_clean_and_perturbed(demos, encoder, ca
     assert main(["attention", "--policy", str(tmp_path / "global"), "--task", "DrawerOpen"]) == 2
 
 
+def test_attention_overlay_keeps_the_scene_visible_where_the_policy_does_not_look():
+    from pvr_gym.attention import attention_overlay
+
+    rng = np.random.default_rng(0)
+    frame = rng.integers(0, 256, (8, 8, 3), dtype=np.uint8)
+    luma = frame.astype(float) @ [0.299, 0.587, 0.114]
+    # A head that spreads its attention evenly (ratio 1 everywhere) tints nothing: the frame in grey.
+    even = attention_overlay(frame, np.ones((8, 8))).astype(int)
+    assert (even[..., 0] == even[..., 1]).all() and (even[..., 1] == even[..., 2]).all()
+    assert np.corrcoef(luma.ravel(), even[..., 0].ravel())[0, 1] > 0.99
+    # One that settles on a pixel (all its weight there: 64 x uniform) tints that pixel only, not opaquely.
+    ratio = np.zeros((8, 8))
+    ratio[2, 3] = 64.0
+    out = attention_overlay(frame, ratio).astype(int)
+    rest = np.ones((8, 8), bool)
+    rest[2, 3] = False
+    assert (out[rest] == even[rest]).all()
+    r, g, b = out[2, 3]
+    assert r > g + 50 and r > b + 50 and min(g, b) > 30  # an opaque tint would be (230, 20, 20)
+
+
 def test_token_batches_from_memory_equal_the_memory_mapped_ones(demos, encoder, cache_root, monkeypatch):
     from pvr_gym.baselines import bc
 

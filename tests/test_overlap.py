@@ -91,15 +91,30 @@ def test_overlapped_evaluation_gives_the_plain_evaluations_records(encoder):
 
 
 def test_closed_loop_rate_counts_sub_env_steps(encoder):
+    """The rate is sub-env steps (not group steps) per second: bounded by the actions this test hands
+    out, counted here, over the wall time measured here."""
+    import time
+
     sim = SimulatedEncoder(0.0, 2, encoder.global_dim)
     cfg = PVREnvConfig.from_kwargs(**OPTS)
-    groups = [PVRVectorEnv(cfg, 1, encoder=sim), PVRVectorEnv(cfg, 1, encoder=sim)]
+    groups = [PVRVectorEnv(cfg, 2, encoder=sim), PVRVectorEnv(cfg, 2, encoder=sim)]
+    handed = [0]
+
+    def act(obs):
+        handed[0] += len(obs["proprio"])
+        return np.zeros((len(obs["proprio"]), 4), np.float32)
+
     try:
-        rate = closed_loop_rate(groups, lambda obs: np.zeros((len(obs["proprio"]), 4), np.float32), seconds=0.5)
+        t0 = time.perf_counter()
+        rate = closed_loop_rate(groups, act, seconds=0.5, warmup_steps=2)
+        wall = time.perf_counter() - t0
     finally:
         for g in groups:
             g.close()
-    assert 1 < rate < 10_000
+    # Every timed sub-env step was handed an action; untimed: the first sends and 2 warm-up rounds (2 x 2 x 2
+    # rows) and the last send. The timed window is at least 0.5 s and at most the whole call.
+    assert rate * 0.5 <= handed[0]
+    assert rate * wall >= handed[0] - 4 - 8 - 4
 
 
 def test_render_devices_spread_workers_over_egl_devices_or_say_why_not(monkeypatch):

@@ -80,8 +80,15 @@ def test_ppo_trains_on_the_sb3_vec_env():
 
     venv = pvr_gym.make_sb3_vec_env("PVR-DrawerOpen-TE-v0", num_envs=2, seed=0, **FAST, horizon=8)
     model = PPO("MultiInputPolicy", venv, n_steps=8, batch_size=16, n_epochs=1, seed=0)
+    before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(16)
-    assert model.num_timesteps >= 16
+    assert model.num_timesteps == 16  # one rollout: 2 envs x n_steps 8
+    assert model._n_updates == 1  # one epoch over the rollout
+    changed = [
+        not np.array_equal(b.numpy(), p.detach().numpy())
+        for b, p in zip(before, model.policy.parameters(), strict=True)
+    ]
+    assert any(changed)  # the update reached the policy
     venv.close()
 
 
@@ -108,7 +115,14 @@ def test_imitation_rollout_and_bc_on_the_env_without_adapters():
         policy=policy,
         batch_size=4,
     )
-    trainer.train(n_batches=2)
+    before = [p.detach().clone() for p in policy.parameters()]
+    batches = []
+    trainer.train(n_batches=2, on_batch_end=lambda: batches.append(1))
+    assert len(batches) == 2
+    moved = [
+        not np.array_equal(b.numpy(), p.detach().numpy()) for b, p in zip(before, policy.parameters(), strict=True)
+    ]
+    assert any(moved)
     venv.close()
 
 

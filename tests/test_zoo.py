@@ -443,5 +443,19 @@ def test_pvr_bench_compares_wrapper_with_plain_forward():
     from pvr_gym.encoders.bench import bench, format_rows
 
     rows = bench("efficientnet-lite0", batches=(1, 2), dtypes=("fp32",), seconds=0.2)
-    assert [r.batch for r in rows] == [1, 2] and all(r.plain_ips > 0 and r.wrapper_ips > 0 for r in rows)
-    assert "wrapper overhead" in format_rows(rows)
+    assert [(r.pvr, r.dtype, r.batch) for r in rows] == [
+        ("efficientnet-lite0", "fp32", 1),
+        ("efficientnet-lite0", "fp32", 2),
+    ]
+    table = format_rows(rows)
+    assert "wrapper overhead" in table and all(f"{r.plain_ips:.1f} | {r.wrapper_ips:.1f}" in table for r in rows)
+
+
+def test_bench_rate_is_items_per_second_of_a_known_call():
+    """The images/s the PVR bench reports, on a call of known duration (10 ms for a batch of 4)."""
+    import time
+
+    from pvr_gym.encoders.bench import _rate
+
+    rate = _rate(lambda: time.sleep(0.01), items=4, seconds=0.3)
+    assert 4 / 0.03 < rate <= 4 / 0.01  # sleep never returns early; a loaded machine can triple it

@@ -1,0 +1,248 @@
+"""Seeded bugs every test run must catch: a curated list of plausible mutants of the core rules.
+
+Each mutant replaces one snippet of one module (evaluation, vector resets, TE and FLARE, statistics,
+leaderboard validation, the results folder's dedup) and runs the tests that target it; the mutant is
+*killed* when those tests fail. The file is restored afterwards, also on Ctrl-C or SIGTERM, and a run
+that finds a backup left by a killed run restores it first. ``.ci/run`` runs this; exit status 1 means
+a mutant survived (or its tests failed unmutated), so the tests no longer guard that rule.
+
+Usage:
+    .venv/bin/python scripts/mutants.py            # all mutants, after running their tests unmutated
+    .venv/bin/python scripts/mutants.py --list
+    .venv/bin/python scripts/mutants.py te-clock-reset-every-step stats-ci-90
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BACKUP_SUFFIX = ".mutant-orig"
+CORE = "tests/test_core_rules.py"
+
+
+@dataclasses.dataclass(frozen=True)
+class Mutant:
+    name: str
+    path: str
+    old: str
+    new: str
+    tests: tuple[str, ...]
+    why: str
+
+
+MUTANTS = [
+    Mutant(
+        "success-on-truncation",
+        "baselines/evaluate.py",
+        "self.seeds[self.slot[i]], bool(terminated[i]), steps",
+        "self.seeds[self.slot[i]], bool(terminated[i] or truncated[i]), steps",
+        (f"{CORE}::test_success_is_the_success_flag_at_the_demos_own_step_and_a_still_arm_fails",),
+        "an episode that runs out of time counts as a success (a still arm scores 100%)",
+    ),
+    Mutant(
+        "steps-always-horizon",
+        "baselines/evaluate.py",
+        "steps = int(self.t[i]) if terminated[i] else self.cfg.resolved_horizon",
+        "steps = self.cfg.resolved_horizon",
+        (f"{CORE}::test_success_is_the_success_flag_at_the_demos_own_step_and_a_still_arm_fails",),
+        "the success step is lost",
+    ),
+    Mutant(
+        "partial-reset-unmasked",
+        "pvr_gym/vector.py",
+        "self.pipeline.reset(feats, mask)",
+        "self.pipeline.reset(feats, None)",
+        (f"{CORE}::test_te_after_staggered_partial_resets_is_the_formula_of_each_rows_own_step",),
+        "restarting one sub-env zeroes every sub-env's TE clock and FLARE history",
+    ),
+    Mutant(
+        "stream-reset-ignores-mask",
+        "pvr_gym/observation.py",
+        "self.t[mask] = 0",
+        "self.t[:] = 0",
+        (f"{CORE}::test_te_after_staggered_partial_resets_is_the_formula_of_each_rows_own_step",),
+        "a partial reset restarts every row's clock",
+    ),
+    Mutant(
+        "te-clock-reset-every-step",
+        "pvr_gym/observation.py",
+        "self.t[mask] += 1",
+        "self.t[mask] = 1",
+        (f"{CORE}::test_te_after_staggered_partial_resets_is_the_formula_of_each_rows_own_step",),
+        "the TE clock never passes 1",
+    ),
+    Mutant(
+        "te-two-pi",
+        "pvr_gym/wrappers/temporal.py",
+        "freq = (2.0**k) * np.pi / scale",
+        "freq = (2.0**k) * 2 * np.pi / scale",
+        (
+            "tests/test_temporal.py",
+            f"{CORE}::test_te_after_staggered_partial_resets_is_the_formula_of_each_rows_own_step",
+        ),
+        "the default TE runs twice as fast (periods halved)",
+    ),
+    Mutant(
+        "flare-reset-unmasked",
+        "pvr_gym/wrappers/history.py",
+        "self._buf[mask] = features[mask][:, None]",
+        "self._buf[:] = features[:, None]",
+        (f"{CORE}::test_flare_after_staggered_partial_resets_is_each_rows_own_window",),
+        "a partial reset refills every row's FLARE window",
+    ),
+    Mutant(
+        "stats-ci-90",
+        "pvr_gym/bench/stats.py",
+        "np.nanpercentile(boots, [2.5, 97.5])",
+        "np.nanpercentile(boots, [5.0, 95.0])",
+        (f"{CORE}::test_bootstrap_of_one_run_is_the_binomial_and_its_interval_is_95_percent",),
+        "a 90% interval reported as 95%",
+    ),
+    Mutant(
+        "stats-no-episode-resampling",
+        "pvr_gym/bench/stats.py",
+        "e_idx = rng.integers(E, size=(reps, T, S, E))",
+        "e_idx = np.broadcast_to(np.arange(E), (reps, T, S, E))",
+        (f"{CORE}::test_bootstrap_of_one_run_is_the_binomial_and_its_interval_is_95_percent",),
+        "episodes within a seed are not resampled (intervals too narrow)",
+    ),
+    Mutant(
+        "stats-no-seed-resampling",
+        "pvr_gym/bench/stats.py",
+        "s_idx = rng.integers(S, size=(reps, T, S))",
+        "s_idx = np.broadcast_to(np.arange(S), (reps, T, S))",
+        (f"{CORE}::test_bootstrap_intervals_agree_with_rliable_with_several_episodes_per_run",),
+        "training seeds are not resampled (the between-seed variance is ignored)",
+    ),
+    Mutant(
+        "validation-skips-drops-and-differences",
+        "pvr_gym/leaderboard.py",
+        '("tasks", "seeds", "episodes_per_run", "aggregates", "drops", "differences")',
+        '("tasks", "seeds", "episodes_per_run", "aggregates")',
+        (f"{CORE}::test_tampered_drops_differences_and_factors_are_refused",),
+        "a submission's drops and method differences are never recomputed",
+    ),
+    Mutant(
+        "validation-skips-factors",
+        "pvr_gym/leaderboard.py",
+        '_compare(data["factors"], recomputed["factors"], "$.factors", problems)',
+        "pass",
+        (f"{CORE}::test_tampered_drops_differences_and_factors_are_refused",),
+        "a submission's per-factor aggregates are never recomputed",
+    ),
+    Mutant(
+        "board-te-gain-sign",
+        "pvr_gym/leaderboard.py",
+        'table.difference((te, "clean"), ("global", "clean"))',
+        'table.difference(("global", "clean"), (te, "clean"))',
+        (f"{CORE}::test_summary_and_board_columns_equal_values_computed_by_hand",),
+        "the board's TE gain has its sign flipped",
+    ),
+    Mutant(
+        "results-without-dedup",
+        "pvr_gym/bench/jobs.py",
+        "            if key not in seen:\n",
+        "            if True:\n",
+        (f"{CORE}::test_results_folder_reads_each_episode_once_across_its_logs",),
+        "an episode logged twice (a resumed or retried job) counts twice",
+    ),
+]
+
+
+def restore_leftovers() -> list[str]:
+    """Put back any file a killed run left mutated (its original sits next to it with BACKUP_SUFFIX)."""
+    restored = []
+    for backup in ROOT.rglob(f"*{BACKUP_SUFFIX}"):
+        original = backup.with_name(backup.name[: -len(BACKUP_SUFFIX)])
+        original.write_bytes(backup.read_bytes())
+        backup.unlink()
+        restored.append(str(original.relative_to(ROOT)))
+    return restored
+
+
+def pytest(tests: tuple[str, ...], timeout: float) -> tuple[int, float]:
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-p", "no:randomly", *tests]
+    t0 = time.perf_counter()
+    try:
+        rc = subprocess.run(cmd, cwd=ROOT, capture_output=True, timeout=timeout).returncode
+    except subprocess.TimeoutExpired:
+        rc = -1
+    return rc, time.perf_counter() - t0
+
+
+def run_mutant(m: Mutant, timeout: float) -> tuple[str, float]:
+    """'killed', 'survived' or 'error: ...' (the snippet is gone, or the tests timed out)."""
+    path = ROOT / m.path
+    source = path.read_text()
+    if source.count(m.old) != 1:
+        return (
+            f"error: the snippet occurs {source.count(m.old)} times in {m.path} (the code moved: update the mutant)",
+            0.0,
+        )
+    backup = path.with_name(path.name + BACKUP_SUFFIX)
+    backup.write_text(source)
+    try:
+        path.write_text(source.replace(m.old, m.new))
+        rc, seconds = pytest(m.tests, timeout)
+    finally:
+        path.write_text(source)
+        backup.unlink()
+    if rc == 1:
+        return "killed", seconds
+    if rc == 0:
+        return "survived", seconds
+    return f"error: pytest exit {rc}" + (" (timeout)" if rc == -1 else ""), seconds
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", help="mutants to run (default: all)")
+    parser.add_argument("--list", action="store_true", help="list the mutants and exit")
+    parser.add_argument("--timeout", type=float, default=300, help="seconds per mutant's tests (default 300)")
+    parser.add_argument(
+        "--skip-baseline",
+        action="store_true",
+        help="do not first run the targeted tests unmutated (when the full test suite has just passed, as in .ci/run)",
+    )
+    args = parser.parse_args(argv)
+    if args.list:
+        for m in MUTANTS:
+            print(f"{m.name:40s} {m.path}: {m.why}")
+        return 0
+    known = {m.name: m for m in MUTANTS}
+    unknown = [n for n in args.names if n not in known]
+    if unknown:
+        parser.error(f"unknown mutant(s) {', '.join(unknown)}; valid: {', '.join(known)}")
+    chosen = [known[n] for n in args.names] if args.names else MUTANTS
+    for path in restore_leftovers():
+        print(f"restored {path} (left mutated by a killed run)")
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # run the finally blocks: restore the file
+
+    targets = tuple(dict.fromkeys(t for m in chosen for t in m.tests))
+    if not args.skip_baseline:
+        rc, seconds = pytest(targets, args.timeout * 2)
+        print(
+            f"unmutated: the {len(targets)} targeted test selections {'pass' if rc == 0 else 'FAIL'} ({seconds:.0f} s)"
+        )
+        if rc != 0:
+            print("fix the tests (or the code) first: a mutant cannot be judged against failing tests")
+            return 1
+    t0, failed = time.perf_counter(), 0
+    print(f"{'mutant':40s} {'result':10s} {'s':>5s}  what it breaks")
+    for m in chosen:
+        outcome, seconds = run_mutant(m, args.timeout)
+        failed += outcome != "killed"
+        print(f"{m.name:40s} {outcome:10s} {seconds:5.0f}  {m.why}", flush=True)
+    print(f"{len(chosen) - failed}/{len(chosen)} killed in {time.perf_counter() - t0:.0f} s")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
