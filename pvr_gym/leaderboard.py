@@ -292,7 +292,7 @@ def _ranked(rows: list[dict]) -> list[tuple[str, dict]]:
     return out
 
 
-def render_markdown(rows: list[dict], paper: dict) -> str:
+def render_markdown(rows: list[dict], paper: dict, pairs: list[dict] | None = None) -> str:
     lines = [
         "# pvr-gym leaderboard",
         "",
@@ -334,6 +334,25 @@ def render_markdown(rows: list[dict], paper: dict) -> str:
                 f"| {r['pvr']} | {r['suite']} | {f['factor']} ({', '.join(f['conditions'])}) | {_pct(f['te'])} "
                 f"| {_pct(f['te_retained'])} | {_pct(f['afa'])} | {_pct(f['afa_gain'])} |"
             )
+    lines += [
+        "",
+        "## Paired PVR differences",
+        "",
+        "Each PVR minus the random-weight floor (`random-*`) and minus the default (`efficientnet-lite2`), on",
+        "the same episodes of the same suite version (`global+te`; perturbed = the suite's perturbed",
+        "conditions pooled), with the hierarchical bootstrap; *resolved* = the interval excludes 0.",
+        "",
+    ]
+    if pairs:
+        lines += ["| suite | PVR | minus | condition | difference | P(PVR > reference) | resolved |",
+                  "|---|---|---|---|---:|---:|---|"]  # fmt: skip
+        for d in pairs:
+            lines.append(
+                f"| {d['suite']} | {d['pvr']} | {d['reference']} | {d['condition']} | {_pct(d['mean_diff'])} "
+                f"| {_pct(d['prob_improvement'])} | {'yes' if d['resolved'] else 'no: not resolved'} |"
+            )
+    else:
+        lines.append("No suite version has two PVRs with one of them a reference yet.")
     lines += [
         "",
         "## Reported by the paper (not reproduced here)",
@@ -425,12 +444,39 @@ def load_submissions(root: Path | None = None) -> list[tuple[Path, dict]]:
     return out
 
 
+def pvr_pairs(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
+    """Paired PVR differences per suite version (same suite hash), refuted submissions left out."""
+    from .bench.compare_pvrs import pvr_differences
+
+    groups: dict[str, list[tuple[Path, dict]]] = {}
+    for path, data in submissions:
+        row = {"verification": _latest_verification(path)}
+        if not _refuted(row):
+            groups.setdefault(data["suite"]["hash"], []).append((path, data))
+    out = []
+    for group in groups.values():
+        latest: dict[str, dict] = {}
+        for _, data in sorted(group, key=lambda pd: pd[1].get("created", "")):
+            latest[data["pvr"]["name"]] = data  # one per PVR: its latest submission
+        if len(latest) < 2:
+            continue
+        suite = next(iter(latest.values()))["suite"]
+        methods = {r["method"] for d in latest.values() for r in d["records"]}
+        method = "global+te" if "global+te" in methods else sorted(methods)[0]
+        entries = [(name, d["records"]) for name, d in sorted(latest.items())]
+        for d in pvr_differences(entries, method=method):
+            out.append({"suite": f"{suite['name']} v{suite['version']}", **d})
+    return out
+
+
 def build(root: Path | None = None, check: bool = False) -> list[Path]:
     """Write ``README.md`` and ``index.html`` from the submissions; with ``check``, only verify they are current."""
     root = root or ROOT
     paper = json.loads(data_file("paper_reported.json").read_text())
-    rows = _rows(load_submissions(root))
-    outputs = {root / "README.md": render_markdown(rows, paper), root / "index.html": render_html(rows, paper)}
+    submissions = load_submissions(root)
+    rows = _rows(submissions)
+    pairs = pvr_pairs(submissions)
+    outputs = {root / "README.md": render_markdown(rows, paper, pairs), root / "index.html": render_html(rows, paper)}
     if check:
         stale = [p for p, text in outputs.items() if not p.exists() or p.read_text() != text]
         if stale:

@@ -160,9 +160,11 @@ def test_sweep_on_a_local_ray_instance(smoke_run, tmp_path):
         "DrawerOpen-global+te-s0.jsonl",
         "DrawerOpen-global-s0.jsonl",
     ]
-    # Same seeds, same policies' inputs: the distributed run reproduces the local one.
-    key = lambda r: (r["method"], r["condition"], r["episode_seed"])  # noqa: E731
-    assert sorted(map(key, summary["records"])) == sorted(map(key, smoke_run[1]["records"]))
+    # Same seeds, same demos and recipe: the distributed run reproduces the local one, episode for episode.
+    def outcomes(records):
+        return {(r["method"], r["condition"], r["episode_seed"]): (r["success"], r["steps"]) for r in records}
+
+    assert outcomes(summary["records"]) == outcomes(smoke_run[1]["records"])
 
 
 def test_ray_plan_trains_each_causal_transformer_once():

@@ -201,3 +201,32 @@ document.body.dataset.orders = JSON.stringify(seen);
         [chromium, *flags, f"--screenshot={shot}", "--window-size=1200,900", url], capture_output=True, timeout=120
     )
     assert shot.exists() and shot.stat().st_size > 10_000
+
+
+def test_board_shows_paired_pvr_differences_to_the_floor_and_the_default(tmp_path, board):
+    from pvr_gym.bench.compare_pvrs import pvr_differences
+
+    rules = {  # global+te success per episode seed e, in every condition
+        "efficientnet-lite2": lambda m, c, e: True,
+        "random-efficientnet-lite2": lambda m, c, e: c == "clean" and e % 2 == 0,
+        "my-pvr": lambda m, c, e: e % 2 == 0,
+    }
+    subs = {}
+    for name, rule in rules.items():
+        d = _submission(success=rule)
+        d["pvr"]["name"] = name
+        subs[name] = d
+        leaderboard.submit(_write(tmp_path, d, f"{name}.json"), root=board)
+    entries = [(n, d["records"]) for n, d in sorted(subs.items())]
+    diffs = {(d["pvr"], d["reference"], d["condition"]): d for d in pvr_differences(entries)}
+    # By hand: clean success lite2 1.0, random 0.5, my-pvr 0.5; perturbed lite2 1.0, random 0.0, my-pvr 0.5.
+    assert diffs[("efficientnet-lite2", "random-efficientnet-lite2", "clean")]["mean_diff"][0] == pytest.approx(0.5)
+    assert diffs[("my-pvr", "random-efficientnet-lite2", "perturbed")]["mean_diff"][0] == pytest.approx(0.5)
+    assert diffs[("my-pvr", "efficientnet-lite2", "clean")]["mean_diff"][0] == pytest.approx(-0.5)
+    assert ("random-efficientnet-lite2", "random-efficientnet-lite2", "clean") not in diffs
+    assert all(d["resolved"] == (d["mean_diff"][1] > 0 or d["mean_diff"][2] < 0) for d in diffs.values())
+    leaderboard.build(root=board)
+    md = (board / "README.md").read_text()
+    section = md.split("## Paired PVR differences", 1)[1].split("## Reported by the paper", 1)[0]
+    assert "| smoke v1 | my-pvr | efficientnet-lite2 | clean | -50.0% [" in section
+    assert "no: not resolved" in section or "| yes |" in section

@@ -1,0 +1,88 @@
+"""Paired PVR-vs-PVR differences: every PVR of a suite version is evaluated on the same episode seeds,
+so two PVRs' success can be compared episode by episode, with the same hierarchical bootstrap as the
+methods (seeds, then episodes, stratified by task; one resampling shared by both PVRs).
+
+References on the board: the random-weight floor (a PVR named ``random-*``) and the default PVR.
+Submissions of different suite versions (hashes) are never compared.
+
+Example:
+    >>> diffs = pvr_differences([("lite2", lite2_records), ("random-lite2", random_records)], method="global+te")
+    >>> diffs[0]["mean_diff"]     # (estimate, low, high) of lite2 minus random-lite2
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .stats import ScoreTable
+
+DEFAULT_REFERENCE = "efficientnet-lite2"  # the offline default PVR
+
+
+def floor_of(pvrs: list[str]) -> str | None:
+    """The random-weight floor among ``pvrs`` (a name starting ``random-``), if any."""
+    return next((p for p in sorted(pvrs) if p.startswith("random-")), None)
+
+
+def pvr_table(entries: list[tuple[str, list[dict[str, Any]]]], method: str, condition: str) -> ScoreTable:
+    """A score table whose "methods" are the PVRs: ``method``'s episodes in ``condition`` (``perturbed``
+    pools every non-clean condition), aligned by task, seed and episode seed."""
+    records = []
+    for pvr, recs in entries:
+        for r in recs:
+            if r["method"] != method:
+                continue
+            if (
+                condition == "perturbed"
+                and r["condition"] == "clean"
+                or condition != "perturbed"
+                and r["condition"] != condition
+            ):
+                continue
+            # Pooling conditions: the episode key carries the condition so that each stays its own episode.
+            records.append(
+                {**r, "method": pvr, "condition": condition, "episode_seed": (r["condition"], r["episode_seed"])}
+            )
+    return ScoreTable.from_records(records)
+
+
+def pvr_differences(
+    entries: list[tuple[str, list[dict[str, Any]]]],
+    method: str = "global+te",
+    conditions: tuple[str, ...] = ("clean", "perturbed"),
+    references: tuple[str, ...] | None = None,
+    reps: int = 2000,
+) -> list[dict[str, Any]]:
+    """For each PVR and each reference (the floor and the default, by default): ``pvr - reference`` of
+    ``method``'s mean success per condition, with its 95% interval, P(pvr > reference) and whether the
+    interval excludes 0 (``resolved``). ``entries``: (PVR name, records) of one suite version."""
+    names = [p for p, _ in entries]
+    if len(set(names)) != len(names):
+        raise ValueError(f"one submission per PVR and suite version, got {sorted(names)}")
+    refs = (
+        references if references is not None else tuple(r for r in (floor_of(names), DEFAULT_REFERENCE) if r in names)
+    )
+    has_perturbed = any(r["condition"] != "clean" for _, recs in entries for r in recs)
+    out = []
+    for condition in conditions:
+        if condition == "perturbed" and not has_perturbed:
+            continue
+        table = pvr_table(entries, method, condition)
+        for ref in refs:
+            for pvr in names:
+                if pvr == ref:
+                    continue
+                d = table.difference((pvr, condition), (ref, condition), reps)
+                est, lo, hi = d["mean_diff"]
+                out.append(
+                    {
+                        "pvr": pvr,
+                        "reference": ref,
+                        "method": method,
+                        "condition": condition,
+                        "mean_diff": d["mean_diff"],
+                        "prob_improvement": d["prob_improvement"],
+                        "resolved": bool(lo > 0 or hi < 0),
+                    }  # fmt: skip
+                )
+    return out
