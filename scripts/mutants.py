@@ -122,6 +122,22 @@ MUTANTS = [
         "training seeds are not resampled (the between-seed variance is ignored)",
     ),
     Mutant(
+        "prob-improvement-pooled-replicates",
+        "pvr_gym/bench/stats.py",
+        "gt = (x[..., :, None] > y[..., None, :]).mean(axis=(-1, -2))",
+        "gt = (x[..., :, None] > y[..., None, :]).mean(axis=None)",
+        (f"{CORE}::test_paired_intervals_resample_each_replicate_not_the_pooled_point",),
+        "P(A > B) pooled over all bootstrap replicates (its interval collapses)",
+    ),
+    Mutant(
+        "difference-pooled-replicates",
+        "pvr_gym/bench/stats.py",
+        "lambda x, y: x.mean(axis=(-1, -2)) - y.mean(axis=(-1, -2))",
+        "lambda x, y: x.mean(axis=(-1, -2)) - y.mean(axis=None)",
+        (f"{CORE}::test_paired_intervals_resample_each_replicate_not_the_pooled_point",),
+        "a paired difference's reference side pooled over all replicates (interval too narrow)",
+    ),
+    Mutant(
         "validation-skips-drops-and-differences",
         "pvr_gym/leaderboard.py",
         '("tasks", "seeds", "episodes_per_run", "aggregates", "drops", "differences")',

@@ -160,6 +160,7 @@ def test_sweep_on_a_local_ray_instance(smoke_run, tmp_path):
         "DrawerOpen-global+te-s0.jsonl",
         "DrawerOpen-global-s0.jsonl",
     ]
+
     # Same seeds, same demos and recipe: the distributed run reproduces the local one, episode for episode.
     def outcomes(records):
         return {(r["method"], r["condition"], r["episode_seed"]): (r["success"], r["steps"]) for r in records}
@@ -456,7 +457,17 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     sub_other.write_text(json.dumps(other))
     with pytest.raises(VerificationRefused, match="are not the submission's"):
         verify(sub_other, workdir=tmp_path / "other-rerun")
+    import torch
+
+    gpu = json.loads(json.dumps(genuine))
+    gpu["machine"] = {**gpu["machine"], "device": "cuda", "gpu": "NVIDIA H100"}
+    sub_gpu = tmp_path / "gpu.json"
+    sub_gpu.write_text(json.dumps(gpu))
+    if not torch.cuda.is_available():
+        with pytest.raises(VerificationRefused, match="ran on cuda \\(NVIDIA H100\\); this machine has no CUDA GPU"):
+            verify(sub_gpu, workdir=tmp_path / "gpu-rerun")
     other["pvr"]["name"] = "not-a-pvr"
     sub_other.write_text(json.dumps(other))
     assert main(["leaderboard", "verify", str(sub_other), "--no-record"]) == 2
-    assert "cannot verify" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "cannot verify" in err and "'not-a-pvr' is not installed here" in err

@@ -127,8 +127,10 @@ def test_bootstrap_of_one_run_is_the_binomial_and_its_interval_is_95_percent():
         assert (replicates <= successes / n).mean() == pytest.approx(binom.cdf(successes, n, k / n), abs=0.01)
     point, lo, hi = table.aggregate("m", "clean", reps=reps)["mean"]
     assert point == 0.5
-    assert lo == pytest.approx(binom.ppf(0.025, n, 0.5) / n, abs=0.011)  # 0.40, one atom of slack
-    assert hi == pytest.approx(binom.ppf(0.975, n, 0.5) / n, abs=0.011)  # 0.60
+    # The 2.5% and 97.5% points fall inside the atoms 40 and 60 (cdf(39) = 0.018, cdf(40) = 0.028; cdf(59) =
+    # 0.972, cdf(60) = 0.982), so the percentile interval is exactly [0.40, 0.60]; 3.5% would give 0.41.
+    assert lo == pytest.approx(binom.ppf(0.025, n, 0.5) / n, abs=0.005)
+    assert hi == pytest.approx(binom.ppf(0.975, n, 0.5) / n, abs=0.005)
 
 
 def test_bootstrap_intervals_agree_with_rliable_with_several_episodes_per_run():
@@ -254,3 +256,24 @@ def test_results_folder_reads_each_episode_once_across_its_logs(tmp_path):
         "".join(json.dumps({**rec, "episode_seed": e}) + "\n" for e in (1, 2))
     )
     assert sorted(r["episode_seed"] for r in all_records(tmp_path)) == [0, 1, 2]
+
+
+def test_paired_intervals_resample_each_replicate_not_the_pooled_point():
+    """Differences, retained shares and P(A > B) are computed per bootstrap replicate: on data with a real
+    spread their intervals have width and hold the point; a statistic taken over all replicates at once
+    would collapse the interval onto one value."""
+    from pvr_gym.bench.stats import ScoreTable
+
+    rng = np.random.default_rng(5)
+    shape = (2, 4, 12)
+    a = (rng.random(shape) < 0.6).astype(float)
+    b = (rng.random(shape) < 0.3).astype(float)
+    table = ScoreTable(["t0", "t1"], [0, 1, 2, 3], 12, {("a", "clean"): a, ("a", "texture"): b, ("b", "clean"): b})
+    d = table.difference(("a", "clean"), ("b", "clean"), reps=2000)
+    for est, lo, hi in (d["mean_diff"], d["prob_improvement"], table.retained("a", "texture", reps=2000)):
+        assert lo < est < hi and hi - lo > 0.05
+    assert d["mean_diff"][0] == pytest.approx(a.mean() - b.mean())
+    # Paired: both sides share every replicate's draw, so a PVR or method against an exact copy of itself
+    # differs by exactly 0 in every replicate (independent or pooled resampling would give a wide interval).
+    table.data[("copy", "clean")] = a.copy()
+    assert table.difference(("a", "clean"), ("copy", "clean"), reps=2000)["mean_diff"] == (0.0, 0.0, 0.0)
