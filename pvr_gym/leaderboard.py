@@ -444,14 +444,14 @@ def load_submissions(root: Path | None = None) -> list[tuple[Path, dict]]:
     return out
 
 
-def pvr_pairs(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
-    """Paired PVR differences per suite version (same suite hash), refuted submissions left out."""
+def pvr_pairs(submissions: list[tuple[Path, dict]], refuted: set[str] = frozenset()) -> list[dict[str, Any]]:
+    """Paired PVR differences per suite version (same suite hash); submissions whose file name is in
+    ``refuted`` are left out."""
     from .bench.compare_pvrs import pvr_differences
 
     groups: dict[str, list[tuple[Path, dict]]] = {}
     for path, data in submissions:
-        row = {"verification": _latest_verification(path)}
-        if not _refuted(row):
+        if path.name not in refuted:
             groups.setdefault(data["suite"]["hash"], []).append((path, data))
     out = []
     for group in groups.values():
@@ -475,7 +475,7 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
     paper = json.loads(data_file("paper_reported.json").read_text())
     submissions = load_submissions(root)
     rows = _rows(submissions)
-    pairs = pvr_pairs(submissions)
+    pairs = pvr_pairs(submissions, refuted={r["file"] for r in rows if _refuted(r)})
     outputs = {root / "README.md": render_markdown(rows, paper, pairs), root / "index.html": render_html(rows, paper)}
     if check:
         stale = [p for p, text in outputs.items() if not p.exists() or p.read_text() != text]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import types
 from pathlib import Path
 
 
@@ -30,7 +31,7 @@ def main() -> None:
     suite = get_suite(meta["suite"]["name"])
     records = all_records(folder)
     rerun = []
-    results = type("R", (), {"path": folder})()
+    results = types.SimpleNamespace(path=folder)  # what _policy_dir reads of a ResultsFolder
     for task, method_name, seed in sorted({(r["task"], r["method"], r["seed"]) for r in records}):
         method = suite.method(method_name)
         policy, _, pmeta = load_policy(_policy_dir(results, task, method, seed))

@@ -34,3 +34,43 @@ def thumbnail(frame: np.ndarray, size: int = 16) -> np.ndarray:
     """Mean-pool a frame to size x size (tolerant to renderer noise, sensitive to flips and corruption)."""
     h, w, _ = frame.shape
     return frame.reshape(size, h // size, size, w // size, 3).mean(axis=(1, 3))
+
+
+def smoke_submission(success=lambda m, c, e: e % 2 == 0, pvr: str = "my-pvr") -> dict:
+    """A complete smoke-suite submission with synthetic outcomes (``success(method, condition,
+    episode_seed)``), its aggregates computed as ``pvr-gym bench`` does; JSON round-tripped."""
+    import json
+
+    from pvr_gym.bench import get_suite, summarize
+    from pvr_gym.bench.runner import RESULTS_SCHEMA, RESULTS_SCHEMA_VERSION
+
+    suite = get_suite("smoke")
+    records = [
+        {
+            "task": t,
+            "method": m.name,
+            "seed": s,
+            "condition": c.name,
+            "episode_seed": e,
+            "success": bool(success(m.name, c.name, e)),
+            "steps": 50,
+            "perturbation": None,
+        }
+        for t in suite.tasks
+        for m in suite.methods
+        for s in suite.seeds
+        for c in suite.conditions
+        for e in suite.episode_seeds(s)
+    ]
+    data = {
+        "schema": RESULTS_SCHEMA,
+        "schema_version": RESULTS_SCHEMA_VERSION,
+        "suite": {"name": suite.name, "version": suite.version, "hash": suite.hash, "definition": suite.to_dict()},
+        "pvr": {"name": pvr, "weights_sha256": "a" * 64},
+        "versions": {"pvr-gym": "0.1.0"},
+        "machine": {"device": "cpu"},
+        "created": "2026-12-12T00:00:00Z",
+        **summarize(records),
+        "records": records,
+    }
+    return json.loads(json.dumps(data))

@@ -10,7 +10,7 @@ import pytest
 from pvr_gym.baselines import evaluate
 from pvr_gym.data import collect_demos
 
-from conftest import FAST
+from conftest import FAST, smoke_submission
 
 pytest.importorskip("imitation", reason="install with scripts/setup.sh")
 
@@ -152,42 +152,26 @@ def test_bootstrap_intervals_agree_with_rliable_with_several_episodes_per_run():
     assert lo == pytest.approx(ci["a"][0][0], abs=0.012) and hi == pytest.approx(ci["a"][1][0], abs=0.012)
 
 
-def _board_records():
-    """Smoke-suite records with outcomes fixed by hand: global succeeds on even episode seeds in clean
-    scenes and never under texture; global+te always succeeds clean and on even seeds under texture."""
-    from pvr_gym.bench import get_suite
+# Outcomes fixed by hand: global succeeds on even episode seeds in clean scenes and never under texture;
+# global+te always succeeds clean and on even seeds under texture.
+HAND_RULE = {
+    ("global", "clean"): lambda e: e % 2 == 0,
+    ("global", "texture"): lambda e: False,
+    ("global+te", "clean"): lambda e: True,
+    ("global+te", "texture"): lambda e: e % 2 == 0,
+}
 
-    suite = get_suite("smoke")
-    rule = {
-        ("global", "clean"): lambda e: e % 2 == 0,
-        ("global", "texture"): lambda e: False,
-        ("global+te", "clean"): lambda e: True,
-        ("global+te", "texture"): lambda e: e % 2 == 0,
-    }
-    return suite, [
-        {
-            "task": t,
-            "method": m.name,
-            "seed": s,
-            "condition": c.name,
-            "episode_seed": e,
-            "success": rule[(m.name, c.name)](e),
-            "steps": 50,
-            "perturbation": None,
-        }  # fmt: skip
-        for t in suite.tasks
-        for m in suite.methods
-        for s in suite.seeds
-        for c in suite.conditions
-        for e in suite.episode_seeds(s)
-    ]
+
+def _hand_submission() -> dict:
+    return smoke_submission(lambda m, c, e: HAND_RULE[(m, c)](e), pvr="hand")
 
 
 def test_summary_and_board_columns_equal_values_computed_by_hand(tmp_path):
     from pvr_gym import leaderboard
-    from pvr_gym.bench import summarize
+    from pvr_gym.bench import get_suite, summarize
 
-    suite, records = _board_records()
+    suite = get_suite("smoke")
+    records = _hand_submission()["records"]
     even = np.mean([e % 2 == 0 for e in suite.episode_seeds(0)])
     summary = summarize(records)
     assert summary["drops"]["global"]["texture"][0] == pytest.approx(even - 0.0)
@@ -221,16 +205,8 @@ def test_tampered_drops_differences_and_factors_are_refused(tmp_path, tamper, wh
     import re
 
     from pvr_gym import leaderboard
-    from pvr_gym.bench import summarize
-    from pvr_gym.bench.runner import RESULTS_SCHEMA, RESULTS_SCHEMA_VERSION
 
-    suite, records = _board_records()
-    data = json.loads(json.dumps({
-        "schema": RESULTS_SCHEMA, "schema_version": RESULTS_SCHEMA_VERSION,
-        "suite": {"name": suite.name, "version": suite.version, "hash": suite.hash, "definition": suite.to_dict()},
-        "pvr": {"name": "hand", "weights_sha256": "b" * 64}, "versions": {"pvr-gym": "0.1.0"},
-        "machine": {"device": "cpu"}, "created": "2026-12-17T00:00:00Z", **summarize(records), "records": records,
-    }))  # fmt: skip
+    data = _hand_submission()
     path = tmp_path / "sub.json"
     path.write_text(json.dumps(data))
     assert leaderboard.validate(path) == []

@@ -10,44 +10,15 @@ from pathlib import Path
 import pytest
 
 from pvr_gym import leaderboard
-from pvr_gym.bench import get_suite, summarize
-from pvr_gym.bench.runner import RESULTS_SCHEMA, RESULTS_SCHEMA_VERSION
+from pvr_gym.bench import summarize
+
+from conftest import smoke_submission
 
 pytest.importorskip("jsonschema")
 
 
 def _submission(success=lambda m, c, e: e % 2 == 0):
-    """A complete smoke-suite submission with synthetic outcomes, aggregates computed as bench does."""
-    suite = get_suite("smoke")
-    records = [
-        {
-            "task": t,
-            "method": m.name,
-            "seed": s,
-            "condition": c.name,
-            "episode_seed": e,
-            "success": bool(success(m.name, c.name, e)),
-            "steps": 50,
-            "perturbation": None,
-        }  # fmt: skip
-        for t in suite.tasks
-        for m in suite.methods
-        for s in suite.seeds
-        for c in suite.conditions
-        for e in suite.episode_seeds(s)
-    ]
-    data = {
-        "schema": RESULTS_SCHEMA,
-        "schema_version": RESULTS_SCHEMA_VERSION,
-        "suite": {"name": suite.name, "version": suite.version, "hash": suite.hash, "definition": suite.to_dict()},
-        "pvr": {"name": "my-pvr", "weights_sha256": "a" * 64},
-        "versions": {"pvr-gym": "0.1.0"},
-        "machine": {"device": "cpu"},
-        "created": "2026-12-12T00:00:00Z",
-        **summarize(records),
-        "records": records,
-    }
-    return json.loads(json.dumps(data))
+    return smoke_submission(success)
 
 
 def _write(tmp_path, data, name="sub.json"):

@@ -30,14 +30,8 @@ def pvr_table(entries: list[tuple[str, list[dict[str, Any]]]], method: str, cond
     records = []
     for pvr, recs in entries:
         for r in recs:
-            if r["method"] != method:
-                continue
-            if (
-                condition == "perturbed"
-                and r["condition"] == "clean"
-                or condition != "perturbed"
-                and r["condition"] != condition
-            ):
+            wanted = r["condition"] != "clean" if condition == "perturbed" else r["condition"] == condition
+            if r["method"] != method or not wanted:
                 continue
             # Pooling conditions: the episode key carries the condition so that each stays its own episode.
             records.append(
@@ -73,7 +67,7 @@ def pvr_differences(
                 if pvr == ref:
                     continue
                 d = table.difference((pvr, condition), (ref, condition), reps)
-                est, lo, hi = d["mean_diff"]
+                _, lo, hi = d["mean_diff"]
                 out.append(
                     {
                         "pvr": pvr,
@@ -83,6 +77,6 @@ def pvr_differences(
                         "mean_diff": d["mean_diff"],
                         "prob_improvement": d["prob_improvement"],
                         "resolved": bool(lo > 0 or hi < 0),
-                    }  # fmt: skip
+                    }
                 )
     return out

@@ -230,8 +230,8 @@ def run_job(
 ) -> int:
     """One (task, method, seed) job: demos and features from the caches (or ``prepared(task)``), train
     (unless done), evaluate every condition's missing episodes. Returns how many episodes it
-    evaluated (only ``episode_seeds`` of the suite's, when given: a verifier's sample). Safe to rerun; refused (:class:`~pvr_gym.bench.lock.FolderInUseError`) while another
-    process writes the same results log."""
+    evaluated (only ``episode_seeds`` of the suite's, when given: a verifier's sample). Safe to rerun;
+    refused (:class:`~pvr_gym.bench.lock.FolderInUseError`) while another process writes the same log."""
     with writer_lock(results_log(out, log_name)):
         return _run_job(suite, task, method, seed, out, pvr, device, timings, progress, log_name, tracker, prepared,
                         dtype, runtime, episode_seeds)  # fmt: skip

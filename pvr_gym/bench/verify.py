@@ -209,15 +209,17 @@ def verify(
     if report.verdict == "incomplete":
         raise RuntimeError(f"the rerun in {out} is missing {report.missing} drawn episodes; run verify again to resume")
     mine = {_record_key(r): r for r in rerun}
-    differing = [
-        {
-            **dict(zip(("task", "method", "seed", "condition", "episode_seed"), _record_key(r), strict=True)),
-            "submitted": {"success": r["success"], "steps": r["steps"]},
-            "rerun": {"success": mine[_record_key(r)]["success"], "steps": mine[_record_key(r)]["steps"]},
-        }  # fmt: skip
-        for r in sorted(submitted, key=_record_key)
-        if (r["success"], r["steps"]) != (mine[_record_key(r)]["success"], mine[_record_key(r)]["steps"])
-    ]
+    differing = []
+    for r in sorted(submitted, key=_record_key):
+        key = _record_key(r)
+        if (r["success"], r["steps"]) != (mine[key]["success"], mine[key]["steps"]):
+            differing.append(
+                {
+                    **dict(zip(("task", "method", "seed", "condition", "episode_seed"), key, strict=True)),
+                    "submitted": {"success": r["success"], "steps": r["steps"]},
+                    "rerun": {"success": mine[key]["success"], "steps": mine[key]["steps"]},
+                }
+            )
     local = package_versions()
     version_differences = {
         k: [v, local.get(k)] for k, v in sorted(data.get("versions", {}).items()) if local.get(k) != v
