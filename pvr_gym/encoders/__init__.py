@@ -13,7 +13,7 @@ from __future__ import annotations
 import builtins
 from pathlib import Path
 
-from . import efficientnet, video, zoo  # noqa: F401  (register the built-in PVRs)
+from . import efficientnet, mobilenet, video, zoo  # noqa: F401  (register the built-in PVRs)
 from .base import DTYPES, EncoderOutput, Preprocessing, PVREncoder
 from .checkpoints import UnsafePickleError, trusted_pickle
 from .registry import ENTRY_POINT_GROUP, PVRSpec, get_spec, register_pvr, registered, reload_entry_points

@@ -59,6 +59,7 @@ class WeightsSource:
         hf_repo: ``owner/name`` on the Hugging Face hub that holds ``filename``.
         package_file: a callable returning the path of a copy shipped in an installed package.
         package: the pip package that ships it (named in errors).
+        pip_options: options for installing ``package`` (``--no-deps`` where its pins clash).
         torch_hub: the torch hub entry (``repo:entry``) that downloads the same file, for reference.
         sha256_prefix: the leading hex digits of the sha256 that the upstream file name carries.
         md5_prefix: the leading hex digits of the md5 the upstream README publishes (MoCo).
@@ -75,6 +76,7 @@ class WeightsSource:
     hf_repo: str | None = None
     package_file: Callable[[], str] | None = None
     package: str | None = None
+    pip_options: str = ""
     torch_hub: str | None = None
     sha256_prefix: str | None = None
     md5_prefix: str | None = None
@@ -308,7 +310,7 @@ def missing_weights_message(pvr: str, source: WeightsSource, searched: list[Path
     lines += [f"  {p}" for p in searched]
     lines.append("Get the file on a machine with internet access:")
     if source.package:
-        lines.append(f"  pip install {source.package}")
+        lines.append(f"  pip install {source.pip_options + ' ' if source.pip_options else ''}{source.package}")
     if source.where:
         lines.append(f"  download {source.filename!r} from {source.where}")
     if source.notes:
