@@ -419,12 +419,15 @@ def _csv(text: str | None, kind=str, option: str = ""):
 
 
 def _report(args: argparse.Namespace) -> None:
-    from .bench import report
+    from .bench import compare_folders, report
 
-    text, paths = report(args.folder)
-    print(text)
-    for path in paths:
-        print(f"wrote {path}")
+    for folder in args.folders:
+        text, paths = report(folder)
+        print(text)
+        for path in paths:
+            print(f"wrote {path}")
+    if len(args.folders) > 1:
+        print("\n" + compare_folders(args.folders))
 
 
 def _lb_validate(args: argparse.Namespace) -> None:
@@ -614,8 +617,10 @@ def build_parser() -> argparse.ArgumentParser:
     doc.add_argument("--json", default=None, help="also write the checks to this JSON file")
     doc.set_defaults(func=_doctor)
 
-    rep = sub.add_parser("report", help="tables and plots from a results folder")
-    rep.add_argument("folder")
+    rep = sub.add_parser(
+        "report", help="tables and plots from a results folder; with several, paired PVR differences too"
+    )
+    rep.add_argument("folders", nargs="+", metavar="folder", help="results folders (one per PVR to compare)")
     rep.set_defaults(func=_report)
 
     lb = sub.add_parser("leaderboard", help="validate, submit and build the leaderboard")

@@ -344,13 +344,9 @@ def render_markdown(rows: list[dict], paper: dict, pairs: list[dict] | None = No
         "",
     ]
     if pairs:
-        lines += ["| suite | PVR | minus | condition | difference | P(PVR > reference) | resolved |",
-                  "|---|---|---|---|---:|---:|---|"]  # fmt: skip
-        for d in pairs:
-            lines.append(
-                f"| {d['suite']} | {d['pvr']} | {d['reference']} | {d['condition']} | {_pct(d['mean_diff'])} "
-                f"| {_pct(d['prob_improvement'])} | {'yes' if d['resolved'] else 'no: not resolved'} |"
-            )
+        from .bench.compare_pvrs import format_pairs
+
+        lines += format_pairs(pairs)
     else:
         lines.append("No suite version has two PVRs with one of them a reference yet.")
     lines += [
@@ -447,26 +443,9 @@ def load_submissions(root: Path | None = None) -> list[tuple[Path, dict]]:
 def pvr_pairs(submissions: list[tuple[Path, dict]], refuted: set[str] = frozenset()) -> list[dict[str, Any]]:
     """Paired PVR differences per suite version (same suite hash); submissions whose file name is in
     ``refuted`` are left out."""
-    from .bench.compare_pvrs import pvr_differences
+    from .bench.compare_pvrs import pairs_by_suite
 
-    groups: dict[str, list[tuple[Path, dict]]] = {}
-    for path, data in submissions:
-        if path.name not in refuted:
-            groups.setdefault(data["suite"]["hash"], []).append((path, data))
-    out = []
-    for group in groups.values():
-        latest: dict[str, dict] = {}
-        for _, data in sorted(group, key=lambda pd: pd[1].get("created", "")):
-            latest[data["pvr"]["name"]] = data  # one per PVR: its latest submission
-        if len(latest) < 2:
-            continue
-        suite = next(iter(latest.values()))["suite"]
-        methods = {r["method"] for d in latest.values() for r in d["records"]}
-        method = "global+te" if "global+te" in methods else sorted(methods)[0]
-        entries = [(name, d["records"]) for name, d in sorted(latest.items())]
-        for d in pvr_differences(entries, method=method):
-            out.append({"suite": f"{suite['name']} v{suite['version']}", **d})
-    return out
+    return pairs_by_suite([data for path, data in submissions if path.name not in refuted])
 
 
 def build(root: Path | None = None, check: bool = False) -> list[Path]:

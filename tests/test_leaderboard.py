@@ -199,5 +199,39 @@ def test_board_shows_paired_pvr_differences_to_the_floor_and_the_default(tmp_pat
     leaderboard.build(root=board)
     md = (board / "README.md").read_text()
     section = md.split("## Paired PVR differences", 1)[1].split("## Reported by the paper", 1)[0]
-    assert "| smoke v1 | my-pvr | efficientnet-lite2 | clean | -50.0% [" in section
+    assert "| smoke v1 | my-pvr | efficientnet-lite2 | global+te | clean | -50.0 [" in section
     assert "no: not resolved" in section or "| yes |" in section
+
+
+def _results_folder(tmp_path, data, name):
+    """A results folder as `pvr-gym bench` leaves it: meta.json plus results.jsonl."""
+    folder = tmp_path / name
+    folder.mkdir()
+    meta = {k: data[k] for k in ("schema", "schema_version", "suite", "pvr", "versions", "machine")}
+    (folder / "meta.json").write_text(json.dumps(meta))
+    (folder / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in data["records"]))
+    return folder
+
+
+def test_report_of_several_folders_prints_paired_pvr_differences(tmp_path, capsys):
+    from pvr_gym.cli import main
+
+    good = smoke_submission(lambda m, c, e: True, pvr="efficientnet-lite2")
+    floor = smoke_submission(lambda m, c, e: e % 2 == 0, pvr="random-efficientnet-lite2")
+    folders = [_results_folder(tmp_path, d, d["pvr"]["name"]) for d in (good, floor)]
+    assert main(["report", *map(str, folders)]) in (0, None)
+    out = capsys.readouterr().out
+    section = out.split("## Paired PVR differences", 1)[1]
+    # By hand: lite2 succeeds everywhere, the floor on even episode seeds: +50 points in each condition.
+    assert "| smoke v1 | efficientnet-lite2 | random-efficientnet-lite2 | global+te | clean | +50.0 [" in section
+    assert "| random-efficientnet-lite2 | efficientnet-lite2 |" in section  # minus the default, too
+
+    # Another suite version is named and never compared; two folders of one PVR are refused.
+    other = smoke_submission(lambda m, c, e: True, pvr="mobilenet-v2")
+    other["suite"] = {**other["suite"], "version": 99, "hash": "f" * 64}
+    odd = _results_folder(tmp_path, other, "other")
+    assert main(["report", str(folders[0]), str(odd)]) in (0, None)
+    out = capsys.readouterr().out.split("## Paired PVR differences", 1)[1]
+    assert "never compared" in out and "smoke v99" in out and "Nothing to compare" in out
+    assert main(["report", str(folders[0]), str(folders[0])]) == 2
+    assert "one results folder per PVR" in capsys.readouterr().err

@@ -1,7 +1,7 @@
 """The benchmark: protocol suites, running them (locally or on Ray), statistics, reports."""
 
 from .jobs import prepare_task, read_records, run_job
-from .report import plots, report, tables
+from .report import compare_folders, plots, report, tables
 from .runner import finalize, run_suite
 from .stats import ScoreTable, iqm, prob_improvement, summarize
 from .suites import SUITES, Condition, Method, Suite, get_suite
@@ -20,6 +20,7 @@ __all__ = [
     "prob_improvement",
     "read_records",
     "report",
+    "compare_folders",
     "run_job",
     "run_suite",
     "summarize",

@@ -6,6 +6,8 @@ References on the board: the random-weight floor (a PVR named ``random-*``) and 
 Submissions of different suite versions (hashes) are never compared.
 
 Example:
+    >>> pairs = pairs_by_suite([lite2_summary, random_summary, lite0_summary])  # submissions or summaries
+    >>> print("\n".join(format_pairs(pairs)))
     >>> diffs = pvr_differences([("lite2", lite2_records), ("random-lite2", random_records)], method="global+te")
     >>> diffs[0]["mean_diff"]     # (estimate, low, high) of lite2 minus random-lite2
 """
@@ -80,3 +82,48 @@ def pvr_differences(
                     }
                 )
     return out
+
+
+def pairs_by_suite(documents: list[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
+    """Paired PVR differences within each suite version (same suite hash) of ``documents``
+    (submissions or results-folder summaries: ``suite``, ``pvr``, ``created``, ``records``). For a PVR
+    with several documents of one version the latest counts. ``global+te`` is compared where the suite
+    has it. Each row carries ``suite``: "name vN"."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for doc in documents:
+        groups.setdefault(doc["suite"]["hash"], []).append(doc)
+    out = []
+    for group in groups.values():
+        latest: dict[str, dict[str, Any]] = {}
+        for doc in sorted(group, key=lambda d: d.get("created", "")):
+            latest[doc["pvr"]["name"]] = doc
+        if len(latest) < 2:
+            continue
+        suite = next(iter(latest.values()))["suite"]
+        methods = {r["method"] for d in latest.values() for r in d["records"]}
+        method = "global+te" if "global+te" in methods else sorted(methods)[0]
+        entries = [(name, d["records"]) for name, d in sorted(latest.items())]
+        for d in pvr_differences(entries, method=method, reps=reps):
+            out.append({"suite": f"{suite['name']} v{suite['version']}", **d})
+    return out
+
+
+def _pct(ci) -> str:
+    est, lo, hi = ci
+    return f"{100 * est:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}]"
+
+
+def format_pairs(pairs: list[dict[str, Any]]) -> list[str]:
+    """A markdown table of :func:`pairs_by_suite` rows (points of success), one line per string."""
+    lines = [
+        "| suite | PVR | minus | method | condition | difference (points) | P(PVR > reference) | resolved |",
+        "|---|---|---|---|---|---:|---:|---|",
+    ]
+    for d in pairs:
+        p, plo, phi = d["prob_improvement"]
+        lines.append(
+            f"| {d['suite']} | {d['pvr']} | {d['reference']} | {d['method']} | {d['condition']} | "
+            f"{_pct(d['mean_diff'])} | {100 * p:.0f}% [{100 * plo:.0f}, {100 * phi:.0f}] | "
+            f"{'yes' if d['resolved'] else 'no: not resolved'} |"
+        )
+    return lines

@@ -119,10 +119,50 @@ def plots(summary: dict[str, Any], out: str | Path) -> list[Path]:
 
 def report(folder: str | Path) -> tuple[str, list[Path]]:
     """Recompute the summary from the folder's records, then print-ready tables and the plots."""
+    summary = _summary(folder)
+    return tables(summary), plots(summary, folder)
+
+
+def _summary(folder: str | Path) -> dict[str, Any]:
     from .runner import finalize
 
     folder = Path(folder)
     if not (folder / "meta.json").exists():
         raise FileNotFoundError(f"{folder} is not a results folder (no meta.json); run `pvr-gym bench --out {folder}`")
-    summary = finalize(folder)
-    return tables(summary), plots(summary, folder)
+    return finalize(folder)
+
+
+def compare_folders(folders: list[str | Path]) -> str:
+    """Paired PVR differences between results folders of one suite version (``pvr-gym report A B ...``):
+    each PVR minus the random floor and minus the default, on the shared episodes. Folders of another
+    suite version than the others are named and not compared.
+
+    Example:
+        >>> print(compare_folders(["results/quick-efficientnet-lite2", "results/quick-random-efficientnet-lite2"]))
+    """
+    from .compare_pvrs import format_pairs, pairs_by_suite
+
+    summaries = [_summary(f) for f in folders]
+    pvrs = [s["pvr"]["name"] for s in summaries]
+    if len(set(pvrs)) != len(pvrs):
+        raise ValueError(f"one results folder per PVR, got PVRs {pvrs} for {[str(f) for f in folders]}")
+    pairs = pairs_by_suite(summaries)
+    versions: dict[str, list[str]] = {}
+    for s in summaries:
+        versions.setdefault(f"{s['suite']['name']} v{s['suite']['version']} ({s['suite']['hash'][:12]})", []).append(
+            s["pvr"]["name"]
+        )
+    lines = ["## Paired PVR differences", ""]
+    if len(versions) > 1:
+        lines += ["Suite versions are never compared with each other: " + "; ".join(
+            f"{v}: {', '.join(p)}" for v, p in versions.items()) + ".", ""]  # fmt: skip
+    if pairs:
+        lines += format_pairs(pairs)
+        unresolved = [d for d in pairs if not d["resolved"]]
+        lines += ["", f"{len(pairs) - len(unresolved)} of {len(pairs)} differences resolved (95% interval excludes 0)."]
+    else:
+        lines.append(
+            "Nothing to compare: no suite version has two PVRs, or none of them is a reference "
+            "(the random floor `random-*` or the default)."
+        )
+    return "\n".join(lines)
