@@ -395,6 +395,12 @@ def _probe(args: argparse.Namespace) -> None:
     print(f"{result['task']}: {result['demos']} demos, scores on held-out episodes")
     print(format_table(result["scores"]))
     print(f"wrote {Path(args.out) / 'probe.json'} and {Path(args.out) / 'pca.png'}")
+    if args.success:
+        from . import probe_success
+
+        rows = probe_success.join(result, [json.loads(Path(p).read_text()) for p in args.success])
+        print("\n" + probe_success.format_table(rows, result["task"]))
+        print(f"wrote {probe_success.plot(rows, Path(args.out) / 'probe_vs_success.png', result['task'])}")
 
 
 def _attention(args: argparse.Namespace) -> None:
@@ -599,6 +605,13 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--image-size", type=int, default=None, help="default: the task table's")
     pr.add_argument("--device", default="cpu")
     pr.add_argument("--out", default="probe")
+    pr.add_argument(
+        "--success",
+        nargs="+",
+        default=None,
+        metavar="FILE",
+        help="submissions or summary.json files (one suite version): the probe beside success and TE gain",
+    )
     pr.set_defaults(func=_probe)
 
     at = sub.add_parser("attention", help="PNG strip of an AFA policy's attention, clean next to perturbed")

@@ -68,3 +68,41 @@ def test_probe_command_on_real_demos_and_random_weights(tmp_path, capsys):
     assert (out / "pca.png").stat().st_size > 10_000
     assert "| random-efficientnet-lite2 |" in capsys.readouterr().out
     assert main(["probe", "--pvr", "no-such-pvr", "--out", str(out)]) == 2
+
+
+def test_probe_beside_success_joins_by_pvr_with_hand_checked_numbers(tmp_path):
+    from pvr_gym import probe_success
+
+    from conftest import smoke_submission
+
+    def scores(nn):
+        return {"nn_phase_error": nn, "phase_r2": 1 - nn, "knn_action_mse": nn / 2, "knn_action_mse_te": nn / 4}
+
+    probe_result = {
+        "task": "DrawerOpen",
+        "scores": {"a": scores(0.30), "b": scores(0.20), "c": scores(0.10), "unsubmitted": scores(0.5)},
+    }
+    # Smoke suite: 2 episodes per run. a: nothing succeeds; b: global+te only; c: everything.
+    docs = [
+        smoke_submission(lambda m, c, e: False, pvr="a"),
+        smoke_submission(lambda m, c, e: m == "global+te", pvr="b"),
+        smoke_submission(lambda m, c, e: True, pvr="c"),
+    ]
+    rows = {r["pvr"]: r for r in probe_success.join(probe_result, docs, reps=200)}
+    assert sorted(rows) == ["a", "b", "c"]  # a probed PVR without a document is left out
+    assert rows["a"]["success"] == (0.0, 0.0, 0.0) and rows["c"]["success_te"] == (1.0, 1.0, 1.0)
+    assert rows["b"]["success"][0] == 0.0 and rows["b"]["success_te"][0] == 1.0
+    assert rows["b"]["te_gain"] == (1.0, 1.0, 1.0) and rows["c"]["te_gain"] == (0.0, 0.0, 0.0)
+    table = probe_success.format_table(list(rows.values()), "DrawerOpen")
+    # Success 0, 0, 1 against NN error 0.3, 0.2, 0.1: ranks (1.5, 1.5, 3) vs (3, 2, 1) -> rho = -1.5 / sqrt(1.5 * 2) = -0.87.
+    assert "| NN phase error (entanglement) | -0.87 |" in table and "over 3 PVRs" in table
+    assert probe_success.plot(list(rows.values()), tmp_path / "p.png", "DrawerOpen").stat().st_size > 10_000
+
+    other = smoke_submission(lambda m, c, e: True, pvr="d")
+    other["suite"] = {**other["suite"], "version": 99, "hash": "f" * 64}
+    with pytest.raises(ValueError, match="one suite version.*v99"):
+        probe_success.join(probe_result, [*docs, other])
+    no_te = smoke_submission(lambda m, c, e: True, pvr="a")
+    no_te["records"] = [r for r in no_te["records"] if r["method"] != "global+te"]
+    with pytest.raises(ValueError, match="no clean global and global\\+te"):
+        probe_success.join(probe_result, [no_te])
