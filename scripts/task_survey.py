@@ -7,7 +7,13 @@ seeds), then BC (``--method``, seed 0, the default recipe) trained on the first 
 largest demo count is collected once; smaller counts train on its first episodes, so they share the
 feature cache. Rows are appended to ``--out`` as they finish; a rerun skips finished rows (resumable).
 
+With several ``--pvrs`` every PVR is trained on the same demos and evaluated on the same dev starts, and
+a second table gives, per task, each PVR minus the first one (paired over the starts, the bench's
+bootstrap; one training seed, so the interval covers the starts only): which tasks tell PVRs apart.
+
     .venv/bin/python scripts/task_survey.py --demos 10 25 --episodes 10 --out results/task-survey.json
+    .venv/bin/python scripts/task_survey.py --tasks CoffeePull BoxClose --demos 25 --episodes 20 \
+        --pvrs efficientnet-lite2 random-efficientnet-lite2 --out results/pvr-task-survey.json
 """
 
 from __future__ import annotations
@@ -59,6 +65,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=10, help="dev starts per BC cell")
     p.add_argument("--expert-starts", type=int, default=50)
     p.add_argument("--method", default="global+te")
+    p.add_argument("--pvrs", nargs="+", default=["efficientnet-lite2"], help="the first is the reference")
     p.add_argument("--render-profile", default="fast")
     p.add_argument("--image-size", type=int, default=224)
     p.add_argument("--num-envs", type=int, default=4)
@@ -76,23 +83,24 @@ def main() -> None:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = json.loads(out.read_text()) if out.exists() else []
-    done = {(r["task"], r["kind"], r.get("demos")) for r in rows}
+    done = {(r["task"], r["kind"], r.get("demos"), r.get("pvr", DEFAULT)) for r in rows}
 
     def save(row: dict) -> None:
         rows.append(row)
         out.write_text(json.dumps(rows, indent=1))
 
-    enc = encoders.load("efficientnet-lite2")
+    for name in args.pvrs:
+        encoders.get_spec(name)  # an unknown name fails before any work
     head, _, temporal = args.method.partition("+")
     dev_seeds = [DEV_SEED_BASE + e for e in range(args.episodes)]
     expert_seeds = [DEV_SEED_BASE + 100_000 + e for e in range(args.expert_starts)]
     for task in tasks:
         horizon = get_task(task).horizon
-        if (task, "expert", None) not in done:
+        if (task, "expert", None, DEFAULT) not in done:
             rate, secs = expert_success(task, expert_seeds)
             save(dict(task=task, kind="expert", demos=None, success=rate, starts=len(expert_seeds), seconds=secs))
             print(f"{task}: expert {rate:.0%} of {len(expert_seeds)} dev starts ({secs:.0f} s)", flush=True)
-        todo = [d for d in args.demos if (task, "bc", d) not in done]
+        todo = [(d, pvr) for pvr in args.pvrs for d in args.demos if (task, "bc", d, pvr) not in done]
         if not todo:
             continue
         t0 = time.perf_counter()
@@ -101,31 +109,39 @@ def main() -> None:
         collect_s = time.perf_counter() - t0
         attempted = full.manifest["attempted"]
         keep_rate = sum(v == "kept" for v in attempted.values()) / len(attempted)
-        t0 = time.perf_counter()
-        cache = extract_features(full, enc, tokens=False)
-        extract_s = time.perf_counter() - t0
-        for d in todo:
+        caches: dict[str, tuple] = {}
+        for d, pvr in todo:
+            if pvr not in caches:
+                t0 = time.perf_counter()
+                caches[pvr] = (extract_features(full, encoders.load(pvr), tokens=False), time.perf_counter() - t0)
+            cache, extract_s = caches[pvr]
             demos = DemoSet(full.folder, {**full.manifest, "episodes": full.manifest["episodes"][:d]})
             cfg = TrainConfig(head=head, temporal=temporal or "none", horizon=horizon, seed=0)
             policy, stats = train_bc(demos, cache, cfg)
             env = cfg.env_config(task=task, image_size=args.image_size, render_profile=args.render_profile)
             records, secs = evaluate(policy, env, dev_seeds, num_envs=args.num_envs)
             succ = [bool(r.success) for r in records]
-            save(dict(task=task, kind="bc", demos=d, method=args.method, success=float(np.mean(succ)),
-                      per_episode=succ, steps=[int(r.steps) for r in records], keep_rate=keep_rate,
+            save(dict(task=task, kind="bc", demos=d, pvr=pvr, method=args.method, success=float(np.mean(succ)),
+                      per_episode=succ, episode_seeds=dev_seeds, steps=[int(r.steps) for r in records], keep_rate=keep_rate,
                       attempts=len(attempted), demo_steps=[e["steps"] for e in demos.manifest["episodes"]],
                       train_loss=stats["train_loss"], val_loss=stats["val_loss"],
                       collect_s=collect_s, extract_s=extract_s, train_s=stats["train_seconds"], eval_s=secs))  # fmt: skip
-            print(f"{task} {d} demos {args.method}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate "
+            print(f"{task} {d} demos {pvr} {args.method}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate "
                   f"{keep_rate:.0%}, train {stats['train_loss']:.4f} val {stats['val_loss']:.4f}; collect "
                   f"{collect_s:.0f} s, extract {extract_s:.0f} s, train {stats['train_seconds']:.0f} s, eval {secs:.0f} s",
                   flush=True)  # fmt: skip
-            collect_s = extract_s = 0.0  # charged once per task
+            collect_s = 0.0  # charged once per task
+            caches[pvr] = (cache, 0.0)  # and extraction once per PVR
     print_table(rows, tasks, args.demos)
+    if len(args.pvrs) > 1:
+        print_pvr_differences(rows, tasks, max(args.demos), args.pvrs)
+
+
+DEFAULT = "efficientnet-lite2"  # rows written before --pvrs existed are this PVR's
 
 
 def print_table(rows: list[dict], tasks: list[str], demo_counts: list[int]) -> None:
-    by = {(r["task"], r["kind"], r.get("demos")): r for r in rows}
+    by = {(r["task"], r["kind"], r.get("demos")): r for r in rows if r.get("pvr", DEFAULT) == DEFAULT}
     head = " | ".join(f"BC {d} demos" for d in demo_counts)
     print(f"\n| task | expert (physics) | demo keep rate | {head} |")
     print("|---|---:|---:|" + "---:|" * len(demo_counts))
@@ -136,6 +152,32 @@ def print_table(rows: list[dict], tasks: list[str], demo_counts: list[int]) -> N
         cells = " | ".join("-" if b is None else f"{b['success']:.0%}" for b in bc)
         print(f"| {t} | {'-' if e is None else format(e['success'], '.0%')} | "
               f"{'-' if keep is None else format(keep, '.0%')} | {cells} |")  # fmt: skip
+
+
+def print_pvr_differences(rows: list[dict], tasks: list[str], demos: int, pvrs: list[str]) -> None:
+    """Per task and pooled: each PVR minus ``pvrs[0]``, paired over the shared dev starts."""
+    from pvr_gym.bench.stats import ScoreTable
+
+    records = [
+        dict(task=r["task"], method=r["pvr"], seed=0, condition="clean", episode_seed=e, success=s)
+        for r in rows
+        if r["kind"] == "bc" and r.get("demos") == demos and r.get("pvr") in pvrs and r["task"] in tasks
+        for e, s in zip(r["episode_seeds"], r["per_episode"], strict=True)
+    ]
+    ref = pvrs[0]
+    print(f"\n| task | {' | '.join(pvrs)} | " + " | ".join(f"{p} - {ref} (points)" for p in pvrs[1:]) + " |")
+    print("|---|" + "---:|" * (2 * len(pvrs) - 1))
+    for task in [*tasks, "all (stratified by task)"]:
+        sub = [r for r in records if task.startswith("all") or r["task"] == task]
+        table = ScoreTable.from_records(sub)
+        if not set(pvrs) <= set(table.methods):
+            continue
+        rates = [f"{100 * table.aggregate(p, 'clean')['mean'][0]:.0f}%" for p in pvrs]
+        diffs = []
+        for p in pvrs[1:]:
+            est, lo, hi = table.difference((p, "clean"), (ref, "clean"))["mean_diff"]
+            diffs.append(f"{100 * est:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}]")
+        print(f"| {task} | {' | '.join(rates)} | {' | '.join(diffs)} |")
 
 
 if __name__ == "__main__":
