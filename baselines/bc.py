@@ -34,6 +34,7 @@ from .heads import get_head, needs_tokens
 _ENV_DEFAULTS = PVREnvConfig()
 
 LOSSES = ("mse", "nll")
+POLICY_FILE = "policy.json"  # a policy folder's configs; written last, so its presence means complete
 TOKENS_IN_RAM_BYTES = 2 << 30  # above this, training reads tokens from the memory map per batch
 
 
@@ -334,8 +335,13 @@ def save_policy(folder: str | Path, policy, cfg: TrainConfig, meta: dict[str, An
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     policy.save(str(folder / "policy.pt"))
-    (folder / "policy.json").write_text(json.dumps({"train": dataclasses.asdict(cfg), **(meta or {})}, indent=1))
+    (folder / POLICY_FILE).write_text(json.dumps({"train": dataclasses.asdict(cfg), **(meta or {})}, indent=1))
     return folder
+
+
+def is_saved_policy(folder: str | Path) -> bool:
+    """Whether ``folder`` holds a complete saved policy (BC or transformer)."""
+    return (Path(folder) / POLICY_FILE).exists()
 
 
 def load_policy(folder: str | Path):
@@ -343,7 +349,7 @@ def load_policy(folder: str | Path):
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     folder = Path(folder)
-    meta = json.loads((folder / "policy.json").read_text())
+    meta = json.loads((folder / POLICY_FILE).read_text())
     train = meta.pop("train")
     train["net_arch"] = tuple(train["net_arch"])
     if "standardize" not in train:  # saved by 0.1.0: no standardisation buffers in the state dict

@@ -35,7 +35,7 @@ from torch import nn
 from pvr_gym.atomic import atomic_path, atomic_write_text
 from pvr_gym.config import PVREnvConfig
 
-from .bc import TrainConfig, episode_observations, split_episodes
+from .bc import POLICY_FILE, TrainConfig, episode_observations, split_episodes
 
 OBS_KEYS = ("pvr", "proprio", "te", "progress")
 
@@ -249,14 +249,14 @@ def save_transformer(folder: str | Path, model: CausalTransformer, meta: dict[st
         torch.save(model.state_dict(), tmp)
     info = {"kind": "causal-transformer", "ct": dataclasses.asdict(model.cfg), "obs_dim": model.obs_dim,
             "action_dim": model.action_dim, **(meta or {})}  # fmt: skip
-    atomic_write_text(folder / "policy.json", json.dumps(info, indent=1))
+    atomic_write_text(folder / POLICY_FILE, json.dumps(info, indent=1))
     return folder
 
 
 def load_transformer(folder: str | Path) -> tuple[CausalTransformer, dict]:
     """Load what :func:`save_transformer` wrote: ``(model in eval mode, meta)``."""
     folder = Path(folder)
-    meta = json.loads((folder / "policy.json").read_text())
+    meta = json.loads((folder / POLICY_FILE).read_text())
     if meta.get("kind") != "causal-transformer":
         raise ValueError(f"{folder} holds a {meta.get('kind', 'BC')!r} policy, not a causal transformer")
     cfg = CTConfig(**meta.pop("ct"))

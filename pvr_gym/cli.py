@@ -22,13 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
+from .defaults import DEFAULT_PVR, DEFAULT_RENDER_PROFILE
+
 
 def _add_throughput_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", default="BinPicking", help="task display or MetaWorld name")
-    p.add_argument("--pvr", default="efficientnet-lite2", help="encoder name (see `pvr-gym pvr list`)")
+    p.add_argument("--pvr", default=DEFAULT_PVR, help="encoder name (see `pvr-gym pvr list`)")
     p.add_argument("--num-envs", type=int, default=4, help="sub-envs in the vector env")
     p.add_argument("--seconds", type=float, default=4.0, help="seconds per measured row")
-    p.add_argument("--render-profile", default="benchmark", help="benchmark (shadows) or fast")
+    p.add_argument("--render-profile", default=DEFAULT_RENDER_PROFILE, help="benchmark (shadows) or fast")
     p.add_argument("--device", default="cpu")
     p.add_argument("--dtype", default="fp32", help="fp32, bf16 or fp16")
     p.add_argument(
@@ -485,7 +487,7 @@ def _add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n", type=int, default=25, help="successful demos")
     p.add_argument("--camera", default=None)
     p.add_argument("--size", type=int, default=None, help="image size (default: the task table's)")
-    p.add_argument("--render-profile", default="benchmark")
+    p.add_argument("--render-profile", default=DEFAULT_RENDER_PROFILE)
     p.add_argument("--stop", default="success", help="success (end at first success) or horizon")
     p.add_argument("--root", default=None, help="demo root (default $PVR_GYM_HOME/demos)")
 
@@ -520,7 +522,7 @@ def build_parser() -> argparse.ArgumentParser:
     gal.add_argument("--level", default="medium", help="easy, medium or hard")
     gal.add_argument("--seed", type=int, default=0)
     gal.add_argument("--size", type=int, default=224, help="tile size in pixels")
-    gal.add_argument("--render-profile", default="benchmark")
+    gal.add_argument("--render-profile", default=DEFAULT_RENDER_PROFILE)
     gal.set_defaults(func=_gallery)
 
     demos = sub.add_parser("demos", help="scripted-expert demonstrations")
@@ -534,7 +536,7 @@ def build_parser() -> argparse.ArgumentParser:
     feats_sub = feats.add_subparsers(dest="features_command", required=True)
     fe = feats_sub.add_parser("extract", help="encode a demo set once (cached, verified)")
     _add_demo_args(fe)
-    fe.add_argument("--pvr", default="efficientnet-lite2")
+    fe.add_argument("--pvr", default=DEFAULT_PVR)
     fe.add_argument("--tokens", action="store_true", help="also cache local tokens")
     fe.add_argument("--device", default="cpu")
     fe.add_argument("--dtype", default="fp32")
@@ -544,7 +546,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     tr = sub.add_parser("train", help="BC on cached features (imitation), save, and evaluate in the env")
     _add_demo_args(tr)
-    tr.add_argument("--pvr", default="efficientnet-lite2")
+    tr.add_argument("--pvr", default=DEFAULT_PVR)
     tr.add_argument("--head", default="global",
                     help="global, afa, spatial-softmax, tokenlearner, or ct (the causal transformer; --task A,B,... "
                          "trains one model over several tasks)")  # fmt: skip
@@ -566,7 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="run a benchmark suite (resumable) and print results with CIs")
     bench.add_argument("--suite", default="quick", help="smoke, quick, standard, robustness, paper, ct or video")
-    bench.add_argument("--pvr", default="efficientnet-lite2")
+    bench.add_argument("--pvr", default=DEFAULT_PVR)
     bench.add_argument("--device", default="cpu", help="encoder device: cpu, cuda, cuda:1, ...")
     bench.add_argument(
         "--dtype",
@@ -597,7 +599,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     pr = sub.add_parser("probe", help="temporal entanglement of PVRs on expert demos (no policy training)")
     pr.add_argument("--task", default="BinPicking")
-    pr.add_argument("--pvr", default="efficientnet-lite2", help="one or more PVRs, comma-separated")
+    pr.add_argument("--pvr", default=DEFAULT_PVR, help="one or more PVRs, comma-separated")
     pr.add_argument("--demos", type=int, default=25, help="expert demos (the last 20%% are held out)")
     pr.add_argument("--held-out", type=int, default=None, help="held-out episodes (default 20%% of --demos)")
     pr.add_argument("--k", type=int, default=5, help="neighbours for the k-NN action estimate")

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from .defaults import DEFAULT_PVR
 from .envs.rendering import DEFAULT_RENDER_PROFILE, RENDER_PROFILES
 from .envs.tasks import get_task
 from .wrappers.flare import DEFAULT_HISTORY
@@ -19,7 +20,6 @@ from .wrappers.temporal import DEFAULT_TE_FREQUENCIES, DEFAULT_TE_MODE, DEFAULT_
 
 TEMPORAL_MODES = ("none", "te", "flare", "stack")
 RENDER_MODES = ("rgb_array", None)
-DEFAULT_PVR = "efficientnet-lite2"
 
 
 @dataclasses.dataclass(frozen=True)

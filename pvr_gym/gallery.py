@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .defaults import DEFAULT_RENDER_PROFILE
+
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
     import cv2
@@ -33,7 +35,7 @@ def make_gallery(
     split: str = "eval",
     level: str = "medium",
     seed: int = 0,
-    render_profile: str = "benchmark",
+    render_profile: str = DEFAULT_RENDER_PROFILE,
     size: int = 224,
     cost_resets: int = 5,
 ) -> dict[str, float]:

@@ -24,6 +24,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .config import PVREnvConfig
+from .defaults import DEFAULT_PVR, DEFAULT_RENDER_PROFILE
 
 
 @dataclasses.dataclass
@@ -93,10 +94,10 @@ def _vector_rate(vec, num_envs: int, seconds: float) -> float:
 
 def measure(
     task: str = "BinPicking",
-    pvr: str = "efficientnet-lite2",
+    pvr: str = DEFAULT_PVR,
     num_envs: int = 4,
     seconds: float = 4.0,
-    render_profile: str = "benchmark",
+    render_profile: str = DEFAULT_RENDER_PROFILE,
     device: str = "cpu",
     dtype: str = "fp32",
     runtime: str | None = None,

@@ -16,9 +16,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..defaults import DEFAULT_PVR
 from .stats import ScoreTable
 
-DEFAULT_REFERENCE = "efficientnet-lite2"  # the offline default PVR
+DEFAULT_REFERENCE = DEFAULT_PVR  # the offline default PVR
 
 
 def floor_of(pvrs: list[str]) -> str | None:

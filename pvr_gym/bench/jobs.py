@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import atomic_write_text
+from ..defaults import DEFAULT_PVR
 from .lock import writer_lock
 from .progress import SuiteProgress
 from .suites import Condition, Method, Suite
@@ -182,10 +183,9 @@ def prepare_task(
     the global-only methods too). Used by local runs and by the Ray executor's preparation stage.
     """
     from ..data import collect_demos, extract_features
-    from ..envs.tasks import get_task
 
     timings = timings if timings is not None else {}
-    horizon = suite.horizon or get_task(task).horizon
+    horizon = suite.horizon_for(task)
     kept = [0]
 
     def on_demo(message: str) -> None:
@@ -217,7 +217,7 @@ def run_job(
     method: Method,
     seed: int,
     out: str | Path,
-    pvr: str = "efficientnet-lite2",
+    pvr: str = DEFAULT_PVR,
     device: str = "cpu",
     timings: dict[str, float] | None = None,
     progress: Callable[[str], None] | None = None,
@@ -245,14 +245,14 @@ def results_log(out: str | Path, log_name: str | None = None) -> Path:
 def _run_job(suite, task, method, seed, out, pvr, device, timings, progress, log_name, tracker, prepared, dtype,
              runtime, episode_seeds) -> int:  # fmt: skip
     from ..baselines import TrainConfig, load_policy, save_policy, train_bc
-    from ..envs.tasks import get_task
+    from ..baselines.bc import is_saved_policy
 
     timings = timings if timings is not None else {}
     say = progress or (lambda _m: None)
     dtype = dtype or suite.dtype  # the suite's, unless overridden (bf16 on a GPU)
     enc = load_suite_encoder(suite, pvr, device, dtype, runtime)
     results = ResultsFolder(out, suite, pvr, enc.weights_sha256, device, log_name, dtype=dtype, runtime=enc.runtime)
-    horizon = suite.horizon or get_task(task).horizon
+    horizon = suite.horizon_for(task)
     todo = [
         (c, s)
         for c in suite.conditions
@@ -273,7 +273,7 @@ def _run_job(suite, task, method, seed, out, pvr, device, timings, progress, log
                               image_size=suite.image_size, render_profile=suite.render_profile)  # fmt: skip
     pdir = _policy_dir(results, task, method, seed)
     label = f"{task} {method.name} s{seed}"
-    if (pdir / "policy.json").exists():
+    if is_saved_policy(pdir):
         policy, _, _ = load_policy(pdir)
         if tracker is not None:
             tracker.skip("train")
@@ -289,14 +289,14 @@ def _run_job(suite, task, method, seed, out, pvr, device, timings, progress, log
 def _multitask_policy(suite, task, method, seed, results, enc, pvr, device, timings, say, tracker, prepared):
     """The causal transformer for ``(method, seed)``, trained once over every task of the suite (then
     loaded by each task's job), and the env config of ``task`` that matches it."""
+    from ..baselines.bc import is_saved_policy
     from ..baselines.transformer import ChunkingAgent, CTConfig, load_transformer, save_transformer, train_transformer
-    from ..envs.tasks import get_task
 
     pdir = _policy_dir(results, task, method, seed)
-    horizon = suite.horizon or get_task(task).horizon
+    horizon = suite.horizon_for(task)
     env_options = dict(task=task, pvr=pvr, device=device, dtype=enc.dtype_name, runtime=enc.runtime, camera=suite.camera,
                        image_size=suite.image_size, render_profile=suite.render_profile, horizon=horizon)  # fmt: skip
-    if (pdir / "policy.json").exists():
+    if is_saved_policy(pdir):
         model, _ = load_transformer(pdir)
         if tracker is not None:
             tracker.skip("train")
@@ -304,7 +304,7 @@ def _multitask_policy(suite, task, method, seed, results, enc, pvr, device, timi
     sources = []
     for t in suite.tasks:  # every task's demos: the model is trained once, over all of them
         demos, cache = prepared(t) if prepared is not None else prepare_task(suite, t, enc, timings, tracker)
-        sources.append((demos, cache, suite.horizon or get_task(t).horizon))
+        sources.append((demos, cache, suite.horizon_for(t)))
     cfg = CTConfig(temporal=method.temporal, n_batches=suite.n_batches, seed=seed)
     label = f"{method.name} s{seed} ({len(suite.tasks)} tasks)"
     model, stats = _train_tracked(

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ..atomic import atomic_write_text
+from ..defaults import DEFAULT_PVR
 from .jobs import (  # noqa: F401  (re-exported: the results-folder API lives in jobs)
     RESULTS_SCHEMA,
     RESULTS_SCHEMA_VERSION,
@@ -42,7 +43,7 @@ from .suites import Suite
 def run_suite(
     suite: Suite,
     out: str | Path,
-    pvr: str = "efficientnet-lite2",
+    pvr: str = DEFAULT_PVR,
     device: str = "cpu",
     ray_address: str | None = None,
     progress: Callable[[str], None] | None = None,

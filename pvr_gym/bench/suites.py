@@ -15,7 +15,8 @@ import dataclasses
 import hashlib
 import json
 
-from ..envs.tasks import PAPER_TASKS
+from ..defaults import DEFAULT_RENDER_PROFILE
+from ..envs.tasks import PAPER_TASKS, get_task
 
 TRANSFORMER = "ct"  # the causal transformer of the paper's Table 2: one multitask model per seed
 
@@ -65,7 +66,7 @@ class Suite:
     conditions: tuple[Condition, ...]
     camera: str = "corner4"
     image_size: int = 224
-    render_profile: str = "benchmark"
+    render_profile: str = DEFAULT_RENDER_PROFILE
     horizon: int | None = None  # None: the task table's horizon
     n_batches: int = 2000
     batch_size: int = 256
@@ -76,6 +77,10 @@ class Suite:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+    def horizon_for(self, task: str) -> int:
+        """The episode horizon on ``task``: the suite's, else the task table's."""
+        return self.horizon or get_task(task).horizon
 
     def protocol(self) -> dict:
         """The definition without its prose: everything a number depends on."""

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_path, atomic_write_text
+from ..defaults import DEFAULT_RENDER_PROFILE
 
 DEMO_SEED_BASE = 1_000_000
 MANIFEST_VERSION = 1
@@ -316,7 +317,7 @@ def collect_demos(
     n: int = 25,
     camera: str | None = None,
     image_size: int | None = None,
-    render_profile: str = "benchmark",
+    render_profile: str = DEFAULT_RENDER_PROFILE,
     horizon: int | None = None,
     stop: str = "success",
     root: str | Path | None = None,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import builtins
 from pathlib import Path
 
+from ..defaults import DEFAULT_PVR
 from . import efficientnet, mobilenet, video, zoo  # noqa: F401  (register the built-in PVRs)
 from .base import DTYPES, EncoderOutput, Preprocessing, PVREncoder
 from .checkpoints import UnsafePickleError, trusted_pickle
@@ -29,8 +30,6 @@ from .weights import (
     check,
     resolve,
 )
-
-DEFAULT_PVR = "efficientnet-lite2"
 
 
 def list() -> builtins.list[PVRSpec]:  # noqa: A001  (mirrors timm.list_models)
