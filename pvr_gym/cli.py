@@ -427,15 +427,12 @@ def _csv(text: str | None, kind=str, option: str = ""):
 
 
 def _report(args: argparse.Namespace) -> None:
-    from .bench import compare_folders, report
+    from .bench.report import report_folders
 
-    for folder in args.folders:
-        text, paths = report(folder)
-        print(text)
-        for path in paths:
-            print(f"wrote {path}")
-    if len(args.folders) > 1:
-        print("\n" + compare_folders(args.folders))
+    text, paths = report_folders(args.folders)
+    print(text)
+    for path in paths:
+        print(f"wrote {path}")
 
 
 def _lb_validate(args: argparse.Namespace) -> None:

@@ -78,13 +78,10 @@ def spearman(x: list[float], y: list[float]) -> float | None:
     return float(spearmanr(x, y).statistic)
 
 
-def _pct(ci) -> str:
-    est, lo, hi = ci
-    return f"{100 * est:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}]"
-
-
 def format_table(rows: list[dict[str, Any]], task: str) -> str:
     """Markdown: probe scores beside success and TE gain, then the rank correlations and their n."""
+    from .bench.report import _fmt
+
     lines = [
         f"| PVR | NN phase error | phase R^2 | k-NN action MSE | + TE | {task} global | global+te | TE gain |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
@@ -92,7 +89,7 @@ def format_table(rows: list[dict[str, Any]], task: str) -> str:
     for r in rows:
         lines.append(
             f"| {r['pvr']} | {r['nn_phase_error']:.3f} | {r['phase_r2']:.3f} | {r['knn_action_mse']:.4f} "
-            f"| {r['knn_action_mse_te']:.4f} | {_pct(r['success'])} | {_pct(r['success_te'])} | {_pct(r['te_gain'])} |"
+            f"| {r['knn_action_mse_te']:.4f} | {_fmt(r['success'])} | {_fmt(r['success_te'])} | {_fmt(r['te_gain'])} |"
         )
     if rows:
         lines += ["", f"Spearman rank correlation over {len(rows)} PVRs ({rows[0]['suite']}; descriptive only):", ""]

@@ -123,6 +123,19 @@ def report(folder: str | Path) -> tuple[str, list[Path]]:
     return tables(summary), plots(summary, folder)
 
 
+def report_folders(folders: list[str | Path]) -> tuple[str, list[Path]]:
+    """:func:`report` of each folder, each summary computed once, and with several folders the paired
+    PVR differences between them (:func:`compare_summaries`)."""
+    summaries = [_summary(f) for f in folders]
+    texts, paths = [], []
+    for folder, summary in zip(folders, summaries, strict=True):
+        texts.append(tables(summary))
+        paths += plots(summary, folder)
+    if len(folders) > 1:
+        texts.append(compare_summaries(summaries, folders))
+    return "\n\n".join(texts), paths
+
+
 def _summary(folder: str | Path) -> dict[str, Any]:
     from .runner import finalize
 
@@ -140,9 +153,13 @@ def compare_folders(folders: list[str | Path]) -> str:
     Example:
         >>> print(compare_folders(["results/quick-efficientnet-lite2", "results/quick-random-efficientnet-lite2"]))
     """
+    return compare_summaries([_summary(f) for f in folders], folders)
+
+
+def compare_summaries(summaries: list[dict[str, Any]], folders: list[str | Path]) -> str:
+    """:func:`compare_folders` on summaries already computed from ``folders``."""
     from .compare_pvrs import format_pairs, pairs_by_suite
 
-    summaries = [_summary(f) for f in folders]
     pvrs = [s["pvr"]["name"] for s in summaries]
     if len(set(pvrs)) != len(pvrs):
         raise ValueError(f"one results folder per PVR, got PVRs {pvrs} for {[str(f) for f in folders]}")
