@@ -6,7 +6,7 @@ Example:
 """
 
 from .bc import FeatureTransitions, MSELossCalculator, TrainConfig, load_policy, save_policy, train_bc
-from .evaluate import EpisodeRecord, evaluate
+from .evaluate import POLICY_BATCH, EpisodeRecord, evaluate, predict_rows
 from .heads import (
     HEADS,
     AFAExtractor,
@@ -19,6 +19,7 @@ from .heads import (
 
 __all__ = [
     "HEADS",
+    "POLICY_BATCH",
     "AFAExtractor",
     "AttentiveFeatureAggregation",
     "EpisodeRecord",
@@ -31,6 +32,7 @@ __all__ = [
     "evaluate",
     "get_head",
     "load_policy",
+    "predict_rows",
     "save_policy",
     "train_bc",
 ]

@@ -3,6 +3,12 @@
 The evaluator keeps every sub-env busy: when an episode ends, that sub-env starts the next seed of the
 queue at once (a partial reset), instead of idling until the slowest episode of a batch ends. A sub-env
 with no seed left is parked: it is neither simulated, rendered nor encoded while the others finish.
+
+An episode's actions do not depend on which other episodes share its steps: a stateless policy is run on
+fixed-size batches of :data:`POLICY_BATCH` rows (padded or split; see :func:`predict_rows`), because
+CPU matrix kernels round differently at different batch sizes (about 4e-7 on an action), and that
+difference, compounded by contact physics over a hundred steps, flips episodes. So a start gives the
+same outcome whether it runs alone, beside others or after a resume.
 """
 
 from __future__ import annotations
@@ -15,6 +21,29 @@ from typing import Any
 import numpy as np
 
 from pvr_gym.config import PVREnvConfig
+
+POLICY_BATCH = 4  # rows per policy call; the suites' num_envs, so their records are unchanged by padding
+
+
+def _rows(obs: Any, index: np.ndarray) -> Any:
+    return {k: v[index] for k, v in obs.items()} if isinstance(obs, dict) else obs[index]
+
+
+def predict_rows(predict: Callable[[Any], np.ndarray], obs: Any, batch: int = POLICY_BATCH) -> np.ndarray:
+    """``predict(obs)`` computed on batches of exactly ``batch`` rows (the last one padded by repeating
+    its final row), so each row's output is bitwise independent of how many rows came with it.
+
+    >>> f = lambda x: x * 2.0
+    >>> predict_rows(f, np.arange(6.0)).tolist()
+    [0.0, 2.0, 4.0, 6.0, 8.0, 10.0]
+    """
+    first = next(iter(obs.values())) if isinstance(obs, dict) else obs
+    n = len(first)
+    out = []
+    for start in range(0, n, batch):
+        index = np.minimum(np.arange(start, start + batch), n - 1)
+        out.append(np.asarray(predict(_rows(obs, index)))[: min(batch, n - start)])
+    return np.concatenate(out) if out else np.asarray(predict(obs))
 
 
 @dataclasses.dataclass
@@ -114,7 +143,10 @@ class _Group:
         self.pending = False
 
     def send(self) -> None:
-        action, _ = self.policy.predict(self.obs, deterministic=True)
+        if self.stateful:  # the transformer's calls are (B * context)-row matmuls: measured batch-invariant
+            action, _ = self.policy.predict(self.obs, deterministic=True)
+        else:
+            action = predict_rows(lambda o: self.policy.predict(o, deterministic=True)[0], self.obs)
         self.vec.step_async(np.clip(action, -1, 1))
         self.pending = True
 

@@ -14,6 +14,10 @@ by episode:
   across GL drivers and CPUs, where a few borderline episodes flip);
 * ``refuted``: beyond that; the episodes whose outcome differs are named.
 
+An episode's outcome must not depend on the schedule (which episodes share its steps), or a sample
+rerun alone would differ from the submitted run for no fault of the submitter: see
+:func:`replays_a_subset` for when only the drawn episodes are rerun and when their whole jobs are.
+
 What it proves: that this install, given the submission's suite, PVR weights (same sha256), dtype and
 runtime, produces the drawn episodes' outcomes. What it does not: that the submitted code is the code
 that ran beyond what the package versions say, or anything about the episodes not drawn (a sample of
@@ -112,6 +116,16 @@ def draw(records: list[dict[str, Any]], jobs: int, episodes: int, seed: int) -> 
     return out
 
 
+def replays_a_subset(runtime: str) -> bool:
+    """Whether the drawn episodes alone can be rerun and still match: an episode's outcome must not depend
+    on the episodes that share its steps. The policy is called on fixed-size batches
+    (:func:`~pvr_gym.baselines.evaluate.predict_rows`); ONNX Runtime's CPU encoder gives the same
+    features at every batch size (measured bitwise, batch 1-4), PyTorch's does not at batch 1 (~7e-7), so
+    a job of a ``torch``-runtime submission is rerun whole, in the submission's schedule.
+    """
+    return runtime == "onnx"
+
+
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -194,9 +208,14 @@ def verify(
         else pvr_gym_home() / "verify" / f"{data['suite']['name']}-{data['pvr']['name']}-{digest[:12]}"
     )
     start = time.perf_counter()
+    whole = not replays_a_subset(enc.runtime)
+    if whole:
+        say(f"runtime {enc.runtime!r}: its encoder rounds differently at batch 1, so each drawn job is rerun whole "
+            "(the submission's schedule) and the drawn episodes are compared")  # fmt: skip
     for j in sample:
         run_job(suite, j["task"], suite.method(j["method"]), j["seed"], out, data["pvr"]["name"], device,
-                progress=say, dtype=machine.get("dtype"), runtime=enc.runtime, episode_seeds=j["episode_seeds"])  # fmt: skip
+                progress=say, dtype=machine.get("dtype"), runtime=enc.runtime,
+                episode_seeds=None if whole else j["episode_seeds"])  # fmt: skip
     drawn = {
         (j["task"], j["method"], j["seed"], c.name, e)
         for j in sample
