@@ -26,7 +26,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from pvr_gym.config import PVREnvConfig
+from pvr_gym.atomic import atomic_write_text
+from pvr_gym.config import TEMPORAL_MODES, PVREnvConfig
 from pvr_gym.observation import ObservationBuilder
 
 from .heads import get_head, needs_tokens
@@ -64,8 +65,8 @@ class TrainConfig:
         get_head(self.head)
         if self.loss not in LOSSES:
             raise ValueError(f"unknown loss {self.loss!r}; valid: {', '.join(LOSSES)}")
-        if self.temporal not in ("none", "te", "flare", "stack"):
-            raise ValueError(f"unknown temporal mode {self.temporal!r}; valid: none, te, flare, stack")
+        if self.temporal not in TEMPORAL_MODES:
+            raise ValueError(f"unknown temporal mode {self.temporal!r}; valid: {', '.join(TEMPORAL_MODES)}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
 
@@ -220,13 +221,16 @@ def make_policy(observation_space: gym.spaces.Dict, cfg: TrainConfig):
 
 
 def train_bc(
-    demos, cache, cfg: TrainConfig, progress=None, device: str = "cpu", on_batch=None
-) -> tuple[Any, dict[str, Any]]:
+    demos, cache, cfg: TrainConfig, progress=None, device: str = "cpu", on_batch=None, on_val=None,
+    val_every: int = 100,
+) -> tuple[Any, dict[str, Any]]:  # fmt: skip
     """Train a BC policy on cached features with ``imitation``; returns the policy and timing/loss stats.
 
     ``cfg.val_fraction`` of the demo episodes are held out: ``stats`` reports the action MSE on the
     training and the held-out transitions (``train_loss``, ``val_loss``). ``on_batch(i, loss)`` is
-    called after every batch.
+    called with every batch's loss; ``on_val(i, mse)`` with the held-out action MSE of the weights that
+    batch ``i`` was computed with, at batch 1 and every ``val_every`` batches (no randomness is drawn
+    and no gradient kept, so the trained policy is the same with or without it).
     """
     try:
         from imitation.algorithms import bc
@@ -261,7 +265,12 @@ def train_bc(
     if cfg.loss == "mse":
         trainer.loss_calculator = MSELossCalculator()
     losses: list[float] = []
-    trainer.loss_calculator = _Recording(trainer.loss_calculator, losses, on_batch)
+
+    def held_out(i: int) -> None:
+        if on_val is not None and val is not None and (i == 1 or i % val_every == 0):
+            on_val(i, action_mse(policy, val, device))
+
+    trainer.loss_calculator = _Recording(trainer.loss_calculator, losses, on_batch, held_out)
     start = time.perf_counter()
     with warnings.catch_warnings():  # imitation's logger converts the loss tensors with float(); harmless
         warnings.filterwarnings("ignore", message="Converting a tensor with requires_grad")
@@ -319,14 +328,16 @@ def action_mse(policy, data: FeatureTransitions, device: str = "cpu", batch: int
 
 
 class _Recording:
-    def __init__(self, inner, sink: list[float], on_batch=None):
-        self.inner, self.sink, self.on_batch = inner, sink, on_batch
+    def __init__(self, inner, sink: list[float], on_batch=None, held_out=None):
+        self.inner, self.sink, self.on_batch, self.held_out = inner, sink, on_batch, held_out
 
     def __call__(self, policy, obs, acts):
         metrics = self.inner(policy, obs, acts)
         self.sink.append(float(metrics.loss.detach()))
         if self.on_batch is not None:
             self.on_batch(len(self.sink), self.sink[-1])
+        if self.held_out is not None:
+            self.held_out(len(self.sink))
         return metrics
 
 
@@ -335,7 +346,7 @@ def save_policy(folder: str | Path, policy, cfg: TrainConfig, meta: dict[str, An
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     policy.save(str(folder / "policy.pt"))
-    (folder / POLICY_FILE).write_text(json.dumps({"train": dataclasses.asdict(cfg), **(meta or {})}, indent=1))
+    atomic_write_text(folder / POLICY_FILE, json.dumps({"train": dataclasses.asdict(cfg), **(meta or {})}, indent=1))
     return folder
 
 

@@ -205,10 +205,14 @@ def _mean_mse(model: CausalTransformer, data: _Windows, batch: int = 256) -> flo
     return total / max(count, 1)
 
 
-def train_transformer(sources, cfg: CTConfig, on_batch=None) -> tuple[CausalTransformer, dict]:
+def train_transformer(
+    sources, cfg: CTConfig, on_batch=None, on_val=None, val_every: int = 100
+) -> tuple[CausalTransformer, dict]:
     """Train on ``[(demos, cache[, horizon]), ...]`` (several tasks: multitask). Returns the model and
     stats, with the chunk MSE on the training windows and on held-out demo episodes (``val_loss``;
-    ``None`` when no episode is held out). ``on_batch(i, loss)`` is called after every batch."""
+    ``None`` when no episode is held out). ``on_batch(i, loss)`` is called after every batch;
+    ``on_val(i, mse)`` with the held-out MSE of the weights batch ``i`` used, at batch 1 and every
+    ``val_every`` batches (as in :func:`~pvr_gym.baselines.bc.train_bc`)."""
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     data = _Windows(sources, cfg, "train")
@@ -217,6 +221,10 @@ def train_transformer(sources, cfg: CTConfig, on_batch=None) -> tuple[CausalTran
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     losses, start = [], time.perf_counter()
     for i in range(cfg.n_batches):
+        if on_val is not None and val.index and (i == 0 or (i + 1) % val_every == 0):
+            model.eval()
+            on_val(i + 1, _mean_mse(model, val))
+            model.train()
         loss = _chunk_mse(model, *data.batch(rng))
         opt.zero_grad()
         loss.backward()

@@ -244,8 +244,9 @@ def results_log(out: str | Path, log_name: str | None = None) -> Path:
 
 def _run_job(suite, task, method, seed, out, pvr, device, timings, progress, log_name, tracker, prepared, dtype,
              runtime, episode_seeds) -> int:  # fmt: skip
-    from ..baselines import TrainConfig, load_policy, save_policy, train_bc
+    from ..baselines import TrainConfig, load_policy
     from ..baselines.bc import is_saved_policy
+    from ..baselines.fit import fit_bc
 
     timings = timings if timings is not None else {}
     say = progress or (lambda _m: None)
@@ -278,11 +279,10 @@ def _run_job(suite, task, method, seed, out, pvr, device, timings, progress, log
         if tracker is not None:
             tracker.skip("train")
     else:
-        policy, stats = _train_tracked(
+        policy, _ = _train_tracked(
             label, cfg.n_batches, f"{cfg.batch_size}", timings, say, tracker,
-            lambda on_batch: train_bc(demos, cache, cfg, device=device, on_batch=on_batch),
+            lambda on_batch: fit_bc(demos, cache, cfg, pdir, env_base, device=device, on_batch=on_batch),
         )  # fmt: skip
-        save_policy(pdir, policy, cfg, {"stats": stats, "env": env_base.to_dict()})
     return _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker)
 
 
@@ -290,7 +290,8 @@ def _multitask_policy(suite, task, method, seed, results, enc, pvr, device, timi
     """The causal transformer for ``(method, seed)``, trained once over every task of the suite (then
     loaded by each task's job), and the env config of ``task`` that matches it."""
     from ..baselines.bc import is_saved_policy
-    from ..baselines.transformer import ChunkingAgent, CTConfig, load_transformer, save_transformer, train_transformer
+    from ..baselines.fit import fit_transformer
+    from ..baselines.transformer import ChunkingAgent, CTConfig, load_transformer
 
     pdir = _policy_dir(results, task, method, seed)
     horizon = suite.horizon_for(task)
@@ -307,12 +308,12 @@ def _multitask_policy(suite, task, method, seed, results, enc, pvr, device, timi
         sources.append((demos, cache, suite.horizon_for(t)))
     cfg = CTConfig(temporal=method.temporal, n_batches=suite.n_batches, seed=seed)
     label = f"{method.name} s{seed} ({len(suite.tasks)} tasks)"
-    model, stats = _train_tracked(
+    env_cfg = cfg.env_config(**env_options)
+    model, _ = _train_tracked(
         label, cfg.n_batches, f"{cfg.batch_size} windows", timings, say, tracker,
-        lambda on_batch: train_transformer(sources, cfg, on_batch=on_batch),
+        lambda on_batch: fit_transformer(sources, cfg, pdir, {"tasks": list(suite.tasks), "env": env_cfg.to_dict()},
+                                         on_batch=on_batch),
     )  # fmt: skip
-    env_cfg = model.cfg.env_config(**env_options)
-    save_transformer(pdir, model, {"stats": stats, "tasks": list(suite.tasks), "env": env_cfg.to_dict()})
     return ChunkingAgent(model), env_cfg
 
 

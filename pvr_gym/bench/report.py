@@ -124,13 +124,19 @@ def report(folder: str | Path) -> tuple[str, list[Path]]:
 
 
 def report_folders(folders: list[str | Path]) -> tuple[str, list[Path]]:
-    """:func:`report` of each folder, each summary computed once, and with several folders the paired
-    PVR differences between them (:func:`compare_summaries`)."""
+    """:func:`report` of each folder, each summary computed once, its policies' loss curves
+    (``loss_curves.png``), and with several folders the paired PVR differences between them
+    (:func:`compare_summaries`)."""
     summaries = [_summary(f) for f in folders]
     texts, paths = [], []
+    from .loss_curves import plot_loss_curves
+
     for folder, summary in zip(folders, summaries, strict=True):
         texts.append(tables(summary))
         paths += plots(summary, folder)
+        curves = plot_loss_curves(folder)  # None for policies trained before curves were written
+        if curves is not None:
+            paths.append(curves)
     if len(folders) > 1:
         texts.append(compare_summaries(summaries, folders))
     return "\n\n".join(texts), paths
