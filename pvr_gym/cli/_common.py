@@ -1,0 +1,55 @@
+"""What several command groups share: progress lines, comma lists, the demo-set options."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..defaults import DEFAULT_PVR, DEFAULT_RENDER_PROFILE
+
+RUNTIMES = ("auto", "torch", "onnx")
+UNSAFE_PICKLE_HELP = (
+    "fully unpickle an unverified checkpoint that holds more than tensors (runs any code it contains: "
+    "only for files you trust); its hash is then pinned"
+)
+
+
+def say(msg: str) -> None:
+    """A progress line on stderr (stdout stays the command's result)."""
+    print(f"  {msg}", file=sys.stderr, flush=True)
+
+
+def csv(text: str | None, kind=str, option: str = ""):
+    """``"a, b"`` -> ``["a", "b"]`` (``None`` stays ``None``); ``kind=int`` names ``option`` when a value is no integer."""
+    if text is None:
+        return None
+    try:
+        return [kind(x.strip()) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"{option} takes comma-separated integers, got {text!r}") from None
+
+
+def add_demo_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--task", default="BinPicking")
+    p.add_argument("--n", type=int, default=25, help="successful demos")
+    p.add_argument("--camera", default=None)
+    p.add_argument("--size", type=int, default=None, help="image size (default: the task table's)")
+    p.add_argument("--render-profile", default=DEFAULT_RENDER_PROFILE)
+    p.add_argument("--stop", default="success", help="success (end at first success) or horizon")
+    p.add_argument("--root", default=None, help="demo root (default $PVR_GYM_HOME/demos)")
+
+
+def add_encoder_args(p: argparse.ArgumentParser, runtime_default: str | None = "auto") -> None:
+    p.add_argument("--pvr", default=DEFAULT_PVR, help="encoder name (see `pvr-gym pvr list`)")
+    p.add_argument("--device", default="cpu", help="encoder device: cpu, cuda, cuda:1, ...")
+    p.add_argument("--runtime", default=runtime_default, choices=RUNTIMES, help="encoder backbone runtime")
+
+
+def demo_set(args: argparse.Namespace, task: str | None = None):
+    """The demo set the ``add_demo_args`` options name (collected or completed if needed)."""
+    from ..data import collect_demos
+
+    return collect_demos(
+        task or args.task, n=args.n, camera=args.camera, image_size=args.size, render_profile=args.render_profile,
+        stop=args.stop, root=args.root, progress=say, workers=getattr(args, "workers", None),
+    )  # fmt: skip

@@ -1,0 +1,94 @@
+"""``pvr-gym probe | attention | doctor``: diagnose PVRs, policies and the machine."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..defaults import DEFAULT_PVR
+from ._common import csv, say
+
+
+def _probe(args: argparse.Namespace) -> None:
+    from ..probe import format_table, run_probe
+
+    pvrs = csv(args.pvr)
+    result = run_probe(
+        args.task, pvrs, demos=args.demos, out=args.out, render_profile=args.render_profile,
+        image_size=args.image_size, device=args.device, held_out=args.held_out, k=args.k, progress=say,
+    )  # fmt: skip
+    print(f"{result['task']}: {result['demos']} demos, scores on held-out episodes")
+    print(format_table(result["scores"]))
+    print(f"wrote {Path(args.out) / 'probe.json'} and {Path(args.out) / 'pca.png'}")
+    if args.success:
+        from .. import probe_success
+
+        rows = probe_success.join(result, [json.loads(Path(p).read_text()) for p in args.success])
+        print("\n" + probe_success.format_table(rows, result["task"]))
+        print(f"wrote {probe_success.plot(rows, Path(args.out) / 'probe_vs_success.png', result['task'])}")
+
+
+def _attention(args: argparse.Namespace) -> None:
+    from ..attention import attention_maps, plot_strip
+
+    options = {"image_size": args.image_size} if args.image_size else {}
+    rollouts = attention_maps(args.policy, args.task, args.episode_seed, args.perturbation, args.frames, **options)
+    title = f"{args.task}, start {args.episode_seed}: AFA attention per head ({Path(args.policy).name})"
+    path = plot_strip(rollouts, args.out, title)
+    for r in rollouts:
+        print(f"{r.condition}: steps {r.steps}, {'success' if r.success else 'no success'}")
+    print(f"wrote {path}")
+
+
+def _doctor(args: argparse.Namespace) -> int:
+    from ..doctor import exit_code, format_checks, run_checks
+
+    checks = run_checks(
+        render_profiles=tuple(p.strip() for p in args.render_profiles.split(",") if p.strip()),
+        verify_weights=not args.no_verify,
+        progress=lambda m: print(f"  checking {m} ...", file=sys.stderr, flush=True),
+    )
+    print(format_checks(checks))
+    if args.json:
+        Path(args.json).write_text(json.dumps([c.__dict__ for c in checks], indent=1))
+    return exit_code(checks)
+
+
+def register(sub) -> None:
+    """Add this group's commands to the ``pvr-gym`` subparsers."""
+    pr = sub.add_parser("probe", help="temporal entanglement of PVRs on expert demos (no policy training)")
+    pr.add_argument("--task", default="BinPicking")
+    pr.add_argument("--pvr", default=DEFAULT_PVR, help="one or more PVRs, comma-separated")
+    pr.add_argument("--demos", type=int, default=25, help="expert demos (the last 20%% are held out)")
+    pr.add_argument("--held-out", type=int, default=None, help="held-out episodes (default 20%% of --demos)")
+    pr.add_argument("--k", type=int, default=5, help="neighbours for the k-NN action estimate")
+    pr.add_argument("--render-profile", default="fast")
+    pr.add_argument("--image-size", type=int, default=None, help="default: the task table's")
+    pr.add_argument("--device", default="cpu")
+    pr.add_argument("--out", default="probe")
+    pr.add_argument(
+        "--success",
+        nargs="+",
+        default=None,
+        metavar="FILE",
+        help="submissions or summary.json files (one suite version): the probe beside success and TE gain",
+    )
+    pr.set_defaults(func=_probe)
+
+    at = sub.add_parser("attention", help="PNG strip of an AFA policy's attention, clean next to perturbed")
+    at.add_argument("--policy", required=True, help="a saved policy folder (policy.json + policy.pt), afa head")
+    at.add_argument("--task", default="BinPicking")
+    at.add_argument("--episode-seed", type=int, default=0)
+    at.add_argument("--perturbation", default=None, help="e.g. texture: a second row group in that scene")
+    at.add_argument("--frames", type=int, default=6, help="evenly spaced steps to show")
+    at.add_argument("--image-size", type=int, default=None, help="default: the policy's env")
+    at.add_argument("--out", default="attention.png")
+    at.set_defaults(func=_attention)
+
+    doc = sub.add_parser("doctor", help="GL backend, render speed, torch / accelerator, PVR weights; remedies")
+    doc.add_argument("--render-profiles", default="fast,benchmark", help="profiles to time (comma-separated)")
+    doc.add_argument("--no-verify", action="store_true", help="do not hash weights files other than the default's")
+    doc.add_argument("--json", default=None, help="also write the checks to this JSON file")
+    doc.set_defaults(func=_doctor)

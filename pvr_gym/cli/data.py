@@ -1,0 +1,75 @@
+"""``pvr-gym demos collect | features extract``: the demo and feature caches."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from ..defaults import DEFAULT_PVR
+from ._common import add_demo_args, demo_set, say
+
+
+def _demos_collect(args: argparse.Namespace) -> None:
+    import time
+
+    start = time.perf_counter()
+    demos = demo_set(args)
+    steps = [e["steps"] for e in demos.manifest["episodes"]]
+    print(
+        f"{demos.folder}: {len(demos)} successful demos ({demos.manifest.get('dropped', 0)} expert failures dropped), "
+        f"{sum(steps)} steps, mean length {np.mean(steps):.0f}, in {time.perf_counter() - start:.1f} s"
+    )
+
+
+def _features_extract(args: argparse.Namespace) -> None:
+    import time
+
+    from .. import encoders
+    from ..data import extract_features
+    from ..data.features import find_cache
+
+    demos = demo_set(args)
+    enc = encoders.load(args.pvr, device=args.device, dtype=args.dtype, runtime=args.runtime)
+    cached = find_cache(demos, enc, args.tokens)
+    if cached is not None:
+        print(f"{cached.folder}: reused ({cached.index['frames']} frames, verified; built at "
+              f"{cached.index['extract_img_per_s']:.1f} img/s)")  # fmt: skip
+        return
+    frames = demos.episode(0)["frames"][: args.batch]
+    enc(frames, tokens=args.tokens)  # the encoder alone on the same frames and batch size, for comparison
+    t0, n = time.perf_counter(), 0
+    while time.perf_counter() - t0 < 3:
+        enc(frames, tokens=args.tokens)
+        n += len(frames)
+    alone = n / (time.perf_counter() - t0)
+    cache = extract_features(demos, enc, tokens=args.tokens, batch=args.batch, progress=say)
+    idx = cache.index
+    tokens = None if cache.tokens is None else cache.tokens.shape
+    print(f"{cache.folder}: {idx['frames']} frames, global {cache.global_.shape}, tokens {tokens}")
+    print(
+        f"extraction {idx['extract_img_per_s']:.1f} img/s vs encoder alone {alone:.1f} img/s "
+        f"({idx['extract_img_per_s'] / alone:.0%}; target >= 90%)"
+    )
+
+
+def register(sub) -> None:
+    """Add this group's commands to the ``pvr-gym`` subparsers."""
+    demos = sub.add_parser("demos", help="scripted-expert demonstrations")
+    demos_sub = demos.add_subparsers(dest="demos_command", required=True)
+    dc = demos_sub.add_parser("collect", help="collect (or complete) successful demos; resumable")
+    add_demo_args(dc)
+    dc.add_argument("--workers", type=int, default=None, help="render processes (default: one per CPU core, at most 4)")
+    dc.set_defaults(func=_demos_collect)
+
+    feats = sub.add_parser("features", help="the feature cache")
+    feats_sub = feats.add_subparsers(dest="features_command", required=True)
+    fe = feats_sub.add_parser("extract", help="encode a demo set once (cached, verified)")
+    add_demo_args(fe)
+    fe.add_argument("--pvr", default=DEFAULT_PVR)
+    fe.add_argument("--tokens", action="store_true", help="also cache local tokens")
+    fe.add_argument("--device", default="cpu")
+    fe.add_argument("--dtype", default="fp32")
+    fe.add_argument("--runtime", default="auto", choices=("auto", "torch", "onnx"), help="encoder backbone runtime")
+    fe.add_argument("--batch", type=int, default=32)
+    fe.set_defaults(func=_features_extract)

@@ -1,0 +1,81 @@
+"""``pvr-gym leaderboard validate | submit | verify | build``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ._common import say
+
+
+def _lb_validate(args: argparse.Namespace) -> None:
+    from ..leaderboard import SubmissionError, validate
+
+    bad = 0
+    for path in args.files:
+        problems = validate(path)
+        if problems:
+            bad += 1
+            print(SubmissionError(path, problems), file=sys.stderr)
+        else:
+            print(f"{path}: valid")
+    if bad:
+        raise ValueError(f"{bad} of {len(args.files)} submission(s) refused")
+
+
+def _lb_submit(args: argparse.Namespace) -> None:
+    from ..leaderboard import submit
+
+    print(f"submitted: {submit(args.file)}; now run `pvr-gym leaderboard build`")
+
+
+def _lb_verify(args: argparse.Namespace) -> int:
+    from ..bench.verify import EXIT_CODES, VerificationRefused, record, verify
+
+    try:
+        v = verify(
+            args.file, jobs=args.jobs, episodes=args.episodes, seed=args.seed, workdir=args.workdir, progress=say
+        )
+    except VerificationRefused as exc:
+        print(f"pvr-gym: cannot verify: {exc}", file=sys.stderr)
+        return 2
+    print(v.format())
+    if not args.no_record:
+        print(f"recorded in {record(v)}; run `pvr-gym leaderboard build` to show it on the board")
+    return EXIT_CODES[v.verdict]
+
+
+def _lb_build(args: argparse.Namespace) -> None:
+    from ..leaderboard import build
+
+    for path in build(check=args.check):
+        print(f"{'up to date' if args.check else 'wrote'}: {path}")
+
+
+def register(sub) -> None:
+    """Add this group's commands to the ``pvr-gym`` subparsers."""
+    lb = sub.add_parser("leaderboard", help="validate, submit and build the leaderboard")
+    lb_sub = lb.add_subparsers(dest="lb_command", required=True)
+    v = lb_sub.add_parser("validate", help="schema, recomputed aggregates, protocol coverage, provenance")
+    v.add_argument("files", nargs="+")
+    v.set_defaults(func=_lb_validate)
+    sbm = lb_sub.add_parser("submit", help="validate and copy into leaderboard/submissions/")
+    sbm.add_argument("file")
+    sbm.set_defaults(func=_lb_submit)
+    ver = lb_sub.add_parser(
+        "verify",
+        help="rerun a random sample of a submission's jobs and episodes and compare (exit 0 identical, "
+        "3 within tolerance, 1 refuted, 2 cannot verify)",
+    )
+    ver.add_argument("file", help="a submission (leaderboard/submissions/*.json or a summary.json)")
+    ver.add_argument("--jobs", type=int, default=1, help="(task, method, seed) jobs to draw (default 1)")
+    ver.add_argument(
+        "--episodes", type=int, default=4, help="episode seeds per drawn job, in every condition (default 4)"
+    )
+    ver.add_argument("--seed", type=int, default=None, help="the verifier's seed (default: random, printed)")
+    ver.add_argument("--workdir", default=None, help="results folder of the rerun (default $PVR_GYM_HOME/verify/...)")
+    ver.add_argument("--no-record", action="store_true", help="do not add the outcome to leaderboard/verifications/")
+    ver.set_defaults(func=_lb_verify)
+    b = lb_sub.add_parser("build", help="write leaderboard/README.md and index.html")
+    b.add_argument("--check", action="store_true", help="only check that the built board is up to date")
+    b.set_defaults(func=_lb_build)
