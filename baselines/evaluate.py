@@ -78,7 +78,7 @@ def evaluate(
     encoded; see :mod:`pvr_gym.overlap`); ``None`` chooses it when the encoder is off the CPU and the
     policy is stateless. Results are deterministic for the same seeds, ``num_envs`` and ``overlap``.
     """
-    from pvr_gym.factory import encoder_for
+    from pvr_gym.encoder_cache import encoder_for
     from pvr_gym.overlap import group_sizes, should_overlap
     from pvr_gym.vector import PVRVectorEnv
 

@@ -10,34 +10,14 @@ Example:
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import gymnasium as gym
 
 from .config import PVREnvConfig
+from .encoder_cache import encoder_for
 
-
-@functools.lru_cache(maxsize=4)
-def _cached_encoder(name, device, dtype, weights, allow_custom, runtime="auto", allow_unsafe_pickle=False):
-    from . import encoders
-
-    return encoders.load(
-        name,
-        device=device,
-        dtype=dtype,
-        weights=weights,
-        allow_custom_weights=allow_custom,
-        runtime=runtime,
-        allow_unsafe_pickle=allow_unsafe_pickle,
-    )
-
-
-def encoder_for(cfg: PVREnvConfig):
-    """The encoder ``cfg`` asks for; one shared frozen copy per process and setting."""
-    return _cached_encoder(
-        cfg.pvr, cfg.device, cfg.dtype, cfg.pvr_weights, cfg.allow_custom_weights, cfg.runtime, cfg.allow_unsafe_pickle
-    )
+__all__ = ["encoder_for", "make_pvr_env", "wrap_features"]
 
 
 def wrap_features(env: gym.Env, cfg: PVREnvConfig, encoder=None) -> gym.Env:

@@ -19,21 +19,14 @@ import html
 import json
 import math
 from collections import Counter
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
 from .atomic import atomic_copy, atomic_write_text
+from .board_files import ROOT, data_file, verifications_of
 
 MAX_BYTES = 64 * 1024 * 1024
-ROOT = Path(__file__).resolve().parents[1] / "leaderboard"  # a checkout: the board and its submissions
-# An installed wheel ships the files validation and the board read (schema, the paper's numbers).
-_PACKAGED = Path(__file__).resolve().parent / "leaderboard_data"
-
-
-def data_file(name: str) -> Path:
-    """``schema.json`` / ``paper_reported.json``: the checkout's copy, else the one in the package."""
-    local = ROOT / name
-    return local if local.is_file() else _PACKAGED / name
 
 
 class SubmissionError(ValueError):
@@ -226,8 +219,6 @@ def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
 
 
 def _latest_verification(path: Path) -> dict[str, Any] | None:
-    from .bench.verify import verifications_of
-
     history = verifications_of(path, path.parent.parent)
     return history[-1] if history else None
 
@@ -440,7 +431,7 @@ def load_submissions(root: Path | None = None) -> list[tuple[Path, dict]]:
     return out
 
 
-def pvr_pairs(submissions: list[tuple[Path, dict]], refuted: set[str] = frozenset()) -> list[dict[str, Any]]:
+def pvr_pairs(submissions: list[tuple[Path, dict]], refuted: Collection[str] = frozenset()) -> list[dict[str, Any]]:
     """Paired PVR differences per suite version (same suite hash); submissions whose file name is in
     ``refuted`` are left out."""
     from .bench.compare_pvrs import pairs_by_suite

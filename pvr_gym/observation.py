@@ -59,7 +59,7 @@ class ObservationBuilder:
         out: dict[str, spaces.Space] = {k: v for k, v in (base_spaces or UNBOUNDED_PROPRIO).items() if k != "image"}
         width = self.global_dim * (cfg.history if self.fusion else 1)
         out["pvr"] = spaces.Box(-np.inf, np.inf, (width,), np.float32)
-        if cfg.tokens:
+        if cfg.tokens and token_shape is not None:
             out["tokens"] = spaces.Box(-np.inf, np.inf, tuple(int(s) for s in token_shape), np.float32)
         if cfg.temporal == "te":
             out["te"] = te_space(cfg.te_frequencies)
@@ -178,7 +178,7 @@ class PVRObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """
 
     def __init__(self, env: gym.Env, config: Mapping[str, Any] | PVREnvConfig, encoder=None):
-        from .factory import encoder_for
+        from .encoder_cache import encoder_for
 
         cfg = config if isinstance(config, PVREnvConfig) else PVREnvConfig.from_kwargs(**config)
         gym.utils.RecordConstructorArgs.__init__(self, config=cfg.to_dict())

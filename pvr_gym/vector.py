@@ -229,7 +229,7 @@ def workers_without_main() -> Iterator[None]:
         yield
     finally:
         main.__dict__.pop("__spec__", None)
-        main.__dict__.update(saved)
+        main.__dict__.update(saved)  # type: ignore[arg-type]
 
 
 class PVRVectorEnv(gym.vector.VectorEnv):
@@ -255,7 +255,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         encoder=None,
         render_devices: str | list[int] | None = None,
     ):
-        from .factory import encoder_for
+        from .encoder_cache import encoder_for
 
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")

@@ -99,7 +99,7 @@ def test_wrapper_feeds_the_last_t_frames(tiny_video_pvr):
 
     env = gym.make("PVR-DrawerOpen-v0", pvr=tiny_video_pvr.name, **FAST)
     pixel = MetaWorldPixelEnv("DrawerOpen", **FAST)
-    from pvr_gym.factory import _cached_encoder
+    from pvr_gym.encoder_cache import _cached_encoder
 
     encoder = _cached_encoder(tiny_video_pvr.name, "cpu", "fp32", None, False)
     obs, _ = env.reset(seed=0)

@@ -88,9 +88,9 @@ def compare(run: list[dict[str, Any]], reference: list[dict[str, Any]]) -> Compa
 
 def find_reference(suite_name: str, suite_hash: str, pvr: str, root: Path | None = None) -> Path:
     """The committed submission for this suite version and PVR; raises naming what was looked for."""
-    from ..leaderboard import ROOT
+    from ..board_files import submissions_dir
 
-    folder = (root or ROOT) / "submissions"
+    folder = submissions_dir(root)
     for path in sorted(folder.glob("*.json")):
         data = json.loads(path.read_text())
         if data["suite"]["name"] == suite_name and data["suite"]["hash"] == suite_hash and data["pvr"]["name"] == pvr:

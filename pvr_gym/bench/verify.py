@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import hashlib
 import json
 import secrets
 import time
@@ -43,6 +42,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..board_files import sha256_of, verifications_of
+
+__all__ = ["Verification", "VerificationRefused", "draw", "record", "verifications_of", "verify"]
 
 VERDICTS = ("identical", "within tolerance", "refuted")
 EXIT_CODES = {"identical": 0, "refuted": 1, "within tolerance": 3}  # 2: cannot verify (see VerificationRefused)
@@ -127,7 +130,7 @@ def replays_a_subset(runtime: str) -> bool:
 
 
 def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    return sha256_of(path)
 
 
 def _check_provenance(data: dict[str, Any]):
@@ -263,20 +266,11 @@ def verify(
 def record(v: Verification, root: Path | None = None) -> Path:
     """Add ``v`` to ``<leaderboard>/verifications/<submission stem>.json`` (a list, oldest first)."""
     from ..atomic import atomic_write_text
-    from ..leaderboard import ROOT
+    from ..board_files import verifications_file
 
-    path = (root or ROOT) / "verifications" / (Path(v.submission).stem + ".json")
+    path = verifications_file(Path(v.submission).stem, root)
     history = json.loads(path.read_text()) if path.exists() else []
     history.append(v.to_dict())
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(history, indent=1) + "\n")
     return path
-
-
-def verifications_of(submission: Path, root: Path) -> list[dict[str, Any]]:
-    """The recorded verifications of this exact submission file (matched by its sha256), oldest first."""
-    path = root / "verifications" / (submission.stem + ".json")
-    if not path.exists():
-        return []
-    digest = _sha256(submission)
-    return [v for v in json.loads(path.read_text()) if v.get("submission_sha256") == digest]

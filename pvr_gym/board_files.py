@@ -1,0 +1,52 @@
+"""Where the leaderboard's files are: a checkout's ``leaderboard/``, else the copy an installed wheel ships.
+
+A leaf module (standard library only), so the board (:mod:`pvr_gym.leaderboard`), the verifier and the
+reference check (:mod:`pvr_gym.bench`) all read the same places without importing one another.
+The wheel ships the schema, the paper's numbers and the committed submissions (the references of
+``pvr-gym bench --check``) as ``pvr_gym.leaderboard_data``.
+
+Example:
+    >>> submissions_dir().name
+    'submissions'
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1] / "leaderboard"  # a checkout: the board and its submissions
+PACKAGED = Path(__file__).resolve().parent / "leaderboard_data"  # an installed wheel's copy
+
+
+def data_file(name: str) -> Path:
+    """``schema.json`` / ``paper_reported.json``: the checkout's copy, else the one in the package."""
+    local = ROOT / name
+    return local if local.is_file() else PACKAGED / name
+
+
+def submissions_dir(root: Path | None = None) -> Path:
+    """``<root>/submissions``; without ``root``, the checkout's, else the installed package's copy."""
+    if root is not None:
+        return root / "submissions"
+    local = ROOT / "submissions"
+    return local if local.is_dir() else PACKAGED / "submissions"
+
+
+def sha256_of(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def verifications_file(submission_stem: str, root: Path | None = None) -> Path:
+    return (root or ROOT) / "verifications" / f"{submission_stem}.json"
+
+
+def verifications_of(submission: Path, root: Path) -> list[dict[str, Any]]:
+    """The recorded verifications of this exact submission file (matched by its sha256), oldest first."""
+    path = verifications_file(submission.stem, root)
+    if not path.exists():
+        return []
+    digest = sha256_of(submission)
+    return [v for v in json.loads(path.read_text()) if v.get("submission_sha256") == digest]
