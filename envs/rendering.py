@@ -192,7 +192,7 @@ def _guard_against_llvm_clash() -> None:
     except Exception:  # no PyOpenGL or no current context: assume software GL to be safe
         renderer = "unknown"
     if any(name in renderer for name in ("llvmpipe", "softpipe", "unknown", "swrast")):
-        sys.modules["triton"] = None  # `import triton` now raises ImportError; torch treats it as absent
+        sys.modules["triton"] = None  # type: ignore[assignment]  # `import triton` now raises ImportError; torch treats it as absent
 
 
 _exit_hook_registered = False

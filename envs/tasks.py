@@ -89,8 +89,8 @@ def all_tasks() -> dict[str, TaskSpec]:
     return tasks
 
 
-def get_task(name: str) -> TaskSpec:
-    """Look a task up by display name (``BinPicking``) or MetaWorld name (``bin-picking-v3``).
+def get_task(name: str | TaskSpec) -> TaskSpec:
+    """Look a task up by display name (``BinPicking``) or MetaWorld name (``bin-picking-v3``); a spec is returned as is.
 
     Raises:
         ValueError: unknown task; the message lists the valid names.

@@ -23,7 +23,7 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -140,7 +140,7 @@ def pca_2d(features: Sequence[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray
     return [(np.asarray(f, np.float64) - mean) @ vt[:2].T for f in features], var[:2]
 
 
-def plot_pca(panels: dict[str, Sequence[np.ndarray]], path: str | Path, task: str, episodes: int = 3) -> Path:
+def plot_pca(panels: Mapping[str, Sequence[np.ndarray]], path: str | Path, task: str, episodes: int = 3) -> Path:
     """Figure 1 as a tool: per PVR, ``episodes`` demos on the first two PCs, coloured by phase."""
     import matplotlib
 

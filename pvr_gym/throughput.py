@@ -35,6 +35,12 @@ class Row:
     note: str = ""
 
 
+def _encode_n(enc, frames: np.ndarray, n: int) -> int:
+    """Encode ``frames`` once; count ``n`` items (the frames one env step encodes)."""
+    enc(frames, tokens=False)
+    return n
+
+
 def _rate(step: Callable[[], int], seconds: float, warmup: int = 2) -> float:
     """Items per second of ``step`` (which returns how many items it did), after a warm-up."""
     for _ in range(warmup):
@@ -225,7 +231,7 @@ def _encoder_rows(cfg, real, frames, num_envs: int, seconds: float, both: bool, 
     for r in range(rounds):
         for rt, enc in encs.items():
             say(f"encoder alone ({rt}, round {r + 1}/{rounds})")
-            samples[rt].append(_rate(lambda enc=enc: (enc(frames, tokens=False), num_envs)[1], seconds / rounds))
+            samples[rt].append(_rate(functools.partial(_encode_n, enc, frames, num_envs), seconds / rounds))
     rates = {rt: float(np.median(v)) for rt, v in samples.items()}
     base = rates.get("torch")
     for rt, ips in rates.items():

@@ -74,3 +74,29 @@ def smoke_submission(success=lambda m, c, e: e % 2 == 0, pvr: str = "my-pvr") ->
         "records": records,
     }
     return json.loads(json.dumps(data))
+
+
+_SLOW_LIST = os.path.join(os.path.dirname(__file__), "slow_tests.txt")
+
+
+def _slow_ids() -> set[str]:
+    with open(_SLOW_LIST) as f:
+        return {line.strip() for line in f if line.strip() and not line.startswith("#")}
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects: every collected test is seen
+def pytest_collection_modifyitems(config, items):
+    """Mark the measured slow tests (``tests/slow_tests.txt``) ``slow``: ``pytest -m "not slow"`` is the
+    fast tier. A listed test that was not collected is an error, so the list cannot rot silently."""
+    slow = _slow_ids()
+    seen = set()
+    for item in items:
+        base = item.nodeid.split("[")[0]
+        if base in slow:
+            item.add_marker(pytest.mark.slow)
+            seen.add(base)
+    collected_files = {item.nodeid.split("::")[0] for item in items}
+    whole_run = not config.args or all(a.rstrip("/").endswith("tests") for a in config.args)
+    stale = {s for s in slow - seen if s.split("::")[0] in collected_files and not config.option.keyword}
+    if whole_run and stale:
+        raise pytest.UsageError(f"tests/slow_tests.txt lists tests that do not exist: {sorted(stale)}")

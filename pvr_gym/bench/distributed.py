@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from .suites import Method, Suite
 
@@ -102,7 +103,7 @@ def run_jobs_on_ray(
         timings = {"prepare (collect + extract)": time.perf_counter() - t0}
         say(f"prepared {len(suite.tasks)} task(s); running {len(jobs)} jobs on Ray")
         job_after = ray.remote(_job_after)
-        pending = []
+        pending: list[Any] = []
         for (t, m, s), wait_for in zip(jobs, job_plan(jobs), strict=True):
             args = (suite, t, m, s, str(out), pvr, device, dtype, runtime)
             pending.append(job.remote(*args) if wait_for is None else job_after.remote(pending[wait_for], *args))

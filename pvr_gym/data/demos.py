@@ -246,6 +246,8 @@ class _SerialAttempts:
 
     def next_result(self) -> tuple[int, dict | None]:
         seed, self.seed = self.seed, None
+        if seed is None:
+            raise RuntimeError("next_result() without a submitted attempt")
         return seed, _attempt(self.env, self.policy, self.folder, seed, self.stop)
 
     def close(self) -> None:
@@ -380,6 +382,7 @@ def collect_demos(
     )  # skipped: done before (kept and verified, or a known expert failure)
     workers = _collection_workers(workers, n - len(kept))
     pixel_kwargs = dict(camera=env.camera, image_size=env.height, horizon=env.horizon, render_profile=render_profile)
+    attempts: _ParallelAttempts | _SerialAttempts
     if workers > 1:
         env.close()
         attempts = _ParallelAttempts(workers, spec.display_name, pixel_kwargs, folder, stop)

@@ -8,6 +8,7 @@ repeated after a reset), so ``gym.make("PVR-BinPicking-TE-v0", pvr="videomae-b16
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import torch
 from torch import nn
@@ -84,7 +85,9 @@ def build_video(spec: PVRSpec, weights: Path | None, arch_kwargs: dict | None = 
     return VideoBackbone(model, spec.extra["pooling"], spec.extra["prefix_tokens"])
 
 
-_VIDEO = dict(family="video", global_dim=768, token_dim=768, build=build_video, license="see the model card")
+_VIDEO: dict[str, Any] = dict(
+    family="video", global_dim=768, token_dim=768, build=build_video, license="see the model card"
+)
 
 VIDEO_SPECS = [
     PVRSpec(

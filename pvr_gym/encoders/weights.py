@@ -220,10 +220,11 @@ def check(path: str | Path, source: WeightsSource, pvr: str, allow_mismatch: boo
             raise _mismatch(pvr, path, actual, source.sha256, "the registry expects")
         return actual, "custom"
     if source.sha256_prefix is not None or source.md5_prefix is not None:
+        want: str
         if source.sha256_prefix is not None:
             have, want, hash_name = actual, source.sha256_prefix, "sha256"
         else:
-            have, want, hash_name = md5_file(path), source.md5_prefix, "md5"
+            have, want, hash_name = md5_file(path), str(source.md5_prefix), "md5"
         if have.startswith(want):
             # Imported after a layout check: the user's pin of the full hash (the stronger statement).
             return actual, "pinned" if read_pin(pvr, source.filename) == actual else "prefix"

@@ -8,6 +8,8 @@ hash is pinned locally on first import/download (trust on first use) and recorde
 
 from __future__ import annotations
 
+from typing import Any
+
 from .base import IMAGENET, Preprocessing
 from .checkpoints import CheckpointFormat
 from .registry import PVRSpec, register_pvr
@@ -25,7 +27,7 @@ CLIP_PREPROCESSING = Preprocessing(
 MAE_DECODER_KEYS = (r"decoder", r"mask_token")
 HALF = Preprocessing(interpolation="bicubic", mean=(0.5, 0.5, 0.5), std=(0.5, 0.5, 0.5))
 
-_VIT = dict(
+_VIT: dict[str, Any] = dict(
     family="vit",
     global_feature="CLS token after the final norm",
     tokens="patch tokens without CLS (14x14 = 196 at 224 px for /16, 16x16 = 256 for /14)",
@@ -33,7 +35,7 @@ _VIT = dict(
     token_dim=768,
     build=build_vit,
 )
-_RN50 = dict(
+_RN50: dict[str, Any] = dict(
     family="cnn",
     architecture="resnet50",
     global_feature="average pool of layer 4",
