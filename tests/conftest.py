@@ -88,11 +88,13 @@ def _slow_ids() -> set[str]:
 def pytest_collection_modifyitems(config, items):
     """Mark the measured slow tests (``tests/slow_tests.txt``) ``slow``: ``pytest -m "not slow"`` is the
     fast tier. A listed test that was not collected is an error, so the list cannot rot silently."""
-    slow = _slow_ids()
+    listed = _slow_ids()
+    fixtures = {s.removeprefix("fixture:") for s in listed if s.startswith("fixture:")}
+    slow = listed - {f"fixture:{f}" for f in fixtures}
     seen = set()
     for item in items:
         base = item.nodeid.split("[")[0]
-        if base in slow:
+        if base in slow or fixtures & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
             seen.add(base)
     collected_files = {item.nodeid.split("::")[0] for item in items}

@@ -51,7 +51,7 @@ def plot_loss_curves(folder: str | Path, out: str | Path | None = None) -> Path 
     tasks = sorted({t for t, _, _ in curves})
     methods = sorted({m for _, m, _ in curves})
     colours = {m: plt.get_cmap("tab10")(i % 10) for i, m in enumerate(methods)}
-    fig, axes = plt.subplots(1, len(tasks), figsize=(5 * len(tasks), 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(max(6.5, 5 * len(tasks)), 4.0), squeeze=False)
     for ax, task in zip(axes[0], tasks, strict=True):
         for (t, method, seed), c in sorted(curves.items()):
             if t != task:
@@ -67,7 +67,10 @@ def plot_loss_curves(folder: str | Path, out: str | Path | None = None) -> Path 
         ax.set_ylabel("action MSE")
         ax.grid(alpha=0.3, which="both")
     axes[0][-1].legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"{Path(folder).name}: training (moving average of {SMOOTH} batches) and held-out loss")
+    fig.suptitle(
+        f"{Path(folder).name}: training loss (moving average of {SMOOTH} batches)\nand held-out loss (dots)",
+        fontsize=10,
+    )
     fig.tight_layout()
     path = Path(out or folder) / PLOT_FILE
     fig.savefig(path, dpi=110)
