@@ -48,9 +48,9 @@ def main() -> None:
 
     from pvr_gym import encoders
     from pvr_gym.baselines import TrainConfig, evaluate, train_bc
-    from pvr_gym.bench.suites import DEV_SEED_BASE
     from pvr_gym.data import collect_demos, extract_features
     from pvr_gym.envs.tasks import get_task
+    from pvr_gym.seeds import DEV_SEED_BASE
 
     enc = encoders.load("efficientnet-lite2", dtype=args.dtype)
     seeds = [DEV_SEED_BASE + e for e in range(args.episodes)]

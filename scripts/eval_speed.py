@@ -19,6 +19,8 @@ import time
 
 import numpy as np
 
+from pvr_gym.seeds import DEV_SEED_BASE
+
 ROWS = ("batched", "busy", "parked")
 
 
@@ -82,7 +84,7 @@ def main() -> None:
     p.add_argument(
         "--rows", default=",".join(ROWS), help=f"comma-separated from {', '.join(ROWS)}; repeat one to rerun it"
     )
-    p.add_argument("--seed-base", type=int, default=500_000, help="dev starts by default")
+    p.add_argument("--seed-base", type=int, default=DEV_SEED_BASE, help="dev starts by default")
     args = p.parse_args()
     rows = args.rows.split(",")
     bad = [r for r in rows if r not in ROWS]

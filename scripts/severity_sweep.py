@@ -67,8 +67,8 @@ def feature_shift(policy, env_cfg, factor: str, level: str, seeds: list[int]) ->
 
 def main() -> None:
     from pvr_gym.baselines import evaluate, load_policy
-    from pvr_gym.bench.suites import DEV_SEED_BASE
     from pvr_gym.config import PVREnvConfig
+    from pvr_gym.seeds import DEV_SEED_BASE
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policy", action="append", required=True, help="a saved BC policy folder (repeatable)")

@@ -74,10 +74,10 @@ def main() -> None:
 
     from pvr_gym import encoders
     from pvr_gym.baselines import TrainConfig, evaluate, train_bc
-    from pvr_gym.bench.suites import DEV_SEED_BASE
     from pvr_gym.data import collect_demos, extract_features
     from pvr_gym.data.demos import DemoSet
     from pvr_gym.envs.tasks import PAPER_TASKS, get_task
+    from pvr_gym.seeds import DEV_SEED_BASE
 
     tasks = args.tasks or [t.display_name for t in PAPER_TASKS]
     out = Path(args.out)

@@ -17,6 +17,8 @@ import json
 
 from ..defaults import DEFAULT_RENDER_PROFILE
 from ..envs.tasks import PAPER_TASKS, get_task
+from ..seeds import DEV_SEED_BASE as DEV_SEED_BASE  # re-exported for older scripts
+from ..seeds import dev_seeds, test_seeds
 
 TRANSFORMER = "ct"  # the causal transformer of the paper's Table 2: one multitask model per seed
 
@@ -115,11 +117,11 @@ class Suite:
     def episode_seeds(self, seed: int) -> list[int]:
         """The (test) evaluation starts for training seed ``seed``: the same for every method and
         condition (paired comparisons), all below the dev and demo seeds."""
-        return [10_000 * seed + e for e in range(self.episodes)]
+        return test_seeds(seed, self.episodes)
 
     def dev_episode_seeds(self, seed: int, episodes: int | None = None) -> list[int]:
         """Starts for tuning (recipes, TE parameters): disjoint from the reported test starts and the demos."""
-        return [DEV_SEED_BASE + 10_000 * seed + e for e in range(episodes or self.episodes)]
+        return dev_seeds(seed, episodes or self.episodes)
 
     def method(self, name: str) -> Method:
         for m in self.methods:
@@ -131,7 +133,6 @@ class Suite:
 
 
 PROSE_FIELDS = ("description",)
-DEV_SEED_BASE = 500_000  # dev (tuning) starts: [500,000, 1,000,000); demos start at 1,000,000
 
 
 def protocol_of(definition: dict) -> dict:

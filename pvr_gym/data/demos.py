@@ -37,8 +37,8 @@ import numpy as np
 
 from ..atomic import atomic_path, atomic_write_text
 from ..defaults import DEFAULT_RENDER_PROFILE
+from ..seeds import DEMO_SEED_BASE
 
-DEMO_SEED_BASE = 1_000_000
 MANIFEST_VERSION = 1
 STOP_MODES = ("success", "horizon")
 
