@@ -221,9 +221,15 @@ def make_policy(observation_space: gym.spaces.Dict, cfg: TrainConfig):
 
 
 def train_bc(
-    demos, cache, cfg: TrainConfig, progress=None, device: str = "cpu", on_batch=None, on_val=None,
+    demos,
+    cache,
+    cfg: TrainConfig,
+    progress=None,
+    device: str = "cpu",
+    on_batch=None,
+    on_val=None,
     val_every: int = 100,
-) -> tuple[Any, dict[str, Any]]:  # fmt: skip
+) -> tuple[Any, dict[str, Any]]:
     """Train a BC policy on cached features with ``imitation``; returns the policy and timing/loss stats.
 
     ``cfg.val_fraction`` of the demo episodes are held out: ``stats`` reports the action MSE on the

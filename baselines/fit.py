@@ -53,8 +53,9 @@ def fit_bc(
     """Train BC (:func:`~pvr_gym.baselines.bc.train_bc`), write its curves and save it to ``folder``
     with ``env`` (the env it acts in) and ``meta``; returns ``(policy, stats)``."""
     curve = _Curve(on_batch)
-    policy, stats = train_bc(demos, cache, cfg, device=device, on_batch=curve.batch, on_val=curve.held_out,
-                             val_every=VAL_EVERY)  # fmt: skip
+    policy, stats = train_bc(
+        demos, cache, cfg, device=device, on_batch=curve.batch, on_val=curve.held_out, val_every=VAL_EVERY
+    )
     write_curves(folder, curve.train, curve.val)
     save_policy(folder, policy, cfg, {"stats": stats, "env": env.to_dict(), **(meta or {})})
     return policy, stats

@@ -255,8 +255,13 @@ def save_transformer(folder: str | Path, model: CausalTransformer, meta: dict[st
     folder.mkdir(parents=True, exist_ok=True)
     with atomic_path(folder / "model.pt", suffix=".pt") as tmp:
         torch.save(model.state_dict(), tmp)
-    info = {"kind": "causal-transformer", "ct": dataclasses.asdict(model.cfg), "obs_dim": model.obs_dim,
-            "action_dim": model.action_dim, **(meta or {})}  # fmt: skip
+    info = {
+        "kind": "causal-transformer",
+        "ct": dataclasses.asdict(model.cfg),
+        "obs_dim": model.obs_dim,
+        "action_dim": model.action_dim,
+        **(meta or {}),
+    }
     atomic_write_text(folder / POLICY_FILE, json.dumps(info, indent=1))
     return folder
 

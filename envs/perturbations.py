@@ -243,9 +243,11 @@ class CameraPose(Perturbation):
 
     def sample(self, rng, split, level):
         max_shift, max_angle = _at(
-            split, level, ((0.015, 2.0), (0.03, 4.0), (0.045, 6.0)),
+            split,
+            level,
+            ((0.015, 2.0), (0.03, 4.0), (0.045, 6.0)),
             ((0.01, 1.5), (0.02, 3.0), (0.03, 4.0), (0.045, 6.0), (0.06, 8.0)),
-        )  # fmt: skip
+        )
         band = (0.0, 0.5) if split == "train" else (0.5, 1.0)  # disjoint magnitude bands
         direction = rng.normal(size=3)
         axis = rng.normal(size=3)

@@ -65,8 +65,13 @@ def _bricks(rng, size, pal):
         for col in range(-1, size // w + 2):
             x0, y0 = col * w + offset, row * h
             colour = pal[rng.integers(len(pal))].astype(int) + rng.integers(-20, 20, 3)
-            cv2.rectangle(img, (x0 + mortar, y0 + mortar), (x0 + w - mortar, y0 + h - mortar),
-                          np.clip(colour, 0, 255).tolist(), -1)  # fmt: skip
+            cv2.rectangle(
+                img,
+                (x0 + mortar, y0 + mortar),
+                (x0 + w - mortar, y0 + h - mortar),
+                np.clip(colour, 0, 255).tolist(),
+                -1,
+            )
     return img
 
 
@@ -92,8 +97,16 @@ def _numbers(rng, size, pal):
         text = str(int(rng.integers(0, 100)))
         scale = rng.uniform(1.0, 3.5) * size / 512
         org = (int(rng.integers(-20, size)), int(rng.integers(20, size + 20)))
-        cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, pal[1 + rng.integers(len(pal) - 1)].tolist(),
-                    max(2, int(3 * scale)), cv2.LINE_AA)  # fmt: skip
+        cv2.putText(
+            img,
+            text,
+            org,
+            cv2.FONT_HERSHEY_SIMPLEX,
+            scale,
+            pal[1 + rng.integers(len(pal) - 1)].tolist(),
+            max(2, int(3 * scale)),
+            cv2.LINE_AA,
+        )
     return img
 
 

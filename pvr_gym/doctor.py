@@ -37,7 +37,7 @@ def _gl_checks(render_profiles: tuple[str, ...], size: int, frames: int) -> list
             ", ".join(
                 f"{k}={os.environ.get(k, '(unset)')}"
                 for k in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "MUJOCO_EGL_DEVICE_ID")
-            ),  # fmt: skip
+            ),
         )
     ]
     from .envs.pixel_env import MetaWorldPixelEnv
@@ -133,8 +133,10 @@ def _torch_checks() -> list[Check]:
     else:
         if torch.version.cuda is None:
             reason = "a CPU-only build of torch"
-            remedy = ("for a GPU, a CUDA build: TORCH_SPEC='torch==2.14.1 torchvision==0.29.1 --index-url "
-                      "https://download.pytorch.org/whl/cu130' bash scripts/setup.sh")  # fmt: skip
+            remedy = (
+                "for a GPU, a CUDA build: TORCH_SPEC='torch==2.14.1 torchvision==0.29.1 --index-url "
+                "https://download.pytorch.org/whl/cu130' bash scripts/setup.sh"
+            )
         else:
             reason = f"no GPU visible to this CUDA {torch.version.cuda} build"
             remedy = "on a GPU machine: check nvidia-smi and CUDA_VISIBLE_DEVICES; the CPU is fine for the main job"

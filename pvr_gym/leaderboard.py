@@ -367,11 +367,15 @@ def render_html(rows: list[dict], paper: dict) -> str:
         body.append(
             "<tr>"
             f'<td data-v="{i}">{rank}</td><td>{html.escape(r["pvr"])}</td><td>{html.escape(r["suite"])}</td>'
-            + cell(r["clean"]) + cell(r["perturbed"]) + cell(r["drop"]) + cell(r["te_gain"])
-            + cell(r["afa_perturbed"]) + cell(r["afa_gain"])
+            + cell(r["clean"])
+            + cell(r["perturbed"])
+            + cell(r["drop"])
+            + cell(r["te_gain"])
+            + cell(r["afa_perturbed"])
+            + cell(r["afa_gain"])
             + f'<td data-v="{r["episodes"]}">{r["episodes"]}</td><td><code>{html.escape(r["weights"])}</code></td>'
             f"<td>{html.escape(r['device'])}</td><td>{html.escape(_verified(r))}</td></tr>"
-        )  # fmt: skip
+        )
     paper_rows = "".join(
         f"<tr><td>{html.escape(p['pvr'])}</td>" + "".join(f"<td>{p[k]}%</td>" for k in paper["columns"]) + "</tr>"
         for p in paper["rows"]

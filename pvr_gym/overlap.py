@@ -57,8 +57,9 @@ class SimulatedEncoder:
     name = "simulated"
     dtype_name = "fp32"
 
-    def __init__(self, ms_per_batch: float, batch: int, global_dim: int = 1280, num_tokens: int = 49,
-                 token_dim: int = 1280):  # fmt: skip
+    def __init__(
+        self, ms_per_batch: float, batch: int, global_dim: int = 1280, num_tokens: int = 49, token_dim: int = 1280
+    ):
         if ms_per_batch < 0 or batch < 1:
             raise ValueError(f"need ms_per_batch >= 0 and batch >= 1, got {ms_per_batch} and {batch}")
         self.ms_per_frame = ms_per_batch / batch

@@ -60,8 +60,15 @@ def main() -> None:
     for task in args.tasks:
         horizon = get_task(task).horizon
         t0 = time.perf_counter()
-        demos = collect_demos(task, n=args.demos, camera="corner4", image_size=args.image_size, render_profile=args.render_profile,
-                              horizon=horizon, stop=args.stop)  # fmt: skip
+        demos = collect_demos(
+            task,
+            n=args.demos,
+            camera="corner4",
+            image_size=args.image_size,
+            render_profile=args.render_profile,
+            horizon=horizon,
+            stop=args.stop,
+        )
         cache = extract_features(demos, enc, tokens=False)
         print(f"{task}: demos + features in {time.perf_counter() - t0:.0f} s", flush=True)
         variants = [(m, None) for m in args.methods] + [("global+te", te) for te in args.te]
@@ -75,21 +82,33 @@ def main() -> None:
                     mode, freqs, scale = te.split(":")
                     te_kwargs = {"te_mode": mode, "te_frequencies": int(freqs), "te_scale": float(scale)}
                 label = method if te is None else f"{method}[{te}]"
-                cfg = TrainConfig(head=head, temporal=temporal or "none", horizon=horizon, seed=0,
-                                  **te_kwargs, **RECIPES[recipe])  # fmt: skip
+                cfg = TrainConfig(
+                    head=head, temporal=temporal or "none", horizon=horizon, seed=0, **te_kwargs, **RECIPES[recipe]
+                )
                 method = label
                 policy, stats = train_bc(demos, cache, cfg)
-                env = cfg.env_config(task=task, image_size=args.image_size, render_profile=args.render_profile,
-                                     dtype=args.dtype)  # fmt: skip
+                env = cfg.env_config(
+                    task=task, image_size=args.image_size, render_profile=args.render_profile, dtype=args.dtype
+                )
                 conditions = ["clean"] + (["texture"] if method in args.texture else [])
                 for cond in conditions:
                     env_c = env.replace(perturbation="texture") if cond == "texture" else env
                     records, secs = evaluate(policy, env_c, seeds, num_envs=args.num_envs)
                     succ = [r.success for r in records]
-                    row = dict(task=task, recipe=recipe, method=method, condition=cond, demos=args.demos,
-                               success=float(np.mean(succ)), per_episode=succ, train_loss=stats["train_loss"],
-                               val_loss=stats["val_loss"], train_s=stats["train_seconds"], eval_s=secs,
-                               recipe_kwargs=RECIPES[recipe])  # fmt: skip
+                    row = dict(
+                        task=task,
+                        recipe=recipe,
+                        method=method,
+                        condition=cond,
+                        demos=args.demos,
+                        success=float(np.mean(succ)),
+                        per_episode=succ,
+                        train_loss=stats["train_loss"],
+                        val_loss=stats["val_loss"],
+                        train_s=stats["train_seconds"],
+                        eval_s=secs,
+                        recipe_kwargs=RECIPES[recipe],
+                    )
                     rows.append(row)
                     print(
                         f"{task} {recipe} {method} {cond}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), "
@@ -102,8 +121,10 @@ def main() -> None:
     print("|---|---|---|---|---:|---:|---:|")
     for r in rows:
         val = "-" if r["val_loss"] is None else f"{r['val_loss']:.4f}"
-        print(f"| {r['task']} | {r['recipe']} | {r['method']} | {r['condition']} | {r['success']:.0%} "
-              f"| {r['train_loss']:.4f} | {val} |")  # fmt: skip
+        print(
+            f"| {r['task']} | {r['recipe']} | {r['method']} | {r['condition']} | {r['success']:.0%} "
+            f"| {r['train_loss']:.4f} | {val} |"
+        )
 
 
 if __name__ == "__main__":

@@ -1,15 +1,17 @@
-"""The evaluator's speed: batch-synchronous episodes (0.1.0), keeping every sub-env busy, and parking
-the sub-envs that have no start left (now), at one or more ``num_envs``.
+"""The evaluator's speed: batch-synchronous episodes (0.1.0), keeping every sub-env busy, parking
+the sub-envs that have no start left (now), and overlapping render with encode, at one or more ``num_envs``.
 
 All rows run the same policy on the same starts. ``batched`` resets all sub-envs together and waits for
 the slowest episode of each batch; ``busy`` starts the next start in a sub-env as soon as its episode
 ends, but keeps simulating, rendering and encoding sub-envs with nothing left while the last episodes
-run; ``parked`` (the evaluator as it is) stops those. Prints a table with the wall time and the
+run; ``parked`` (the evaluator as it is) stops those; ``overlap`` is ``parked`` with the sub-envs in two
+groups that alternate (one renders while the other is encoded: :mod:`pvr_gym.overlap`, on by default
+only off the CPU). Prints a table with the wall time and the
 machine-wide CPU seconds each row used; the last column says whether a row's records (success and
 steps per start) equal the first row's.
 
     .venv/bin/python scripts/eval_speed.py --policy results/quick-efficientnet-lite2/policies/BinPicking/global+te/seed0 \\
-        --task BinPicking --episodes 16 --num-envs 4 --rows batched,busy,parked
+        --task BinPicking --episodes 16 --num-envs 2,4,8 --rows batched,busy,parked,overlap --runtime onnx
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from pvr_gym.seeds import DEV_SEED_BASE
 
-ROWS = ("batched", "busy", "parked")
+ROWS = ("batched", "busy", "parked", "overlap")
 
 
 def cpu_seconds() -> tuple[float, float]:
@@ -61,7 +63,7 @@ def batched(policy, cfg, seeds, n):
     return time.perf_counter() - t0, records
 
 
-def busy(policy, cfg, seeds, n, park: bool):
+def busy(policy, cfg, seeds, n, park: bool, overlap: bool = False):
     from pvr_gym.baselines import evaluate
     from pvr_gym.vector import PVRVectorEnv
 
@@ -69,7 +71,7 @@ def busy(policy, cfg, seeds, n, park: bool):
     if not park:
         PVRVectorEnv.park = lambda self, mask: None  # the evaluator before parking
     try:
-        out, secs = evaluate(policy, cfg, seeds, num_envs=n)
+        out, secs = evaluate(policy, cfg, seeds, num_envs=n, overlap=overlap)
     finally:
         PVRVectorEnv.park = original
     return secs, {r.episode_seed: (r.success, r.steps) for r in out}
@@ -85,19 +87,37 @@ def main() -> None:
         "--rows", default=",".join(ROWS), help=f"comma-separated from {', '.join(ROWS)}; repeat one to rerun it"
     )
     p.add_argument("--seed-base", type=int, default=DEV_SEED_BASE, help="dev starts by default")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch / ONNX Runtime intra-op threads in this process (default: torch's)",
+    )
+    p.add_argument("--runtime", default="onnx", choices=("torch", "onnx"), help="what runs the encoder's backbone")
+    p.add_argument("--perturbation", default=None, help="e.g. texture (eval split); default: clean scenes")
+    p.add_argument("--level", default="4", help="the perturbation's severity level (the quick suite's: 4)")
     args = p.parse_args()
     rows = args.rows.split(",")
     bad = [r for r in rows if r not in ROWS]
     if bad:
         p.error(f"unknown rows {bad}; valid: {', '.join(ROWS)}")
 
+    if args.threads is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)  # ONNX Runtime sessions take torch's thread count
     from pvr_gym.baselines import load_policy
 
     policy, train_cfg, _ = load_policy(args.policy)
-    cfg = train_cfg.env_config(task=args.task, render_profile="fast").replace(terminate_on_success=True)
+    scene = (
+        {} if args.perturbation is None else {"perturbation": args.perturbation, "split": "eval", "level": args.level}
+    )
+    cfg = train_cfg.env_config(task=args.task, render_profile="fast").replace(
+        terminate_on_success=True, runtime=args.runtime, **scene
+    )
     seeds = list(range(args.seed_base, args.seed_base + args.episodes))
     print(
-        f"| evaluator ({args.episodes} episodes, {args.task}) | num_envs | wall s | episodes/min | successes | episode steps | CPU s (busy) | CPU s stolen | same records |"
+        f"| evaluator ({args.episodes} episodes, {args.task}, {args.perturbation or 'clean'}, {args.runtime}, {args.threads or 'default'} threads) | num_envs | wall s | episodes/min | successes | episode steps | CPU s (busy) | CPU s stolen | same records |"
     )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---|")
     first = None
@@ -107,7 +127,7 @@ def main() -> None:
             if row == "batched":
                 secs, rec = batched(policy, cfg, seeds, n)
             else:
-                secs, rec = busy(policy, cfg, seeds, n, park=row == "parked")
+                secs, rec = busy(policy, cfg, seeds, n, park=row != "busy", overlap=row == "overlap")
             cpu1, steal1 = cpu_seconds()
             first = rec if first is None else first
             wins = sum(s for s, _ in rec.values())

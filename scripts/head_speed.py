@@ -92,8 +92,9 @@ def fit_table(batches: int) -> str:
         "|---|---:|---:|---:|",
     ]
     for form in ("fast", "reference"):
-        cfg = TrainConfig(head="afa", temporal="te", batch_size=64, n_batches=batches, seed=0,
-                          head_kwargs={"implementation": form})  # fmt: skip
+        cfg = TrainConfig(
+            head="afa", temporal="te", batch_size=64, n_batches=batches, seed=0, head_kwargs={"implementation": form}
+        )
         _, stats = train_bc(demos, cache, cfg)
         lines.append(
             f"| {form} | {stats['train_seconds']:.1f} s | {stats['train_loss']:.4f} | {stats['val_loss']:.4f} |"

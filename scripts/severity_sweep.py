@@ -94,15 +94,22 @@ def main() -> None:
                 continue
             run_cfg = env_cfg if factor == "clean" else env_cfg.replace(perturbation=factor, level=level)
             records, secs = evaluate(policy, run_cfg, seeds, num_envs=args.num_envs)
-            cell = {**key, "episodes": len(records), "successes": sum(r.success for r in records),
-                    "seeds": seeds, "seconds": round(secs, 1)}  # fmt: skip
+            cell = {
+                **key,
+                "episodes": len(records),
+                "successes": sum(r.success for r in records),
+                "seeds": seeds,
+                "seconds": round(secs, 1),
+            }
             if factor != "clean":
                 cell.update(feature_shift(policy, env_cfg, factor, level, seeds[: args.shift_starts]))
             done["cells"].append(cell)
             out.with_suffix(".json").write_text(json.dumps(done, indent=1))
-            print(f"{name} {factor} {level}: {cell['successes']}/{cell['episodes']} "
-                  f"shift {cell.get('feature_shift', 0):.2f} action {cell.get('first_action_change', 0):.3f}",
-                  flush=True)  # fmt: skip
+            print(
+                f"{name} {factor} {level}: {cell['successes']}/{cell['episodes']} "
+                f"shift {cell.get('feature_shift', 0):.2f} action {cell.get('first_action_change', 0):.3f}",
+                flush=True,
+            )
     write_table_and_plot(done["cells"], out)
 
 

@@ -104,8 +104,14 @@ def main() -> None:
         if not todo:
             continue
         t0 = time.perf_counter()
-        full = collect_demos(task, n=max(args.demos), camera="corner4", image_size=args.image_size,
-                             render_profile=args.render_profile, horizon=horizon)  # fmt: skip
+        full = collect_demos(
+            task,
+            n=max(args.demos),
+            camera="corner4",
+            image_size=args.image_size,
+            render_profile=args.render_profile,
+            horizon=horizon,
+        )
         collect_s = time.perf_counter() - t0
         attempted = full.manifest["attempted"]
         keep_rate = sum(v == "kept" for v in attempted.values()) / len(attempted)
@@ -121,15 +127,34 @@ def main() -> None:
             env = cfg.env_config(task=task, image_size=args.image_size, render_profile=args.render_profile)
             records, secs = evaluate(policy, env, dev_seeds, num_envs=args.num_envs)
             succ = [bool(r.success) for r in records]
-            save(dict(task=task, kind="bc", demos=d, pvr=pvr, method=args.method, success=float(np.mean(succ)),
-                      per_episode=succ, episode_seeds=dev_seeds, steps=[int(r.steps) for r in records], keep_rate=keep_rate,
-                      attempts=len(attempted), demo_steps=[e["steps"] for e in demos.manifest["episodes"]],
-                      train_loss=stats["train_loss"], val_loss=stats["val_loss"],
-                      collect_s=collect_s, extract_s=extract_s, train_s=stats["train_seconds"], eval_s=secs))  # fmt: skip
-            print(f"{task} {d} demos {pvr} {args.method}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate "
-                  f"{keep_rate:.0%}, train {stats['train_loss']:.4f} val {stats['val_loss']:.4f}; collect "
-                  f"{collect_s:.0f} s, extract {extract_s:.0f} s, train {stats['train_seconds']:.0f} s, eval {secs:.0f} s",
-                  flush=True)  # fmt: skip
+            save(
+                dict(
+                    task=task,
+                    kind="bc",
+                    demos=d,
+                    pvr=pvr,
+                    method=args.method,
+                    success=float(np.mean(succ)),
+                    per_episode=succ,
+                    episode_seeds=dev_seeds,
+                    steps=[int(r.steps) for r in records],
+                    keep_rate=keep_rate,
+                    attempts=len(attempted),
+                    demo_steps=[e["steps"] for e in demos.manifest["episodes"]],
+                    train_loss=stats["train_loss"],
+                    val_loss=stats["val_loss"],
+                    collect_s=collect_s,
+                    extract_s=extract_s,
+                    train_s=stats["train_seconds"],
+                    eval_s=secs,
+                )
+            )
+            print(
+                f"{task} {d} demos {pvr} {args.method}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate "
+                f"{keep_rate:.0%}, train {stats['train_loss']:.4f} val {stats['val_loss']:.4f}; collect "
+                f"{collect_s:.0f} s, extract {extract_s:.0f} s, train {stats['train_seconds']:.0f} s, eval {secs:.0f} s",
+                flush=True,
+            )
             collect_s = 0.0  # charged once per task
             caches[pvr] = (cache, 0.0)  # and extraction once per PVR
     print_table(rows, tasks, args.demos)
@@ -150,8 +175,10 @@ def print_table(rows: list[dict], tasks: list[str], demo_counts: list[int]) -> N
         bc = [by.get((t, "bc", d)) for d in demo_counts]
         keep = next((b["keep_rate"] for b in bc if b), None)
         cells = " | ".join("-" if b is None else f"{b['success']:.0%}" for b in bc)
-        print(f"| {t} | {'-' if e is None else format(e['success'], '.0%')} | "
-              f"{'-' if keep is None else format(keep, '.0%')} | {cells} |")  # fmt: skip
+        print(
+            f"| {t} | {'-' if e is None else format(e['success'], '.0%')} | "
+            f"{'-' if keep is None else format(keep, '.0%')} | {cells} |"
+        )
 
 
 def print_pvr_differences(rows: list[dict], tasks: list[str], demos: int, pvrs: list[str]) -> None:

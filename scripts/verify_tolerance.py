@@ -43,8 +43,18 @@ def main() -> None:
             print(
                 f"{task} {method_name} s{seed} {c.name} ({args.profile}): {sum(r.success for r in recs)}/{len(recs)} in {secs:.0f} s"
             )
-            rerun += [{"task": task, "method": method_name, "seed": seed, "condition": c.name,
-                       "episode_seed": r.episode_seed, "success": r.success, "steps": r.steps} for r in recs]  # fmt: skip
+            rerun += [
+                {
+                    "task": task,
+                    "method": method_name,
+                    "seed": seed,
+                    "condition": c.name,
+                    "episode_seed": r.episode_seed,
+                    "success": r.success,
+                    "steps": r.steps,
+                }
+                for r in recs
+            ]
     print(compare(rerun, records).format())
 
 

@@ -81,16 +81,29 @@ def test_a_saved_afa_policy_loads_and_acts_as_the_reference_form(tmp_path):
     policy = make_policy(space, cfg)
     afa = policy.features_extractor.afa
     assert sorted(n for n, _ in afa.named_parameters()) == [
-        "key.bias", "key.weight", "norm.bias", "norm.weight", "out.bias", "out.weight", "query", "value.bias",
+        "key.bias",
+        "key.weight",
+        "norm.bias",
+        "norm.weight",
+        "out.bias",
+        "out.weight",
+        "query",
+        "value.bias",
         "value.weight",
-    ]  # fmt: skip
+    ]
     with torch.no_grad():
         for p in policy.parameters():
             p.add_(torch.randn_like(p) * 0.1)
     save_policy(tmp_path, policy, cfg)
     loaded, _, _ = load_policy(tmp_path)
-    obs = {k: torch.as_tensor(np.stack([space[k].sample() * 0 + np.random.default_rng(i).normal(size=space[k].shape)
-                                         for i in range(6)]).astype(np.float32)) for k in space.spaces}  # fmt: skip
+    obs = {
+        k: torch.as_tensor(
+            np.stack(
+                [space[k].sample() * 0 + np.random.default_rng(i).normal(size=space[k].shape) for i in range(6)]
+            ).astype(np.float32)
+        )
+        for k in space.spaces
+    }
     with torch.no_grad():
         fast = loaded.get_distribution(obs).distribution.mean
         extractor = loaded.features_extractor

@@ -20,8 +20,17 @@ def _records(rates, episodes=10, seeds=(0, 1, 2), tasks=("A", "B"), condition="c
         for t in tasks:
             for s in seeds:
                 for e in range(episodes):
-                    out.append({"task": t, "method": method, "seed": s, "condition": condition,
-                                "episode_seed": 10_000 * s + e, "success": e < round(rate * episodes), "steps": 10})  # fmt: skip
+                    out.append(
+                        {
+                            "task": t,
+                            "method": method,
+                            "seed": s,
+                            "condition": condition,
+                            "episode_seed": 10_000 * s + e,
+                            "success": e < round(rate * episodes),
+                            "steps": 10,
+                        }
+                    )
     return out
 
 
@@ -105,7 +114,7 @@ def test_smoke_suite_runs_end_to_end(smoke_run):
 
 
 def test_killed_run_resumes_without_loss_or_duplicates(smoke_run):
-    from pvr_gym.bench import run_job
+    from pvr_gym.bench import Job, run_job
 
     out, summary, _ = smoke_run
     suite = get_suite("smoke")
@@ -113,12 +122,12 @@ def test_killed_run_resumes_without_loss_or_duplicates(smoke_run):
     lines = log.read_text().splitlines()
     log.write_text("\n".join(lines[:-3]) + "\n" + lines[-3][: len(lines[-3]) // 2])  # a kill mid-write
     task, method, seed = suite.tasks[0], suite.methods[-1], suite.seeds[0]
-    evaluated = run_job(suite, task, method, seed, out)
+    evaluated = run_job(Job(suite, task, method, seed, out))
     assert evaluated == 3  # only what was lost; the trained policy is reused, not retrained
     records = read_records(log)
     keys = [(r["task"], r["method"], r["seed"], r["condition"], r["episode_seed"]) for r in records]
     assert len(keys) == len(set(keys)) == len(summary["records"])
-    assert run_job(suite, task, method, seed, out) == 0  # finished parts are never recomputed
+    assert run_job(Job(suite, task, method, seed, out)) == 0  # finished parts are never recomputed
 
 
 def test_results_folder_from_another_suite_is_refused(smoke_run):
@@ -304,12 +313,21 @@ def test_causal_transformer_methods_train_one_multitask_model_per_seed(tmp_path,
     import torch
 
     from pvr_gym.baselines.transformer import load_transformer
-    from pvr_gym.bench import run_job, run_suite
+    from pvr_gym.bench import Job, run_job, run_suite
     from pvr_gym.bench.suites import Method
 
     monkeypatch.setenv("PVR_GYM_HOME", str(tmp_path / "home"))
-    suite = dataclasses.replace(get_suite("ct"), tasks=("DrawerOpen", "ButtonPressWall"), demos=2, seeds=(0,),
-                                episodes=1, image_size=64, horizon=100, n_batches=15, num_envs=2)  # fmt: skip
+    suite = dataclasses.replace(
+        get_suite("ct"),
+        tasks=("DrawerOpen", "ButtonPressWall"),
+        demos=2,
+        seeds=(0,),
+        episodes=1,
+        image_size=64,
+        horizon=100,
+        n_batches=15,
+        num_envs=2,
+    )
     out = tmp_path / "ct"
     summary = run_suite(suite, out)
     assert {(r["task"], r["method"]) for r in summary["records"]} == {
@@ -326,7 +344,7 @@ def test_causal_transformer_methods_train_one_multitask_model_per_seed(tmp_path,
     torch.testing.assert_close(model(x), again(x))
     stamp = (out / models[0] / "model.pt").stat().st_mtime_ns
     (out / "results.jsonl").write_text("")  # lose every record: the jobs re-evaluate, the models are reused
-    assert run_job(suite, "ButtonPressWall", Method("ct", "te"), 0, out) == 1
+    assert run_job(Job(suite, "ButtonPressWall", Method("ct", "te"), 0, out)) == 1
     assert (out / models[0] / "model.pt").stat().st_mtime_ns == stamp
     (out / "bc").mkdir()
     (out / "bc" / "policy.json").write_text(json.dumps({"train": {}}))  # what save_policy writes for BC
@@ -339,9 +357,16 @@ def test_factor_aggregates_pool_severities_and_pair_methods_by_hand():
     from pvr_gym.bench.stats import summarize
 
     rng = np.random.default_rng(0)
-    p = {("global+te", "clean"): 0.7, ("afa+te", "clean"): 0.7, ("global+te", "texture-2"): 0.2,
-         ("afa+te", "texture-2"): 0.4, ("global+te", "texture-4"): 0.0, ("afa+te", "texture-4"): 0.3,
-         ("global+te", "light-3"): 0.5, ("afa+te", "light-3"): 0.5}  # fmt: skip
+    p = {
+        ("global+te", "clean"): 0.7,
+        ("afa+te", "clean"): 0.7,
+        ("global+te", "texture-2"): 0.2,
+        ("afa+te", "texture-2"): 0.4,
+        ("global+te", "texture-4"): 0.0,
+        ("afa+te", "texture-4"): 0.3,
+        ("global+te", "light-3"): 0.5,
+        ("afa+te", "light-3"): 0.5,
+    }
     records, success = [], {}
     for (method, condition), rate in p.items():
         for task in ("A", "B"):
@@ -349,8 +374,17 @@ def test_factor_aggregates_pool_severities_and_pair_methods_by_hand():
                 for e in range(10):
                     ok = bool(rng.uniform() < rate)
                     success.setdefault((method, condition), []).append(ok)
-                    records.append({"task": task, "method": method, "seed": seed, "condition": condition,
-                                    "episode_seed": 10_000 * seed + e, "success": ok, "steps": 1})  # fmt: skip
+                    records.append(
+                        {
+                            "task": task,
+                            "method": method,
+                            "seed": seed,
+                            "condition": condition,
+                            "episode_seed": 10_000 * seed + e,
+                            "success": ok,
+                            "steps": 1,
+                        }
+                    )
     out = summarize(records, reps=500)["factors"]
     assert set(out) == {"texture", "light", "perturbed"}
     assert out["texture"]["conditions"] == ["texture-2", "texture-4"]
@@ -382,10 +416,15 @@ def test_a_second_writer_is_refused_and_a_killed_ones_lock_does_not_block(tmp_pa
 
     out = tmp_path / "run"
     holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from pvr_gym.bench.lock import writer_lock\n"
-         f"with writer_lock({str(out / 'results.jsonl')!r}):\n    print('held', flush=True); time.sleep(120)"],
-        stdout=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from pvr_gym.bench.lock import writer_lock\n"
+            f"with writer_lock({str(out / 'results.jsonl')!r}):\n    print('held', flush=True); time.sleep(120)",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(FolderInUseError, match=rf"is being written by another run \(pid {holder.pid} on host "):
@@ -436,8 +475,25 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
         victim["condition"],
         victim["episode_seed"],
     )
-    assert main(["leaderboard", "verify", str(sub_forged), "--jobs", "2", "--episodes", "2", "--seed", "3",
-                 "--workdir", str(work), "--no-record"]) == 1  # fmt: skip
+    assert (
+        main(
+            [
+                "leaderboard",
+                "verify",
+                str(sub_forged),
+                "--jobs",
+                "2",
+                "--episodes",
+                "2",
+                "--seed",
+                "3",
+                "--workdir",
+                str(work),
+                "--no-record",
+            ]
+        )
+        == 1
+    )
     assert f"episode {victim['episode_seed']}" in capsys.readouterr().out
 
     # The board shows each verification; a refuted submission is listed and not ranked.

@@ -143,8 +143,12 @@ def test_bootstrap_intervals_agree_with_rliable_with_several_episodes_per_run():
     rng = np.random.default_rng(11)
     tasks, seeds, episodes = 3, 10, 8
     runs = (rng.random((tasks, seeds)) < 0.5).astype(float)
-    table = ScoreTable([f"t{i}" for i in range(tasks)], list(range(seeds)), episodes,
-                       {("a", "clean"): np.repeat(runs[..., None], episodes, axis=-1)})  # fmt: skip
+    table = ScoreTable(
+        [f"t{i}" for i in range(tasks)],
+        list(range(seeds)),
+        episodes,
+        {("a", "clean"): np.repeat(runs[..., None], episodes, axis=-1)},
+    )
     _, lo, hi = table.aggregate("a", "clean", reps=20_000)["mean"]
     _, ci = rliable_library.get_interval_estimates(
         {"a": runs.T}, lambda s: np.array([rliable_metrics.aggregate_mean(s)]), reps=20_000
@@ -179,8 +183,12 @@ def test_summary_and_board_columns_equal_values_computed_by_hand(tmp_path):
     (clean_diff,) = [d for d in summary["differences"] if d["condition"] == "clean"]
     assert (clean_diff["a"], clean_diff["b"]) == ("global", "global+te")
     assert clean_diff["mean_diff"][0] == pytest.approx(even - 1.0)
-    data = {"pvr": {"name": "hand", "weights_sha256": None}, "suite": {"name": "smoke", "version": suite.version},
-            "machine": {"device": "cpu"}, "records": records}  # fmt: skip
+    data = {
+        "pvr": {"name": "hand", "weights_sha256": None},
+        "suite": {"name": "smoke", "version": suite.version},
+        "machine": {"device": "cpu"},
+        "records": records,
+    }
     (row,) = leaderboard._rows([(tmp_path / "hand.json", data)])
     assert row["clean"][0] == pytest.approx(1.0)  # the TE method's
     assert row["perturbed"][0] == pytest.approx(even)

@@ -14,9 +14,11 @@ def test_device_check_dry_run_completes_and_writes_one_folder(tmp_path):
     venv = Path(sys.executable).parent.parent
     proc = subprocess.run(
         ["bash", str(ROOT / "scripts" / "device-check.sh"), "--dry-run", "--out", str(out)],
-        capture_output=True, text=True, timeout=300, env={"PATH": "/usr/bin:/bin", "PVR_GYM_VENV": str(venv),
-                                                          "HOME": str(tmp_path)},
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"PATH": "/usr/bin:/bin", "PVR_GYM_VENV": str(venv), "HOME": str(tmp_path)},
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     summary = (out / "summary.md").read_text()
     steps = [line.split("\t") for line in (out / "steps.tsv").read_text().splitlines()]

@@ -135,9 +135,19 @@ def test_page_in_a_headless_browser(tmp_path, board):
     other["pvr"]["name"] = "other-pvr"
     leaderboard.submit(_write(tmp_path, other, "other.json"), root=board)
     leaderboard.build(root=board)
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             f"--user-data-dir={tmp_path / 'profile'}", "--enable-logging=stderr", "--v=0"]  # fmt: skip
+    flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--enable-logging=stderr",
+        "--v=0",
+    ]
     url = (board / "index.html").as_uri()
     dom = subprocess.run([chromium, *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120)
     assert 'data-rows="2"' in dom.stdout, dom.stderr[-2000:]  # the page's script ran and counted the rows

@@ -290,8 +290,9 @@ def test_standardization_is_stored_in_the_policy_and_applied_in_predict(tmp_path
     cfg = TrainConfig(head="global", n_batches=50, batch_size=32, net_arch=(32,), standardize=True)
     policy, stats = train_bc(demos, cache, cfg)
     (std,) = [m for m in policy.modules() if isinstance(m, InputStandardizer)]
-    train_rows = np.concatenate([np.asarray(cache.global_[cache.episode_slice(i)], np.float32)[:40]
-                                 for i in stats["train_episodes"]])  # fmt: skip
+    train_rows = np.concatenate(
+        [np.asarray(cache.global_[cache.episode_slice(i)], np.float32)[:40] for i in stats["train_episodes"]]
+    )
     np.testing.assert_allclose(std.mean_pvr.numpy(), train_rows.mean(0), rtol=1e-3, atol=1e-2)
     np.testing.assert_allclose(std.std_pvr.numpy(), train_rows.std(0), rtol=1e-3)
     obs = {"pvr": train_rows[:5], "proprio": np.zeros((5, 4), np.float32)}
@@ -338,8 +339,15 @@ def test_end_to_end_collect_extract_train_rollout(demos, encoder, cache_root, he
     from pvr_gym.baselines.heads import needs_tokens
 
     cache = extract_features(demos, encoder, tokens=needs_tokens(head), root=cache_root)
-    cfg = TrainConfig(head=head, temporal=temporal, n_batches=30, batch_size=32, horizon=20, net_arch=(64,),
-                      head_kwargs={"embed_dim": 32} if head == "afa" else {})  # fmt: skip
+    cfg = TrainConfig(
+        head=head,
+        temporal=temporal,
+        n_batches=30,
+        batch_size=32,
+        horizon=20,
+        net_arch=(64,),
+        head_kwargs={"embed_dim": 32} if head == "afa" else {},
+    )
     frozen = {k: v.clone() for k, v in encoder.state_dict().items()}
     trained, stats = train_bc(demos, cache, cfg)
     assert all(torch.equal(v, encoder.state_dict()[k]) for k, v in frozen.items())  # the PVR stays frozen
@@ -430,9 +438,28 @@ def test_train_cli_fits_one_causal_transformer_over_several_tasks(demos, demo_ro
     from pvr_gym.cli import main
 
     out = tmp_path / "ct"
-    argv = ["train", "--head", "ct", "--te", "--task", "DrawerOpen,ButtonPressWall", "--n", "2", "--size", "64",
-            "--render-profile", "fast", "--root", str(demo_root), "--batches", "5", "--episodes", "1",
-            "--out", str(out)]  # fmt: skip
+    argv = [
+        "train",
+        "--head",
+        "ct",
+        "--te",
+        "--task",
+        "DrawerOpen,ButtonPressWall",
+        "--n",
+        "2",
+        "--size",
+        "64",
+        "--render-profile",
+        "fast",
+        "--root",
+        str(demo_root),
+        "--batches",
+        "5",
+        "--episodes",
+        "1",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "trained ct (te)" in printed and "2 task(s)" in printed
@@ -451,8 +478,15 @@ def test_attention_strip_of_an_afa_policy_clean_and_perturbed(demos, encoder, ca
     from pvr_gym.cli import main
 
     cache = extract_features(demos, encoder, tokens=True, root=cache_root)
-    cfg = TrainConfig(head="afa", temporal="te", n_batches=3, batch_size=16, horizon=12, net_arch=(16,),
-                      head_kwargs={"embed_dim": 16, "num_heads": 2})  # fmt: skip
+    cfg = TrainConfig(
+        head="afa",
+        temporal="te",
+        n_batches=3,
+        batch_size=16,
+        horizon=12,
+        net_arch=(16,),
+        head_kwargs={"embed_dim": 16, "num_heads": 2},
+    )
     policy, _ = train_bc(demos, cache, cfg)
     env_cfg = cfg.env_config(**DEMO, pvr="efficientnet-lite2")
     save_policy(tmp_path / "afa", policy, cfg, {"env": env_cfg.to_dict()})
@@ -463,8 +497,26 @@ def test_attention_strip_of_an_afa_policy_clean_and_perturbed(demos, encoder, ca
     np.testing.assert_allclose(clean.attention[0].sum((1, 2)), 1.0, atol=1e-5)
     assert clean.frames[0].shape == (64, 64, 3) and not np.array_equal(clean.frames[0], perturbed.frames[0])
     out = tmp_path / "strip.png"
-    assert main(["attention", "--policy", str(tmp_path / "afa"), "--task", "DrawerOpen", "--episode-seed", "3",
-                 "--perturbation", "texture", "--frames", "2", "--out", str(out)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "attention",
+                "--policy",
+                str(tmp_path / "afa"),
+                "--task",
+                "DrawerOpen",
+                "--episode-seed",
+                "3",
+                "--perturbation",
+                "texture",
+                "--frames",
+                "2",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert out.stat().st_size > 5_000 and "texture: steps" in capsys.readouterr().out
     global_cfg = dataclasses.replace(cfg, head="global", head_kwargs={})
     save_policy(tmp_path / "global", train_bc(demos, cache, global_cfg)[0], global_cfg)

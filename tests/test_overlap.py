@@ -35,8 +35,10 @@ def test_alternating_groups_observe_what_single_envs_observe(encoder):
     autoreset every sub-env's observation still equals the single env's for the same seed."""
     cfg = PVREnvConfig.from_kwargs(**OPTS)
     groups = [PVRVectorEnv(cfg, 1, encoder=encoder), PVRVectorEnv(cfg, 2, encoder=encoder)]
-    singles = [gym.make("PVR-DrawerOpen-TE-v0", **{k: v for k, v in OPTS.items() if k not in ("task", "temporal")})
-               for _ in range(3)]  # fmt: skip
+    singles = [
+        gym.make("PVR-DrawerOpen-TE-v0", **{k: v for k, v in OPTS.items() if k not in ("task", "temporal")})
+        for _ in range(3)
+    ]
     seeds = [[7], [20, 21]]
     obs = [g.reset(seed=s)[0] for g, s in zip(groups, seeds, strict=True)]
     single_obs = [env.reset(seed=s)[0] for env, s in zip(singles, [7, 20, 21], strict=True)]

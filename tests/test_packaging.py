@@ -63,8 +63,12 @@ def test_installed_wheel_runs_envs_and_validates_the_committed_submissions(insta
     _, site = installed_wheel
     where = subprocess.run(
         [sys.executable, "-c", "import pvr_gym; print(pvr_gym.__file__)"],
-        cwd=site.parent, env={**os.environ, "PYTHONPATH": str(site)}, capture_output=True, text=True, check=True,
-    ).stdout  # fmt: skip
+        cwd=site.parent,
+        env={**os.environ, "PYTHONPATH": str(site)},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert where.startswith(str(site)), where  # the wheel, not the checkout
     envs = _run_installed(site, "envs")
     assert envs.returncode == 0 and "PVR-BinPicking-TE-v0" in envs.stdout, envs.stderr

@@ -233,8 +233,9 @@ def test_severities_grow_from_near_clean_to_severe(name):
     """Severity k moves the frame further from the clean one than severity k - 2 (one start, fast profile)."""
     frames = {}
     for level in (None, "1", "3", "5"):
-        env = MetaWorldPixelEnv("BinPicking", render_profile="fast", perturbation=None if level is None else name,
-                                level=level or "medium")  # fmt: skip
+        env = MetaWorldPixelEnv(
+            "BinPicking", render_profile="fast", perturbation=None if level is None else name, level=level or "medium"
+        )
         obs, info = env.reset(seed=590_001)
         frames[level] = obs["image"].astype(float)
         if level is not None:

@@ -183,8 +183,21 @@ def test_torch_imports_after_software_gl_without_crashing():
     assert out.returncode == 0 and out.stdout.strip().endswith("ok"), out.stderr[-2000:]
 
 
-@pytest.mark.parametrize("task", ["Assembly", "CoffeePull", "ButtonPressWall", "PickPlaceWall", "BinPicking",
-                                  "DrawerOpen", "PegInsertSide", "ShelfPlace", "Disassemble", "BoxClose"])  # fmt: skip
+@pytest.mark.parametrize(
+    "task",
+    [
+        "Assembly",
+        "CoffeePull",
+        "ButtonPressWall",
+        "PickPlaceWall",
+        "BinPicking",
+        "DrawerOpen",
+        "PegInsertSide",
+        "ShelfPlace",
+        "Disassemble",
+        "BoxClose",
+    ],
+)
 def test_scripted_expert_succeeds_on_every_paper_task(task):
     # Regression: MetaWorld clips states to an observation space cached while the goal was hidden,
     # which zeroed the goal and made goal-reading experts (peg-insert-side) fail every episode.

@@ -60,8 +60,21 @@ def test_probe_command_on_real_demos_and_random_weights(tmp_path, capsys):
     from pvr_gym.cli import main
 
     out = tmp_path / "probe"
-    args = ["probe", "--task", "DrawerOpen", "--pvr", "efficientnet-lite2,random-efficientnet-lite2",
-            "--demos", "3", "--held-out", "1", "--out", str(out), "--image-size", "64"]  # fmt: skip
+    args = [
+        "probe",
+        "--task",
+        "DrawerOpen",
+        "--pvr",
+        "efficientnet-lite2,random-efficientnet-lite2",
+        "--demos",
+        "3",
+        "--held-out",
+        "1",
+        "--out",
+        str(out),
+        "--image-size",
+        "64",
+    ]
     assert main(args) == 0
     result = json.loads((out / "probe.json").read_text())
     assert set(result["scores"]) == {"efficientnet-lite2", "random-efficientnet-lite2"}

@@ -248,8 +248,18 @@ def test_benchmark_runs_a_video_pvr_and_records_its_inference_time(tiny_video_pv
     from pvr_gym.bench import get_suite, run_suite, tables
 
     monkeypatch.setenv("PVR_GYM_HOME", str(tmp_path / "home"))
-    suite = dataclasses.replace(get_suite("video"), tasks=("DrawerOpen",), demos=2, seeds=(0,), episodes=2,
-                                image_size=64, render_profile="fast", horizon=100, n_batches=10, batch_size=32)  # fmt: skip
+    suite = dataclasses.replace(
+        get_suite("video"),
+        tasks=("DrawerOpen",),
+        demos=2,
+        seeds=(0,),
+        episodes=2,
+        image_size=64,
+        render_profile="fast",
+        horizon=100,
+        n_batches=10,
+        batch_size=32,
+    )
     summary = run_suite(suite, tmp_path / "video", pvr=tiny_video_pvr.name)
     assert {r["method"] for r in summary["records"]} == {"global", "global+te"} and len(summary["records"]) == 4
     assert summary["pvr"]["name"] == tiny_video_pvr.name and summary["inference_ms_per_step"] > 0

@@ -189,9 +189,13 @@ def test_the_named_way_out_exists_at_gym_make(tmp_path, pvr_home):
     path = _hostile(tmp_path / "moco_v2_800ep_pretrain.pth.tar", _Call(pathlib.Path.touch, marker))
     with pytest.raises(KeyError):  # unpickled (the opt-in is accepted), then refused: the small test network
         gym.make(
-            "PVR-BinPicking-v0", pvr="mocov2-rn50", pvr_weights=str(path), allow_custom_weights=True,
-            allow_unsafe_pickle=True, runtime="torch",
-        )  # fmt: skip
+            "PVR-BinPicking-v0",
+            pvr="mocov2-rn50",
+            pvr_weights=str(path),
+            allow_custom_weights=True,
+            allow_unsafe_pickle=True,
+            runtime="torch",
+        )
     assert marker.exists()  # the explicit opt-in did what it says
 
 

@@ -377,10 +377,7 @@ def test_wrong_layout_is_refused_with_the_keys(tmp_path):
 def test_every_paper_pvr_is_registered_with_its_paper_name():
     names = {s.paper_name for s in encoders.list() if s.paper_name and s.family != "video"}
     assert {s.paper_name for s in encoders.list() if s.family == "video"} == {"TimeSformer", "VideoMAE", "ViViT"}
-    assert names == {
-        "DINOv2", "DINOv1", "MAE", "CLIP", "ViT", "iBot", "VC1",
-        "MoCov2", "SWAV", "VIP", "DenseCL", "R3M", "VFS", "VICRegL",
-    }  # fmt: skip
+    assert names == set("DINOv2 DINOv1 MAE CLIP ViT iBot VC1 MoCov2 SWAV VIP DenseCL R3M VFS VICRegL".split())
     for spec in encoders.list():
         if not spec.random_weights:
             assert spec.weights is not None and spec.weights.filename

@@ -1,6 +1,6 @@
 """The benchmark: protocol suites, running them (locally or on Ray), statistics, reports."""
 
-from .jobs import prepare_task, read_records, run_job
+from .jobs import Job, prepare_task, read_records, run_job
 from .report import compare_folders, plots, report, tables
 from .runner import finalize, run_suite
 from .stats import ScoreTable, iqm, prob_improvement, summarize
@@ -9,6 +9,7 @@ from .suites import SUITES, Condition, Method, Suite, get_suite
 __all__ = [
     "SUITES",
     "Condition",
+    "Job",
     "Method",
     "ScoreTable",
     "Suite",

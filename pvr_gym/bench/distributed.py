@@ -39,11 +39,11 @@ def _job(
     dtype: str | None = None,
     runtime: str | None = None,
 ) -> dict[str, float]:
-    from .jobs import run_job
+    from .jobs import Job, run_job
 
     timings: dict[str, float] = {}
-    run_job(suite, task, method, seed, out, pvr, device, timings, log_name=f"{task}-{method.name}-s{seed}",
-            dtype=dtype, runtime=runtime)  # fmt: skip
+    log_name = f"{task}-{method.name}-s{seed}"
+    run_job(Job(suite, task, method, seed, out, pvr, device, dtype, runtime, log_name), timings=timings)
     return timings
 
 

@@ -11,6 +11,7 @@ Results folder::
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
@@ -200,9 +201,19 @@ def prepare_task(
     if tracker is not None:
         tracker.begin("prepare")
         tracker.say(f"prepare {task}: {suite.demos} demos, features ({encoder.name}, {encoder.dtype_name})")
-    demos = _timed(timings, "collect", lambda: collect_demos(
-        task, n=suite.demos, camera=suite.camera, image_size=suite.image_size,
-        render_profile=suite.render_profile, horizon=horizon, progress=on_demo))  # fmt: skip
+    demos = _timed(
+        timings,
+        "collect",
+        lambda: collect_demos(
+            task,
+            n=suite.demos,
+            camera=suite.camera,
+            image_size=suite.image_size,
+            render_profile=suite.render_profile,
+            horizon=horizon,
+            progress=on_demo,
+        ),
+    )
     tokens = any(m.needs_tokens for m in suite.methods)
     cache = _timed(timings, "extract", lambda: extract_features(demos, encoder, tokens=tokens, progress=on_features))
     if tracker is not None:
@@ -211,30 +222,55 @@ def prepare_task(
     return demos, cache
 
 
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One (task, method, seed) job of a suite, and where and how it runs.
+
+    >>> from pvr_gym.bench import SUITES
+    >>> quick = SUITES["quick"]
+    >>> job = Job(quick, "BinPicking", quick.method("global+te"), seed=0, out="results/quick-efficientnet-lite2")
+    >>> job.label
+    'BinPicking global+te s0'
+    """
+
+    suite: Suite
+    task: str
+    method: Method
+    seed: int
+    out: str | Path
+    pvr: str = DEFAULT_PVR
+    device: str = "cpu"
+    dtype: str | None = None  # the suite's unless given (bf16 on a GPU)
+    runtime: str | None = None  # the suite's unless given
+    log_name: str | None = None  # jobs/<log_name>.jsonl instead of results.jsonl (a distributed job)
+
+    @property
+    def label(self) -> str:
+        return f"{self.task} {self.method.name} s{self.seed}"
+
+
 def run_job(
-    suite: Suite,
-    task: str,
-    method: Method,
-    seed: int,
-    out: str | Path,
-    pvr: str = DEFAULT_PVR,
-    device: str = "cpu",
+    job: Job,
+    *,
     timings: dict[str, float] | None = None,
     progress: Callable[[str], None] | None = None,
-    log_name: str | None = None,
     tracker: SuiteProgress | None = None,
     prepared: Callable[[str], tuple] | None = None,
-    dtype: str | None = None,
-    runtime: str | None = None,
     episode_seeds: Collection[int] | None = None,
 ) -> int:
-    """One (task, method, seed) job: demos and features from the caches (or ``prepared(task)``), train
-    (unless done), evaluate every condition's missing episodes. Returns how many episodes it
-    evaluated (only ``episode_seeds`` of the suite's, when given: a verifier's sample). Safe to rerun;
-    refused (:class:`~pvr_gym.bench.lock.FolderInUseError`) while another process writes the same log."""
-    with writer_lock(results_log(out, log_name)):
-        return _run_job(suite, task, method, seed, out, pvr, device, timings, progress, log_name, tracker, prepared,
-                        dtype, runtime, episode_seeds)  # fmt: skip
+    """Run ``job``: demos and features from the caches (or ``prepared(task)``), train (unless done),
+    evaluate every condition's missing episodes. Returns how many episodes it evaluated (only
+    ``episode_seeds`` of the suite's, when given: a verifier's sample). ``timings`` accumulates each
+    stage's seconds; ``progress`` and ``tracker`` get its progress lines. Safe to rerun; refused
+    (:class:`~pvr_gym.bench.lock.FolderInUseError`) while another process writes the same log."""
+    with writer_lock(results_log(job.out, job.log_name)):
+        dtype = job.dtype or job.suite.dtype
+        enc = load_suite_encoder(job.suite, job.pvr, job.device, dtype, job.runtime)
+        results = ResultsFolder(
+            job.out, job.suite, job.pvr, enc.weights_sha256, job.device, job.log_name, dtype=dtype, runtime=enc.runtime
+        )
+        run = _JobRun(job, results, enc, dtype, timings if timings is not None else {}, progress, tracker, prepared)
+        return run.run(episode_seeds)
 
 
 def results_log(out: str | Path, log_name: str | None = None) -> Path:
@@ -242,145 +278,184 @@ def results_log(out: str | Path, log_name: str | None = None) -> Path:
     return Path(out) / "jobs" / f"{log_name}.jsonl" if log_name else Path(out) / "results.jsonl"
 
 
-def _run_job(suite, task, method, seed, out, pvr, device, timings, progress, log_name, tracker, prepared, dtype,
-             runtime, episode_seeds) -> int:  # fmt: skip
-    from ..baselines import TrainConfig, load_policy
-    from ..baselines.bc import is_saved_policy
-    from ..baselines.fit import fit_bc
+@dataclasses.dataclass
+class _JobRun:
+    """A job while it runs: its results folder, its encoder and the observers of its progress."""
 
-    timings = timings if timings is not None else {}
-    say = progress or (lambda _m: None)
-    dtype = dtype or suite.dtype  # the suite's, unless overridden (bf16 on a GPU)
-    enc = load_suite_encoder(suite, pvr, device, dtype, runtime)
-    results = ResultsFolder(out, suite, pvr, enc.weights_sha256, device, log_name, dtype=dtype, runtime=enc.runtime)
-    horizon = suite.horizon_for(task)
-    todo = [
-        (c, s)
-        for c in suite.conditions
-        for s in suite.episode_seeds(seed)
-        if (task, method.name, seed, c.name, s) not in results.done and (episode_seeds is None or s in episode_seeds)
-    ]
-    if not todo:
-        return 0
+    job: Job
+    results: ResultsFolder
+    enc: Any
+    dtype: str
+    timings: dict[str, float]
+    progress: Callable[[str], None] | None
+    tracker: SuiteProgress | None
+    prepared: Callable[[str], tuple] | None
 
-    if method.multitask:
-        policy, env_base = _multitask_policy(suite, task, method, seed, results, enc, pvr, device, timings,
-                                             say, tracker, prepared)  # fmt: skip
-        return _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker)
-    demos, cache = prepared(task) if prepared is not None else prepare_task(suite, task, enc, timings, tracker)
-    cfg = TrainConfig(head=method.head, temporal=method.temporal, horizon=horizon, n_batches=suite.n_batches,
-                      batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])), seed=seed)  # fmt: skip
-    env_base = cfg.env_config(task=task, pvr=pvr, device=device, dtype=dtype, runtime=enc.runtime, camera=suite.camera,
-                              image_size=suite.image_size, render_profile=suite.render_profile)  # fmt: skip
-    pdir = _policy_dir(results, task, method, seed)
-    label = f"{task} {method.name} s{seed}"
-    if is_saved_policy(pdir):
-        policy, _, _ = load_policy(pdir)
-        if tracker is not None:
-            tracker.skip("train")
-    else:
-        policy, _ = _train_tracked(
-            label, cfg.n_batches, f"{cfg.batch_size}", timings, say, tracker,
-            lambda on_batch: fit_bc(demos, cache, cfg, pdir, env_base, device=device, on_batch=on_batch),
-        )  # fmt: skip
-    return _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker)
+    def say(self, message: str) -> None:
+        if self.progress is not None:
+            self.progress(message)
 
+    def run(self, episode_seeds: Collection[int] | None) -> int:
+        job = self.job
+        todo = [
+            (c, s)
+            for c in job.suite.conditions
+            for s in job.suite.episode_seeds(job.seed)
+            if (job.task, job.method.name, job.seed, c.name, s) not in self.results.done
+            and (episode_seeds is None or s in episode_seeds)
+        ]
+        if not todo:
+            return 0
+        policy, env_base = self._multitask_policy() if job.method.multitask else self._task_policy()
+        return self._evaluate(policy, env_base, todo)
 
-def _multitask_policy(suite, task, method, seed, results, enc, pvr, device, timings, say, tracker, prepared):
-    """The causal transformer for ``(method, seed)``, trained once over every task of the suite (then
-    loaded by each task's job), and the env config of ``task`` that matches it."""
-    from ..baselines.bc import is_saved_policy
-    from ..baselines.fit import fit_transformer
-    from ..baselines.transformer import ChunkingAgent, CTConfig, load_transformer
+    def _prepare(self, task: str) -> tuple:
+        if self.prepared is not None:
+            return self.prepared(task)
+        return prepare_task(self.job.suite, task, self.enc, self.timings, self.tracker)
 
-    pdir = _policy_dir(results, task, method, seed)
-    horizon = suite.horizon_for(task)
-    env_options = dict(task=task, pvr=pvr, device=device, dtype=enc.dtype_name, runtime=enc.runtime, camera=suite.camera,
-                       image_size=suite.image_size, render_profile=suite.render_profile, horizon=horizon)  # fmt: skip
-    if is_saved_policy(pdir):
-        model, _ = load_transformer(pdir)
-        if tracker is not None:
-            tracker.skip("train")
-        return ChunkingAgent(model), model.cfg.env_config(**env_options)
-    sources = []
-    for t in suite.tasks:  # every task's demos: the model is trained once, over all of them
-        demos, cache = prepared(t) if prepared is not None else prepare_task(suite, t, enc, timings, tracker)
-        sources.append((demos, cache, suite.horizon_for(t)))
-    cfg = CTConfig(temporal=method.temporal, n_batches=suite.n_batches, seed=seed)
-    label = f"{method.name} s{seed} ({len(suite.tasks)} tasks)"
-    env_cfg = cfg.env_config(**env_options)
-    model, _ = _train_tracked(
-        label, cfg.n_batches, f"{cfg.batch_size} windows", timings, say, tracker,
-        lambda on_batch: fit_transformer(sources, cfg, pdir, {"tasks": list(suite.tasks), "env": env_cfg.to_dict()},
-                                         on_batch=on_batch),
-    )  # fmt: skip
-    return ChunkingAgent(model), env_cfg
-
-
-def _train_tracked(label: str, n_batches: int, batch: str, timings, say, tracker, fit):
-    """Run ``fit(on_batch)`` (a trainer returning ``(policy, stats)``) timed as the ``train`` stage, with
-    the progress lines every fit prints: start, every batch, and the train / held-out MSE at the end."""
-    say(f"train {label}")
-    if tracker is not None:
-        tracker.begin("train")
-        tracker.say(f"train {label}: {n_batches} batches of {batch}")
-
-    def on_batch(i: int, loss: float) -> None:
-        if tracker is not None:
-            tracker.say(f"train {label}: batch {i}/{n_batches}, loss {loss:.4f}", force=False)
-
-    policy, stats = _timed(timings, "train", lambda: fit(on_batch))
-    if tracker is not None:
-        tracker.end("train")
-        val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
-        tracker.say(
-            f"trained {label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
+    def _env_options(self) -> dict[str, Any]:
+        job = self.job
+        return dict(
+            task=job.task,
+            pvr=job.pvr,
+            device=job.device,
+            dtype=self.dtype,
+            runtime=self.enc.runtime,
+            camera=job.suite.camera,
+            image_size=job.suite.image_size,
+            render_profile=job.suite.render_profile,
         )
-    return policy, stats
 
+    def _task_policy(self):
+        """The job's single-task BC policy (trained unless saved) and the env config that matches it."""
+        from ..baselines import TrainConfig, load_policy
+        from ..baselines.bc import is_saved_policy
+        from ..baselines.fit import fit_bc
 
-def _evaluate_job(suite, task, method, seed, results, policy, env_base, todo, timings, say, tracker) -> int:
-    """Evaluate every condition's missing episodes of one job; records are appended as episodes end."""
-    from ..baselines import evaluate
+        job, suite = self.job, self.job.suite
+        demos, cache = self._prepare(job.task)
+        cfg = TrainConfig(
+            head=job.method.head,
+            temporal=job.method.temporal,
+            horizon=suite.horizon_for(job.task),
+            n_batches=suite.n_batches,
+            batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])),
+            seed=job.seed,
+        )
+        env_base = cfg.env_config(**self._env_options())
+        pdir = _policy_dir(self.results, job.task, job.method, job.seed)
+        if is_saved_policy(pdir):
+            policy, _, _ = load_policy(pdir)
+            if self.tracker is not None:
+                self.tracker.skip("train")
+            return policy, env_base
+        policy, _ = self._train(
+            job.label,
+            cfg.n_batches,
+            f"{cfg.batch_size}",
+            lambda on_batch: fit_bc(demos, cache, cfg, pdir, env_base, device=job.device, on_batch=on_batch),
+        )
+        return policy, env_base
 
-    label = f"{task} {method.name} s{seed}"
-    evaluated = 0
-    for condition in suite.conditions:
-        seeds = [s for c, s in todo if c == condition]
-        if not seeds:
-            continue
-        say(f"evaluate {task} {method.name} seed {seed} {condition.name}: {len(seeds)} episodes")
-        env_cfg = env_base.replace(**_condition_kwargs(condition))
+    def _multitask_policy(self):
+        """The causal transformer for ``(method, seed)``, trained once over every task of the suite (then
+        loaded by each task's job), and the env config of the job's task that matches it."""
+        from ..baselines.bc import is_saved_policy
+        from ..baselines.fit import fit_transformer
+        from ..baselines.transformer import ChunkingAgent, CTConfig, load_transformer
 
-        def log(batch, condition=condition):  # appended as each episode ends: a kill loses nothing finished
+        job, suite = self.job, self.job.suite
+        pdir = _policy_dir(self.results, job.task, job.method, job.seed)
+        env_options = {**self._env_options(), "dtype": self.enc.dtype_name, "horizon": suite.horizon_for(job.task)}
+        if is_saved_policy(pdir):
+            model, _ = load_transformer(pdir)
+            if self.tracker is not None:
+                self.tracker.skip("train")
+            return ChunkingAgent(model), model.cfg.env_config(**env_options)
+        # every task's demos: the model is trained once, over all of them
+        sources = [(*self._prepare(t), suite.horizon_for(t)) for t in suite.tasks]
+        cfg = CTConfig(temporal=job.method.temporal, n_batches=suite.n_batches, seed=job.seed)
+        env_cfg = cfg.env_config(**env_options)
+        model, _ = self._train(
+            f"{job.method.name} s{job.seed} ({len(suite.tasks)} tasks)",
+            cfg.n_batches,
+            f"{cfg.batch_size} windows",
+            lambda on_batch: fit_transformer(
+                sources, cfg, pdir, {"tasks": list(suite.tasks), "env": env_cfg.to_dict()}, on_batch=on_batch
+            ),
+        )
+        return ChunkingAgent(model), env_cfg
+
+    def _train(self, label: str, n_batches: int, batch: str, fit):
+        """Run ``fit(on_batch)`` (a trainer returning ``(policy, stats)``) timed as the ``train`` stage, with
+        the progress lines every fit prints: start, every batch, and the train / held-out MSE at the end."""
+        tracker = self.tracker
+        self.say(f"train {label}")
+        if tracker is not None:
+            tracker.begin("train")
+            tracker.say(f"train {label}: {n_batches} batches of {batch}")
+
+        def on_batch(i: int, loss: float) -> None:
             if tracker is not None:
-                tracker.episodes(f"{label} {condition.name}", batch)
-            results.append(
-                [
-                    {
-                        "task": task,
-                        "method": method.name,
-                        "seed": seed,
-                        "condition": condition.name,
-                        "episode_seed": r.episode_seed,
-                        "success": r.success,
-                        "steps": r.steps,
-                        "perturbation": r.perturbation,
-                    }  # fmt: skip
-                    for r in batch
-                ]
-            )
+                tracker.say(f"train {label}: batch {i}/{n_batches}, loss {loss:.4f}", force=False)
 
+        policy, stats = _timed(self.timings, "train", lambda: fit(on_batch))
         if tracker is not None:
-            tracker.begin("episode")
-        records, secs = _timed(timings, "evaluate", lambda env_cfg=env_cfg, seeds=seeds, log=log: evaluate(
-            policy, env_cfg, seeds, num_envs=suite.num_envs, on_records=log))  # fmt: skip
-        evaluated += len(records)
-        if tracker is not None:
-            tracker.end("episode", count=0)  # episodes were counted as they ended
-            wins = sum(r.success for r in records)
-            tracker.say(f"evaluated {label} {condition.name}: {wins}/{len(records)} successes in {secs:.0f} s")
-    return evaluated
+            tracker.end("train")
+            val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
+            tracker.say(
+                f"trained {label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
+            )
+        return policy, stats
+
+    def _evaluate(self, policy, env_base, todo) -> int:
+        """Evaluate every condition's missing episodes of the job; records are appended as episodes end."""
+        from ..baselines import evaluate
+
+        job, tracker = self.job, self.tracker
+        evaluated = 0
+        for condition in job.suite.conditions:
+            seeds = [s for c, s in todo if c == condition]
+            if not seeds:
+                continue
+            self.say(f"evaluate {job.task} {job.method.name} seed {job.seed} {condition.name}: {len(seeds)} episodes")
+            env_cfg = env_base.replace(**_condition_kwargs(condition))
+
+            def log(batch, condition=condition):  # appended as each episode ends: a kill loses nothing finished
+                if tracker is not None:
+                    tracker.episodes(f"{job.label} {condition.name}", batch)
+                self.results.append(
+                    [
+                        {
+                            "task": job.task,
+                            "method": job.method.name,
+                            "seed": job.seed,
+                            "condition": condition.name,
+                            "episode_seed": r.episode_seed,
+                            "success": r.success,
+                            "steps": r.steps,
+                            "perturbation": r.perturbation,
+                        }
+                        for r in batch
+                    ]
+                )
+
+            if tracker is not None:
+                tracker.begin("episode")
+            records, secs = _timed(
+                self.timings,
+                "evaluate",
+                lambda env_cfg=env_cfg, seeds=seeds, log=log: evaluate(
+                    policy, env_cfg, seeds, num_envs=job.suite.num_envs, on_records=log
+                ),
+            )
+            evaluated += len(records)
+            if tracker is not None:
+                tracker.end("episode", count=0)  # episodes were counted as they ended
+                wins = sum(r.success for r in records)
+                tracker.say(f"evaluated {job.label} {condition.name}: {wins}/{len(records)} successes in {secs:.0f} s")
+        return evaluated
 
 
 def _condition_kwargs(c: Condition) -> dict[str, Any]:

@@ -177,8 +177,12 @@ def compare_summaries(summaries: list[dict[str, Any]], folders: list[str | Path]
         )
     lines = ["## Paired PVR differences", ""]
     if len(versions) > 1:
-        lines += ["Suite versions are never compared with each other: " + "; ".join(
-            f"{v}: {', '.join(p)}" for v, p in versions.items()) + ".", ""]  # fmt: skip
+        lines += [
+            "Suite versions are never compared with each other: "
+            + "; ".join(f"{v}: {', '.join(p)}" for v, p in versions.items())
+            + ".",
+            "",
+        ]
     if pairs:
         lines += format_pairs(pairs)
         unresolved = [d for d in pairs if not d["resolved"]]

@@ -25,6 +25,7 @@ from ..defaults import DEFAULT_PVR
 from .jobs import (  # noqa: F401  (re-exported: the results-folder API lives in jobs)
     RESULTS_SCHEMA,
     RESULTS_SCHEMA_VERSION,
+    Job,
     ResultsFolder,
     _record_key,
     all_records,
@@ -89,8 +90,8 @@ def run_suite(
 
         with writer_lock(results_log(out)):  # the whole run: no other bench slips in between two jobs
             for task, method, seed in all_jobs:
-                run_job(suite, task, method, seed, out, pvr, device, timings, tracker=tracker,
-                        prepared=prepare, dtype=dtype, runtime=runtime)  # fmt: skip
+                job = Job(suite, task, method, seed, out, pvr, device, dtype=dtype, runtime=runtime)
+                run_job(job, timings=timings, tracker=tracker, prepared=prepare)
         tracker.say("all jobs done")
     timings["total"] = time.perf_counter() - start
     if ray_address is not None:  # the jobs ran elsewhere: load the encoder here to time it

@@ -186,7 +186,7 @@ def verify(
     from ..data.demos import package_versions
     from ..encoders.weights import pvr_gym_home
     from ..leaderboard import validate
-    from .jobs import _record_key, all_records, machine_info, run_job
+    from .jobs import Job, _record_key, all_records, machine_info, run_job
     from .reference import compare
 
     path = Path(path)
@@ -213,12 +213,23 @@ def verify(
     start = time.perf_counter()
     whole = not replays_a_subset(enc.runtime)
     if whole:
-        say(f"runtime {enc.runtime!r}: its encoder rounds differently at batch 1, so each drawn job is rerun whole "
-            "(the submission's schedule) and the drawn episodes are compared")  # fmt: skip
+        say(
+            f"runtime {enc.runtime!r}: its encoder rounds differently at batch 1, so each drawn job is rerun whole "
+            "(the submission's schedule) and the drawn episodes are compared"
+        )
     for j in sample:
-        run_job(suite, j["task"], suite.method(j["method"]), j["seed"], out, data["pvr"]["name"], device,
-                progress=say, dtype=machine.get("dtype"), runtime=enc.runtime,
-                episode_seeds=None if whole else j["episode_seeds"])  # fmt: skip
+        job = Job(
+            suite,
+            j["task"],
+            suite.method(j["method"]),
+            j["seed"],
+            out,
+            data["pvr"]["name"],
+            device,
+            dtype=machine.get("dtype"),
+            runtime=enc.runtime,
+        )
+        run_job(job, progress=say, episode_seeds=None if whole else j["episode_seeds"])
     drawn = {
         (j["task"], j["method"], j["seed"], c.name, e)
         for j in sample

@@ -50,6 +50,13 @@ def demo_set(args: argparse.Namespace, task: str | None = None):
     from ..data import collect_demos
 
     return collect_demos(
-        task or args.task, n=args.n, camera=args.camera, image_size=args.size, render_profile=args.render_profile,
-        stop=args.stop, root=args.root, progress=say, workers=getattr(args, "workers", None),
-    )  # fmt: skip
+        task or args.task,
+        n=args.n,
+        camera=args.camera,
+        image_size=args.size,
+        render_profile=args.render_profile,
+        stop=args.stop,
+        root=args.root,
+        progress=say,
+        workers=getattr(args, "workers", None),
+    )

@@ -16,9 +16,17 @@ def _probe(args: argparse.Namespace) -> None:
 
     pvrs = csv(args.pvr)
     result = run_probe(
-        args.task, pvrs, demos=args.demos, out=args.out, render_profile=args.render_profile,
-        image_size=args.image_size, device=args.device, held_out=args.held_out, k=args.k, progress=say,
-    )  # fmt: skip
+        args.task,
+        pvrs,
+        demos=args.demos,
+        out=args.out,
+        render_profile=args.render_profile,
+        image_size=args.image_size,
+        device=args.device,
+        held_out=args.held_out,
+        k=args.k,
+        progress=say,
+    )
     print(f"{result['task']}: {result['demos']} demos, scores on held-out episodes")
     print(format_table(result["scores"]))
     print(f"wrote {Path(args.out) / 'probe.json'} and {Path(args.out) / 'pca.png'}")

@@ -22,10 +22,18 @@ def _bench(args: argparse.Namespace) -> None:
         flush=True,
     )
     summary = run_suite(
-        suite, out, pvr=args.pvr, device=args.device, ray_address=args.ray, progress=say, dtype=args.dtype,
+        suite,
+        out,
+        pvr=args.pvr,
+        device=args.device,
+        ray_address=args.ray,
+        progress=say,
+        dtype=args.dtype,
         runtime=args.runtime,
-        tasks=csv(args.tasks), methods=csv(args.methods), seeds=csv(args.seeds, int, "--seeds"),
-    )  # fmt: skip
+        tasks=csv(args.tasks),
+        methods=csv(args.methods),
+        seeds=csv(args.seeds, int, "--seeds"),
+    )
     print(tables(summary))
     runs = json.loads((out / "timings.json").read_text())["runs"]
     stages = {k: v for k, v in runs[-1].items() if k != "inference_ms_per_step"}

@@ -33,8 +33,10 @@ def _features_extract(args: argparse.Namespace) -> None:
     enc = encoders.load(args.pvr, device=args.device, dtype=args.dtype, runtime=args.runtime)
     cached = find_cache(demos, enc, args.tokens)
     if cached is not None:
-        print(f"{cached.folder}: reused ({cached.index['frames']} frames, verified; built at "
-              f"{cached.index['extract_img_per_s']:.1f} img/s)")  # fmt: skip
+        print(
+            f"{cached.folder}: reused ({cached.index['frames']} frames, verified; built at "
+            f"{cached.index['extract_img_per_s']:.1f} img/s)"
+        )
         return
     frames = demos.episode(0)["frames"][: args.batch]
     enc(frames, tokens=args.tokens)  # the encoder alone on the same frames and batch size, for comparison

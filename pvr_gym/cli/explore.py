@@ -94,9 +94,15 @@ def _gallery(args: argparse.Namespace) -> None:
     tasks = resolve_tasks(args.task)
     names = parse_perturbation(args.perturbation)
     costs = make_gallery(
-        tasks, names, args.out, split=args.split, level=args.level, seed=args.seed,
-        render_profile=args.render_profile, size=args.size,
-    )  # fmt: skip
+        tasks,
+        names,
+        args.out,
+        split=args.split,
+        level=args.level,
+        seed=args.seed,
+        render_profile=args.render_profile,
+        size=args.size,
+    )
     print(f"wrote {args.out}: {len(tasks)} task(s) x {len(names) + 1} scenes ({args.split} split, level {args.level})")
     clean = costs.get("clean", 0.0)
     print(f"reset cost on {tasks[0]} ({args.render_profile} profile, mean of 5 resets):")

@@ -28,8 +28,10 @@ def _evaluate(policy, env_cfgs: dict[str, PVREnvConfig], args: argparse.Namespac
             policy(), env_cfg.replace(perturbation=args.perturbation), seeds, num_envs=args.num_envs
         )
         results[task] = [r.__dict__ for r in records]
-        print(f"evaluated {task}: {len(records)} episodes (seeds {seeds[0]}..{seeds[-1]}) in {secs:.1f} s: "
-              f"success {np.mean([r.success for r in records]):.0%}")  # fmt: skip
+        print(
+            f"evaluated {task}: {len(records)} episodes (seeds {seeds[0]}..{seeds[-1]}) in {secs:.1f} s: "
+            f"success {np.mean([r.success for r in records]):.0%}"
+        )
     (out / "eval.json").write_text(json.dumps(next(iter(results.values())) if single else results, indent=1))
 
 
@@ -44,19 +46,35 @@ def _train(args: argparse.Namespace) -> None:
     temporal = "te" if args.te else args.temporal
     if args.head == "ct":
         return _train_transformer(args, temporal)
-    cfg = TrainConfig(head=args.head, temporal=temporal, loss=args.loss, n_batches=args.batches, seed=args.seed,
-                      horizon=get_task(args.task).horizon, batch_size=args.batch_size or TrainConfig.batch_size,
-                      lr=args.lr)  # fmt: skip
+    cfg = TrainConfig(
+        head=args.head,
+        temporal=temporal,
+        loss=args.loss,
+        n_batches=args.batches,
+        seed=args.seed,
+        horizon=get_task(args.task).horizon,
+        batch_size=args.batch_size or TrainConfig.batch_size,
+        lr=args.lr,
+    )
     cfg.validate()
     demos = demo_set(args)
     enc = encoders.load(args.pvr, device=args.device, runtime=args.runtime)
     cache = extract_features(demos, enc, tokens=needs_tokens(args.head), progress=say)
     out = Path(args.out or f"runs/{demos.config['task']}-{args.pvr}-{args.head}-{temporal}-s{args.seed}")
-    env_cfg = cfg.env_config(task=args.task, pvr=args.pvr, device=args.device, runtime=enc.runtime, camera=demos.config["camera"],
-                             image_size=demos.config["image_size"], render_profile=demos.config["render_profile"])  # fmt: skip
+    env_cfg = cfg.env_config(
+        task=args.task,
+        pvr=args.pvr,
+        device=args.device,
+        runtime=enc.runtime,
+        camera=demos.config["camera"],
+        image_size=demos.config["image_size"],
+        render_profile=demos.config["render_profile"],
+    )
     policy, stats = fit_bc(demos, cache, cfg, out, env_cfg, device=args.device, meta={"demos": str(demos.folder)})
-    print(f"trained {args.head} ({temporal}) on {stats['transitions']} transitions, {stats['batches']} batches "
-          f"in {stats['train_seconds']:.1f} s; loss {stats['loss_first']:.4f} -> {stats['loss_last']:.4f}; saved {out}")  # fmt: skip
+    print(
+        f"trained {args.head} ({temporal}) on {stats['transitions']} transitions, {stats['batches']} batches "
+        f"in {stats['train_seconds']:.1f} s; loss {stats['loss_first']:.4f} -> {stats['loss_last']:.4f}; saved {out}"
+    )
     if args.episodes:
         _evaluate(lambda: policy, {args.task: env_cfg}, args, out, single=True)
 
@@ -72,22 +90,36 @@ def _train_transformer(args: argparse.Namespace, temporal: str) -> None:
     if temporal not in ("none", "te"):
         raise ValueError(f"the causal transformer takes --temporal none or te, got {temporal!r}")
     tasks = [get_task(t).display_name for t in args.task.split(",")]
-    cfg = CTConfig(temporal=temporal, n_batches=args.batches, batch_size=args.batch_size or CTConfig.batch_size,
-                   lr=args.lr, seed=args.seed)  # fmt: skip
+    cfg = CTConfig(
+        temporal=temporal,
+        n_batches=args.batches,
+        batch_size=args.batch_size or CTConfig.batch_size,
+        lr=args.lr,
+        seed=args.seed,
+    )
     enc = encoders.load(args.pvr, device=args.device, runtime=args.runtime)
     sources, env_cfgs = [], {}
     for task in tasks:
         demos = demo_set(args, task)
         sources.append((demos, extract_features(demos, enc, tokens=False, progress=say), get_task(task).horizon))
-        env_cfgs[task] = cfg.env_config(task=task, pvr=args.pvr, device=args.device, runtime=enc.runtime,
-                                        camera=demos.config["camera"], image_size=demos.config["image_size"],
-                                        render_profile=demos.config["render_profile"], horizon=get_task(task).horizon)  # fmt: skip
+        env_cfgs[task] = cfg.env_config(
+            task=task,
+            pvr=args.pvr,
+            device=args.device,
+            runtime=enc.runtime,
+            camera=demos.config["camera"],
+            image_size=demos.config["image_size"],
+            render_profile=demos.config["render_profile"],
+            horizon=get_task(task).horizon,
+        )
     out = Path(args.out or f"runs/ct-{'-'.join(tasks)}-{args.pvr}-{temporal}-s{args.seed}")
     envs = {t: c.to_dict() for t, c in env_cfgs.items()}
     model, stats = fit_transformer(sources, cfg, out, {"tasks": tasks, "envs": envs})
     val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
-    print(f"trained ct ({temporal}) on {stats['windows']} windows of {len(tasks)} task(s), {stats['batches']} batches "
-          f"in {stats['train_seconds']:.1f} s; train MSE {stats['train_loss']:.4f}, val {val}; saved {out}")  # fmt: skip
+    print(
+        f"trained ct ({temporal}) on {stats['windows']} windows of {len(tasks)} task(s), {stats['batches']} batches "
+        f"in {stats['train_seconds']:.1f} s; train MSE {stats['train_loss']:.4f}, val {val}; saved {out}"
+    )
     if args.episodes:
         _evaluate(lambda: ChunkingAgent(model), env_cfgs, args, out, single=False)
 
@@ -100,11 +132,20 @@ def register(sub) -> None:
     tr = sub.add_parser("train", help="BC on cached features (imitation), save with its curves, evaluate in the env")
     add_demo_args(tr)
     add_encoder_args(tr)
-    tr.add_argument("--head", default=TrainConfig.head, choices=(*HEADS, "ct"),
-                    help="policy head, or ct (the causal transformer; --task A,B,... trains one model over several tasks)")  # fmt: skip
+    tr.add_argument(
+        "--head",
+        default=TrainConfig.head,
+        choices=(*HEADS, "ct"),
+        help="policy head, or ct (the causal transformer; --task A,B,... trains one model over several tasks)",
+    )
     tr.add_argument("--te", action="store_true", help="add the temporal encoding (same as --temporal te)")
     tr.add_argument("--temporal", default=TrainConfig.temporal, choices=TEMPORAL_MODES)
-    tr.add_argument("--loss", default=TrainConfig.loss, choices=tuple(LOSSES), help="mse (the paper's L2) or nll (imitation's default)")  # fmt: skip
+    tr.add_argument(
+        "--loss",
+        default=TrainConfig.loss,
+        choices=tuple(LOSSES),
+        help="mse (the paper's L2) or nll (imitation's default)",
+    )
     tr.add_argument("--batches", type=int, default=TrainConfig.n_batches)
     tr.add_argument("--batch-size", type=int, default=None, help="default: 256 (BC), 64 windows (ct)")
     tr.add_argument("--lr", type=float, default=TrainConfig.lr)

@@ -113,7 +113,7 @@ VIDEO_SPECS = [
             "config_kwargs": {"num_frames": 8},
             "pooling": "cls",
             "prefix_tokens": 1,
-        },  # fmt: skip
+        },
         description="TimeSformer-B, Kinetics-400, 8 frames",
         **_VIDEO,
     ),
@@ -141,7 +141,7 @@ VIDEO_SPECS = [
             "config_kwargs": VIDEOMAE_BASE_CONFIG,
             "pooling": "mean",
             "prefix_tokens": 0,
-        },  # fmt: skip
+        },
         description="VideoMAE-B, Kinetics-400 self-supervised, 16 frames",
         **_VIDEO,
     ),
@@ -169,7 +169,7 @@ VIDEO_SPECS = [
             "config_kwargs": {"num_frames": 32},
             "pooling": "cls",
             "prefix_tokens": 1,
-        },  # fmt: skip
+        },
         description="ViViT-B 16x2, Kinetics-400, 32 frames",
         **_VIDEO,
     ),
