@@ -64,6 +64,21 @@ def test_onnx_rows_do_not_depend_on_the_batch(both, frames):
     assert torch.equal(enc(frames[:4]).global_, full.global_)
 
 
+def test_data_parallel_sessions_give_the_one_session_rows_bitwise(both, frames):
+    """The batch split over single-threaded sessions (the default with 2+ threads) changes the speed,
+    never the features: at every batch size, each row equals one session's at 1 and at 2 threads."""
+    torch_enc, enc = both
+    x = torch_enc.preprocess(np.concatenate([frames, frames[:1]]))  # 7 rows: uneven slices too
+    split = rt.OnnxBackbone(enc._onnx.path, threads=2, data_parallel=True)
+    assert len(split.workers) == 2
+    for threads in (1, 2):
+        one = rt.OnnxBackbone(enc._onnx.path, threads=threads, data_parallel=False)
+        assert one.workers == []
+        for n in (1, 2, 3, 4, 7):
+            a, b = one(x[:n]), split(x[:n])
+            assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1]), (threads, n)
+
+
 def test_auto_picks_onnx_for_cnns_on_cpu_fp32_only():
     assert rt.resolve_runtime("auto", "cnn", "cpu", "fp32") == "onnx"
     assert rt.resolve_runtime("auto", "vit", "cpu", "fp32") == "torch"

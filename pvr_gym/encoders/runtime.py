@@ -39,6 +39,7 @@ ONNX_OPSET = 17
 ONNX_TOLERANCE = 1e-4
 EXPORT_FORMAT = 1  # bump when the exported graph's interface changes
 SPIN_WAIT = False
+DATA_PARALLEL = True  # batches split over single-threaded sessions (see OnnxBackbone)
 
 
 class RuntimeFallbackWarning(UserWarning):
@@ -123,26 +124,54 @@ def relative_errors(reference: tuple[torch.Tensor, ...], other: tuple[torch.Tens
 
 
 class OnnxBackbone:
-    """An exported backbone in an ONNX Runtime session: ``(x [B, 3, S, S]) -> (global, tokens)``."""
+    """An exported backbone in ONNX Runtime: ``(x [B, 3, S, S]) -> (global, tokens)``.
 
-    def __init__(self, path: Path, threads: int | None = None, spinning: bool = SPIN_WAIT):
+    With ``threads`` >= 2 and ``data_parallel``, a batch of at least ``threads`` rows is split into
+    ``threads`` slices, each run by its own single-threaded session at the same time (ONNX Runtime
+    releases the GIL); smaller batches go to one session with ``threads`` intra-op threads. On this
+    project's 2-core CPU a second intra-op thread buys only ~1.25x, two sessions side by side ~1.2x more
+    than that (README, "Encoder runtime"). A row's output is bitwise the same either way: ONNX Runtime's
+    rows depend neither on their batch nor on the thread count (``tests/test_runtime.py``).
+    """
+
+    def __init__(
+        self, path: Path, threads: int | None = None, spinning: bool = SPIN_WAIT, data_parallel: bool = DATA_PARALLEL
+    ):
+        self.path = Path(path)
+        self.threads = int(threads or torch.get_num_threads())
+        self.session = self._session(self.threads, spinning)
+        self.workers = [self._session(1, spinning) for _ in range(self.threads)] if data_parallel else []
+        if len(self.workers) < 2:
+            self.workers = []
+        self._pool: Any = None
+
+    def _session(self, threads: int, spinning: bool):
         import onnxruntime as ort
 
         options = ort.SessionOptions()
-        options.intra_op_num_threads = int(threads or torch.get_num_threads())
+        options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
         options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         options.log_severity_level = 3
         # Idle pool threads busy-wait for the next call by default; beside render workers on the same
         # cores that steals their CPU (measured: README, "Encoder runtime").
         options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
-        self.path = Path(path)
-        self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        return ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
 
     def __call__(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         # Preprocessing hands over channels-last memory; the graph takes contiguous NCHW.
         pixels = np.ascontiguousarray(x.detach().cpu().float().numpy())
-        global_, tokens = self.session.run(None, {"pixels": pixels})
+        if not self.workers or len(pixels) < len(self.workers):
+            global_, tokens = self.session.run(None, {"pixels": pixels})
+            return torch.from_numpy(global_), torch.from_numpy(tokens)
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(len(self.workers), thread_name_prefix="pvr-gym-onnx")
+        parts = np.array_split(pixels, len(self.workers))
+        outs = list(self._pool.map(lambda session, part: session.run(None, {"pixels": part}), self.workers, parts))
+        global_ = np.concatenate([o[0] for o in outs])
+        tokens = np.concatenate([o[1] for o in outs])
         return torch.from_numpy(global_), torch.from_numpy(tokens)
 
 
