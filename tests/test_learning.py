@@ -473,6 +473,36 @@ def test_train_cli_fits_one_causal_transformer_over_several_tasks(demos, demo_ro
     )  # --temporal flare: the transformer takes none or te
 
 
+def test_train_cli_fits_bc_saves_it_with_curves_and_evaluates_in_the_demos_scene(demos, demo_root, tmp_path, capsys):
+    import json
+
+    from pvr_gym.baselines import load_policy
+    from pvr_gym.cli import main
+
+    out = tmp_path / "bc"
+    argv = ["train", "--head", "global", "--te", "--task", "DrawerOpen", "--n", "2", "--size", "64"]
+    argv += [
+        "--render-profile",
+        "fast",
+        "--root",
+        str(demo_root),
+        "--batches",
+        "5",
+        "--batch-size",
+        "32",
+        "--episodes",
+        "1",
+    ]
+    assert main([*argv, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "trained global (te)" in printed and "5 batches" in printed
+    _, cfg, _ = load_policy(out)
+    assert cfg.temporal == "te" and cfg.n_batches == 5
+    env = json.loads((out / "policy.json").read_text())["env"]
+    assert (env["camera"], env["image_size"], env["render_profile"]) == ("corner4", 64, "fast")  # the demos' scene
+    assert (out / "progress.csv").is_file() and (out / "eval.json").is_file()
+
+
 def test_attention_strip_of_an_afa_policy_clean_and_perturbed(demos, encoder, cache_root, tmp_path, capsys):
     from pvr_gym.attention import attention_maps
     from pvr_gym.cli import main

@@ -35,6 +35,18 @@ def _evaluate(policy, env_cfgs: dict[str, PVREnvConfig], args: argparse.Namespac
     (out / "eval.json").write_text(json.dumps(next(iter(results.values())) if single else results, indent=1))
 
 
+def _env_options(args: argparse.Namespace, demos, runtime: str) -> dict:
+    """The env options a policy trained on ``demos`` is evaluated with: the demos' camera, size and profile."""
+    return dict(
+        pvr=args.pvr,
+        device=args.device,
+        runtime=runtime,
+        camera=demos.config["camera"],
+        image_size=demos.config["image_size"],
+        render_profile=demos.config["render_profile"],
+    )
+
+
 def _train(args: argparse.Namespace) -> None:
     from .. import encoders
     from ..baselines import TrainConfig
@@ -61,15 +73,7 @@ def _train(args: argparse.Namespace) -> None:
     enc = encoders.load(args.pvr, device=args.device, runtime=args.runtime)
     cache = extract_features(demos, enc, tokens=needs_tokens(args.head), progress=say)
     out = Path(args.out or f"runs/{demos.config['task']}-{args.pvr}-{args.head}-{temporal}-s{args.seed}")
-    env_cfg = cfg.env_config(
-        task=args.task,
-        pvr=args.pvr,
-        device=args.device,
-        runtime=enc.runtime,
-        camera=demos.config["camera"],
-        image_size=demos.config["image_size"],
-        render_profile=demos.config["render_profile"],
-    )
+    env_cfg = cfg.env_config(task=args.task, **_env_options(args, demos, enc.runtime))
     policy, stats = fit_bc(demos, cache, cfg, out, env_cfg, device=args.device, meta={"demos": str(demos.folder)})
     print(
         f"trained {args.head} ({temporal}) on {stats['transitions']} transitions, {stats['batches']} batches "
@@ -103,14 +107,7 @@ def _train_transformer(args: argparse.Namespace, temporal: str) -> None:
         demos = demo_set(args, task)
         sources.append((demos, extract_features(demos, enc, tokens=False, progress=say), get_task(task).horizon))
         env_cfgs[task] = cfg.env_config(
-            task=task,
-            pvr=args.pvr,
-            device=args.device,
-            runtime=enc.runtime,
-            camera=demos.config["camera"],
-            image_size=demos.config["image_size"],
-            render_profile=demos.config["render_profile"],
-            horizon=get_task(task).horizon,
+            task=task, horizon=get_task(task).horizon, **_env_options(args, demos, enc.runtime)
         )
     out = Path(args.out or f"runs/ct-{'-'.join(tasks)}-{args.pvr}-{temporal}-s{args.seed}")
     envs = {t: c.to_dict() for t, c in env_cfgs.items()}
