@@ -129,10 +129,6 @@ def replays_a_subset(runtime: str) -> bool:
     return runtime == "onnx"
 
 
-def _sha256(path: Path) -> str:
-    return sha256_of(path)
-
-
 def _check_provenance(data: dict[str, Any]):
     """The suite, the encoder (same weights) and the device the submission needs, or a refusal naming
     what is missing."""
@@ -196,7 +192,7 @@ def verify(
             f"{path} is not a valid submission, so there is nothing to verify: " + "; ".join(problems)
         )
     data = json.loads(path.read_text())
-    digest = _sha256(path)
+    digest = sha256_of(path)
     suite, enc, device, machine = _check_provenance(data)
     seed = secrets.randbelow(2**31) if seed is None else int(seed)
     say = progress or (lambda _m: None)

@@ -139,11 +139,22 @@ class OnnxBackbone:
     ):
         self.path = Path(path)
         self.threads = int(threads or torch.get_num_threads())
+        self.spinning = spinning
+        self.data_parallel = data_parallel and self.threads >= 2
         self.session = self._session(self.threads, spinning)
-        self.workers = [self._session(1, spinning) for _ in range(self.threads)] if data_parallel else []
-        if len(self.workers) < 2:
-            self.workers = []
+        self._workers: list[Any] = []
         self._pool: Any = None
+
+    @property
+    def workers(self) -> list[Any]:
+        """The single-threaded sessions a split batch runs on; created on first use (a single env,
+        which encodes one frame at a time, never pays for them)."""
+        if self.data_parallel and not self._workers:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._workers = [self._session(1, self.spinning) for _ in range(self.threads)]
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="pvr-gym-onnx")
+        return self._workers
 
     def _session(self, threads: int, spinning: bool):
         import onnxruntime as ort
@@ -161,15 +172,12 @@ class OnnxBackbone:
     def __call__(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         # Preprocessing hands over channels-last memory; the graph takes contiguous NCHW.
         pixels = np.ascontiguousarray(x.detach().cpu().float().numpy())
-        if not self.workers or len(pixels) < len(self.workers):
+        if not self.data_parallel or len(pixels) < self.threads:
             global_, tokens = self.session.run(None, {"pixels": pixels})
             return torch.from_numpy(global_), torch.from_numpy(tokens)
-        if self._pool is None:
-            from concurrent.futures import ThreadPoolExecutor
-
-            self._pool = ThreadPoolExecutor(len(self.workers), thread_name_prefix="pvr-gym-onnx")
-        parts = np.array_split(pixels, len(self.workers))
-        outs = list(self._pool.map(lambda session, part: session.run(None, {"pixels": part}), self.workers, parts))
+        workers = self.workers
+        parts = np.array_split(pixels, len(workers))
+        outs = list(self._pool.map(lambda session, part: session.run(None, {"pixels": part}), workers, parts))
         global_ = np.concatenate([o[0] for o in outs])
         tokens = np.concatenate([o[1] for o in outs])
         return torch.from_numpy(global_), torch.from_numpy(tokens)
