@@ -9,7 +9,11 @@ Example:
     >>> vec = gym.make_vec("PVR-BinPicking-TE-v0", num_envs=4)  # batched encoding
 """
 
-from .envs.rendering import select_gl_backend
+from .omp import prefer_passive_omp_wait
+
+prefer_passive_omp_wait()  # before anything imports torch: its idle OpenMP threads would spin
+
+from .envs.rendering import select_gl_backend  # noqa: E402
 
 select_gl_backend()  # before anything imports mujoco's GL module
 

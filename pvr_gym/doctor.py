@@ -105,6 +105,27 @@ def _cpu_bf16() -> str:
     )
 
 
+def _omp_check() -> Check:
+    from . import omp
+
+    policy = os.environ.get("OMP_WAIT_POLICY", "?")
+    if omp.torch_was_loaded_first:
+        return Check(
+            "OpenMP wait",
+            WARN,
+            f"torch was imported before pvr_gym: its idle threads spin (OMP_WAIT_POLICY {policy} came too late)",
+            "import pvr_gym before torch, or export OMP_WAIT_POLICY=PASSIVE (the evaluator is ~15% slower spinning)",
+        )
+    if policy.upper() != omp.WAIT_POLICY:
+        return Check(
+            "OpenMP wait",
+            WARN,
+            f"OMP_WAIT_POLICY={policy}: idle torch threads spin beside the encoder and the render workers",
+            "unset OMP_WAIT_POLICY (pvr_gym then sets PASSIVE; the evaluator is ~15% slower spinning)",
+        )
+    return Check("OpenMP wait", OK, f"OMP_WAIT_POLICY={policy}: idle torch threads sleep")
+
+
 def _torch_checks() -> list[Check]:
     try:
         import torch
@@ -118,6 +139,7 @@ def _torch_checks() -> list[Check]:
             f"python {platform.python_version()}",
         ),
         Check("bf16 on CPU", OK, _cpu_bf16()),
+        _omp_check(),
     ]
     if torch.cuda.is_available():
         for i in range(torch.cuda.device_count()):

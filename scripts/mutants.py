@@ -39,6 +39,14 @@ class Mutant:
 
 MUTANTS = [
     Mutant(
+        "omp-spin-wait",
+        "pvr_gym/omp.py",
+        'os.environ.setdefault("OMP_WAIT_POLICY", WAIT_POLICY)',
+        'os.environ.get("OMP_WAIT_POLICY", WAIT_POLICY)',
+        ("tests/test_omp.py",),
+        "torch loads with spinning idle threads, which take a core from ONNX Runtime and the render workers",
+    ),
+    Mutant(
         "success-on-truncation",
         "baselines/evaluate.py",
         "self.seeds[self.slot[i]], bool(terminated[i]), steps",
