@@ -5,8 +5,8 @@ region by default. In pvr-gym the next thing to run after a torch op is usually 
 Runtime's encoder sessions (after the preprocessing) or the render workers (after the policy). The
 spinning threads then take a core from them. Sleeping instead (``OMP_WAIT_POLICY=PASSIVE``) changes
 no result (work is split among threads the same way; only idle threads behave differently) and
-measured here: the quick suite's evaluation 96 -> 80 s, the encoder at batch 4 on ONNX Runtime
-49.8 -> 40 ms, BC training unchanged (README, "Encoder runtime").
+measured here: the quick suite's evaluation 96 -> 80 s, the encoder alone at batch 4 on ONNX Runtime
+79.6 -> 97.5 img/s, BC training unchanged (README, "Encoder runtime").
 
 The setting is read once, when the OpenMP library loads (on ``import torch``), so it must be made
 before: ``import pvr_gym`` does it first thing. A value the user set is kept (``OMP_WAIT_POLICY=ACTIVE``
@@ -19,7 +19,9 @@ import os
 import sys
 
 WAIT_POLICY = "PASSIVE"
-torch_was_loaded_first = False  # torch was imported before pvr_gym: this process keeps its old policy
+# Read when this module is imported, which ``import pvr_gym`` does before anything else: torch was
+# already loaded with no policy in the environment, so this process keeps spinning.
+torch_was_loaded_first = "torch" in sys.modules and "OMP_WAIT_POLICY" not in os.environ
 
 
 def prefer_passive_omp_wait() -> str:
@@ -31,6 +33,4 @@ def prefer_passive_omp_wait() -> str:
     >>> prefer_passive_omp_wait() == os.environ["OMP_WAIT_POLICY"]
     True
     """
-    global torch_was_loaded_first
-    torch_was_loaded_first = torch_was_loaded_first or "torch" in sys.modules
     return os.environ.setdefault("OMP_WAIT_POLICY", WAIT_POLICY)
