@@ -269,6 +269,60 @@ def _pct(ci) -> str:
     return "-" if ci is None else f"{100 * ci[0]:.1f}% [{100 * ci[1]:.1f}, {100 * ci[2]:.1f}]"
 
 
+def _md(text: Any) -> str:
+    """A value as one Markdown table cell: no line break, no pipe, no raw HTML."""
+    return html.escape(" ".join(str(text).split())).replace("|", "&#124;")
+
+
+def _points(ci) -> str:
+    return f"{100 * ci[0]:+.1f} [{100 * ci[1]:+.1f}, {100 * ci[2]:+.1f}]"
+
+
+CONDITION_LABELS = {"all": "pooled (every condition)", "clean": "clean", "perturbed": "perturbed"}
+
+
+def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
+    """The board's ranking section: per suite version with three PVRs or more, the PVRs by pooled success
+    with group letters, and every pair's difference with its verdict."""
+    lines = [
+        "## Ranking",
+        "",
+        "Per suite version, the PVRs ordered by pooled success of the compared method (every condition of the",
+        "suite, clean and perturbed, on the same episodes). PVRs that share a letter are **not told apart**: no",
+        "interval of a pair among them excludes 0 (95% per pair, hierarchical bootstrap, not corrected for the",
+        "number of pairs). A pair is *resolved* only when its interval excludes 0.",
+        "",
+    ]
+    if not rankings:
+        return [*lines, "No suite version has three PVRs yet.", ""]
+    for ranking in rankings:
+        conds = ranking["conditions"]
+        lines += [
+            f"### {_md(ranking['suite'])} ({_md(ranking['method'])})",
+            "",
+            "| rank | PVR | groups | " + " | ".join(CONDITION_LABELS.get(c, c) for c in conds) + " | episodes |",
+            "|---:|---|---|" + "---:|" * len(conds) + "---:|",
+        ]
+        for i, r in enumerate(ranking["rows"], 1):
+            lines.append(
+                f"| {i} | {_md(r['pvr'])} | {r['letters']} | "
+                + " | ".join(_pct(r[c]) for c in conds)
+                + f" | {r['episodes']} |"
+            )
+        lines += [
+            "",
+            "| A | B | condition | A - B (points) | resolved |",
+            "|---|---|---|---:|---|",
+        ]
+        for d in ranking["pairs"]:
+            lines.append(
+                f"| {_md(d['a'])} | {_md(d['b'])} | {CONDITION_LABELS.get(d['condition'], d['condition'])} "
+                f"| {_points(d['mean_diff'])} | {'yes' if d['resolved'] else 'no'} |"
+            )
+        lines.append("")
+    return lines
+
+
 def _ranked(rows: list[dict]) -> list[tuple[str, dict]]:
     """(rank, row) in board order: ranks restart per suite; a refuted row gets ``-``."""
     out, rank, last_suite = [], 0, None
@@ -283,7 +337,9 @@ def _ranked(rows: list[dict]) -> list[tuple[str, dict]]:
     return out
 
 
-def render_markdown(rows: list[dict], paper: dict, pairs: list[dict] | None = None) -> str:
+def render_markdown(
+    rows: list[dict], paper: dict, pairs: list[dict] | None = None, rankings: list[dict] | None = None
+) -> str:
     lines = [
         "# pvr-gym leaderboard",
         "",
@@ -325,13 +381,16 @@ def render_markdown(rows: list[dict], paper: dict, pairs: list[dict] | None = No
                 f"| {r['pvr']} | {r['suite']} | {f['factor']} ({', '.join(f['conditions'])}) | {_pct(f['te'])} "
                 f"| {_pct(f['te_retained'])} | {_pct(f['afa'])} | {_pct(f['afa_gain'])} |"
             )
+    lines += ["", *render_rankings_markdown(rankings or [])]
     lines += [
-        "",
         "## Paired PVR differences",
         "",
-        "Each PVR minus the random-weight floor (`random-*`) and minus the default (`efficientnet-lite2`), on",
-        "the same episodes of the same suite version (`global+te`; perturbed = the suite's perturbed",
-        "conditions pooled), with the hierarchical bootstrap; *resolved* = the interval excludes 0.",
+        "Each PVR minus its random-weight floor (`random-<pvr>` where the suite has it, else the first",
+        "`random-*`) and minus the default (`efficientnet-lite2`), on the same episodes of the same suite",
+        "version (`global+te`; perturbed = the suite's perturbed conditions pooled), with the hierarchical",
+        "bootstrap; *resolved* = the interval excludes 0. The forest plot (`forest.svg`) draws the same rows.",
+        "",
+        "![PVR differences, forest plot](forest.svg)",
         "",
     ]
     if pairs:
@@ -356,7 +415,27 @@ def render_markdown(rows: list[dict], paper: dict, pairs: list[dict] | None = No
     return "\n".join(lines) + "\n"
 
 
-def render_html(rows: list[dict], paper: dict) -> str:
+def render_rankings_html(rankings: list[dict[str, Any]]) -> str:
+    """The ranking tables of :func:`render_rankings_markdown` as HTML."""
+    parts = []
+    for ranking in rankings:
+        conds = ranking["conditions"]
+        head = "".join(f"<th>{html.escape(CONDITION_LABELS.get(c, c))}</th>" for c in conds)
+        body = "".join(
+            f"<tr><td>{i}</td><td>{html.escape(r['pvr'])}</td><td>{html.escape(r['letters'])}</td>"
+            + "".join(f"<td>{html.escape(_pct(r[c]))}</td>" for c in conds)
+            + f"<td>{r['episodes']}</td></tr>"
+            for i, r in enumerate(ranking["rows"], 1)
+        )
+        parts.append(
+            f"<h3>{html.escape(ranking['suite'])} ({html.escape(ranking['method'])})</h3>"
+            f'<table class="ranking"><thead><tr><th>rank</th><th>PVR</th><th>groups</th>{head}<th>episodes</th>'
+            f"</tr></thead><tbody>{body}</tbody></table>"
+        )
+    return "".join(parts) or "<p>No suite version has three PVRs yet.</p>"
+
+
+def render_html(rows: list[dict], paper: dict, rankings: list[dict] | None = None, forest: str = "") -> str:
     def cell(ci):
         if ci is None:
             return '<td data-v="-1">-</td>'
@@ -387,7 +466,7 @@ body {{ font-family: system-ui, sans-serif; margin: 2em; color: #222; }}
 table {{ border-collapse: collapse; margin: 1em 0; }}
 th, td {{ border: 1px solid #ccc; padding: 4px 8px; text-align: right; }}
 th {{ background: #eee; cursor: pointer; }}
-#board td:nth-child(2), #board td:nth-child(3), #paper td:first-child {{ text-align: left; }}
+#board td:nth-child(2), #board td:nth-child(3), .ranking td:nth-child(2), #paper td:first-child {{ text-align: left; }}
 .note {{ color: #666; max-width: 60em; }}
 </style></head><body>
 <h1>pvr-gym leaderboard</h1>
@@ -397,6 +476,14 @@ intervals). Click a column header to sort.</p>
 <th>global+te perturbed</th><th>global+te drop</th><th>TE gain (clean)</th><th>afa+te perturbed</th>
 <th>AFA gain (perturbed)</th><th>episodes</th><th>weights</th><th>device, runtime</th><th>verified</th></tr></thead>
 <tbody>{"".join(body) or '<tr><td colspan="13">no submissions yet</td></tr>'}</tbody></table>
+<h2>Ranking</h2>
+<p class="note">PVRs ordered by pooled success (every condition of the suite); PVRs that share a letter are not
+told apart (no pair among them has a 95% interval that excludes 0).</p>
+{render_rankings_html(rankings or [])}
+<h2>Paired PVR differences</h2>
+<p class="note">Each PVR minus its random-weight floor and minus the default PVR; blue: resolved (the interval
+excludes 0).</p>
+<div id="forest">{forest}</div>
 <h2>Reported by the paper (not reproduced here)</h2>
 <p class="note">{html.escape(paper["note"])}</p>
 <table id="paper"><thead><tr><th>PVR</th>{"".join(f"<th>{html.escape(v)}</th>" for v in paper["columns"].values())}</tr></thead>
@@ -449,8 +536,18 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
     paper = json.loads(data_file("paper_reported.json").read_text())
     submissions = load_submissions(root)
     rows = _rows(submissions)
-    pairs = pvr_pairs(submissions, refuted={r["file"] for r in rows if _refuted(r)})
-    outputs = {root / "README.md": render_markdown(rows, paper, pairs), root / "index.html": render_html(rows, paper)}
+    from .bench.compare_pvrs import rankings_by_suite
+    from .bench.forest import forest_svg
+
+    refuted = {r["file"] for r in rows if _refuted(r)}
+    pairs = pvr_pairs(submissions, refuted=refuted)
+    rankings = rankings_by_suite([data for path, data in submissions if path.name not in refuted])
+    forest = forest_svg(pairs)
+    outputs = {
+        root / "README.md": render_markdown(rows, paper, pairs, rankings),
+        root / "index.html": render_html(rows, paper, rankings, forest),
+        root / "forest.svg": forest,
+    }
     if check:
         stale = [p for p, text in outputs.items() if not p.exists() or p.read_text() != text]
         if stale:

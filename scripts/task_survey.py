@@ -7,13 +7,21 @@ seeds), then BC (``--method``, seed 0, the default recipe) trained on the first 
 largest demo count is collected once; smaller counts train on its first episodes, so they share the
 feature cache. Rows are appended to ``--out`` as they finish; a rerun skips finished rows (resumable).
 
-With several ``--pvrs`` every PVR is trained on the same demos and evaluated on the same dev starts, and
-a second table gives, per task, each PVR minus the first one (paired over the starts, the bench's
-bootstrap; one training seed, so the interval covers the starts only): which tasks tell PVRs apart.
+With several ``--pvrs`` every PVR is trained on the same demos and evaluated on the same dev starts (each
+PVR's policy in an env that encodes with that PVR), and a second table gives, per task, every pair of
+PVRs (paired over the starts, the bench's bootstrap; one training seed, so the interval covers the starts
+only) with the pair's discordance q (the share of starts where exactly one of the two succeeds, what the
+power formula needs): which tasks tell PVRs apart.
+
+``--conditions`` evaluates the policies of ``--perturbed-pvrs`` (default: the first PVR) in perturbed
+scenes too (``texture-3``, ``light-2``, ...: a factor at a calibrated level, the suites' naming), on the
+same dev starts: do the calibrated severities grade on this task (off the floor, below clean)?
 
     .venv/bin/python scripts/task_survey.py --demos 10 25 --episodes 10 --out results/task-survey.json
     .venv/bin/python scripts/task_survey.py --tasks CoffeePull BoxClose --demos 25 --episodes 20 \
         --pvrs efficientnet-lite2 random-efficientnet-lite2 --out results/pvr-task-survey.json
+    .venv/bin/python scripts/task_survey.py --tasks CoffeePull --demos 25 --episodes 12 \
+        --pvrs efficientnet-lite2 mobilenet-v2 --conditions clean texture-3 light-2 --out results/rank-survey.json
 """
 
 from __future__ import annotations
@@ -69,6 +77,10 @@ def main() -> None:
     p.add_argument("--render-profile", default="fast")
     p.add_argument("--image-size", type=int, default=224)
     p.add_argument("--num-envs", type=int, default=4)
+    p.add_argument(
+        "--conditions", nargs="+", default=["clean"], help="clean and/or FACTOR-LEVEL (texture-3, light-2, ...)"
+    )
+    p.add_argument("--perturbed-pvrs", nargs="+", default=None, help="PVRs evaluated off clean (default: the first)")
     p.add_argument("--out", default="results/task-survey.json")
     args = p.parse_args()
 
@@ -83,7 +95,7 @@ def main() -> None:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = json.loads(out.read_text()) if out.exists() else []
-    done = {(r["task"], r["kind"], r.get("demos"), r.get("pvr", DEFAULT)) for r in rows}
+    done = {(r["task"], r["kind"], r.get("demos"), r.get("pvr", DEFAULT), r.get("condition", "clean")) for r in rows}
 
     def save(row: dict) -> None:
         rows.append(row)
@@ -91,16 +103,24 @@ def main() -> None:
 
     for name in args.pvrs:
         encoders.get_spec(name)  # an unknown name fails before any work
+    conditions = [parse_condition(c) for c in args.conditions]
+    perturbed_pvrs = args.perturbed_pvrs or args.pvrs[:1]
     head, _, temporal = args.method.partition("+")
     dev_seeds = [DEV_SEED_BASE + e for e in range(args.episodes)]
     expert_seeds = [DEV_SEED_BASE + 100_000 + e for e in range(args.expert_starts)]
     for task in tasks:
         horizon = get_task(task).horizon
-        if (task, "expert", None, DEFAULT) not in done:
+        if (task, "expert", None, DEFAULT, "clean") not in done:
             rate, secs = expert_success(task, expert_seeds)
             save(dict(task=task, kind="expert", demos=None, success=rate, starts=len(expert_seeds), seconds=secs))
             print(f"{task}: expert {rate:.0%} of {len(expert_seeds)} dev starts ({secs:.0f} s)", flush=True)
-        todo = [(d, pvr) for pvr in args.pvrs for d in args.demos if (task, "bc", d, pvr) not in done]
+        todo = [
+            (d, pvr, cond)
+            for pvr in args.pvrs
+            for d in args.demos
+            for cond in conditions
+            if (cond[0] == "clean" or pvr in perturbed_pvrs) and (task, "bc", d, pvr, cond[0]) not in done
+        ]
         if not todo:
             continue
         t0 = time.perf_counter()
@@ -116,15 +136,22 @@ def main() -> None:
         attempted = full.manifest["attempted"]
         keep_rate = sum(v == "kept" for v in attempted.values()) / len(attempted)
         caches: dict[str, tuple] = {}
-        for d, pvr in todo:
+        policies: dict[tuple[int, str], tuple] = {}
+        for d, pvr, (condition, perturbation, level) in todo:
             if pvr not in caches:
                 t0 = time.perf_counter()
                 caches[pvr] = (extract_features(full, encoders.load(pvr), tokens=False), time.perf_counter() - t0)
             cache, extract_s = caches[pvr]
             demos = DemoSet(full.folder, {**full.manifest, "episodes": full.manifest["episodes"][:d]})
             cfg = TrainConfig(head=head, temporal=temporal or "none", horizon=horizon, seed=0)
-            policy, stats = train_bc(demos, cache, cfg)
-            env = cfg.env_config(task=task, image_size=args.image_size, render_profile=args.render_profile)
+            if (d, pvr) not in policies:
+                policies[(d, pvr)] = (*train_bc(demos, cache, cfg), True)
+            policy, stats, fresh = policies[(d, pvr)]
+            policies[(d, pvr)] = (policy, stats, False)  # a policy's training is charged to its first row
+            scene = {} if perturbation is None else dict(perturbation=perturbation, split="eval", level=level)
+            env = cfg.env_config(
+                task=task, pvr=pvr, image_size=args.image_size, render_profile=args.render_profile, **scene
+            )
             records, secs = evaluate(policy, env, dev_seeds, num_envs=args.num_envs)
             succ = [bool(r.success) for r in records]
             save(
@@ -133,6 +160,7 @@ def main() -> None:
                     kind="bc",
                     demos=d,
                     pvr=pvr,
+                    condition=condition,
                     method=args.method,
                     success=float(np.mean(succ)),
                     per_episode=succ,
@@ -145,12 +173,12 @@ def main() -> None:
                     val_loss=stats["val_loss"],
                     collect_s=collect_s,
                     extract_s=extract_s,
-                    train_s=stats["train_seconds"],
+                    train_s=stats["train_seconds"] if fresh else 0.0,
                     eval_s=secs,
                 )
             )
             print(
-                f"{task} {d} demos {pvr} {args.method}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate "
+                f"{task} {d} demos {pvr} {args.method} {condition}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate "
                 f"{keep_rate:.0%}, train {stats['train_loss']:.4f} val {stats['val_loss']:.4f}; collect "
                 f"{collect_s:.0f} s, extract {extract_s:.0f} s, train {stats['train_seconds']:.0f} s, eval {secs:.0f} s",
                 flush=True,
@@ -160,13 +188,50 @@ def main() -> None:
     print_table(rows, tasks, args.demos)
     if len(args.pvrs) > 1:
         print_pvr_differences(rows, tasks, max(args.demos), args.pvrs)
+    if len(conditions) > 1:
+        print_conditions(rows, tasks, max(args.demos), perturbed_pvrs, [c[0] for c in conditions])
+
+
+def parse_condition(name: str) -> tuple[str, str | None, str | None]:
+    """``clean`` or ``FACTOR-LEVEL`` (``texture-3``) -> (name, perturbation, level); bad names fail at once."""
+    from pvr_gym.envs.perturbations import PERTURBATIONS, VALID_LEVELS
+
+    if name == "clean":
+        return name, None, None
+    factor, _, level = name.rpartition("-")
+    if factor not in PERTURBATIONS or level not in VALID_LEVELS:
+        raise SystemExit(
+            f"bad condition {name!r}: use clean or FACTOR-LEVEL with FACTOR in {', '.join(PERTURBATIONS)} "
+            f"and LEVEL in {', '.join(VALID_LEVELS)}"
+        )
+    return name, factor, level
+
+
+def _is_clean(r: dict) -> bool:
+    return r.get("condition", "clean") == "clean"
+
+
+def print_conditions(rows: list[dict], tasks: list[str], demos: int, pvrs: list[str], names: list[str]) -> None:
+    """Per task and PVR: dev success in each condition (do the severities grade on this task?)."""
+    by = {
+        (r["task"], r["pvr"], r.get("condition", "clean")): r for r in rows if r["kind"] == "bc" and r["demos"] == demos
+    }
+    print(f"\n| task | PVR | {' | '.join(names)} |")
+    print("|---|---|" + "---:|" * len(names))
+    for t in tasks:
+        for pvr in pvrs:
+            cells = [by.get((t, pvr, c)) for c in names]
+            if all(c is None for c in cells):
+                continue
+            text = ["-" if c is None else f"{sum(c['per_episode'])}/{len(c['per_episode'])}" for c in cells]
+            print(f"| {t} | {pvr} | {' | '.join(text)} |")
 
 
 DEFAULT = "efficientnet-lite2"  # rows written before --pvrs existed are this PVR's
 
 
 def print_table(rows: list[dict], tasks: list[str], demo_counts: list[int]) -> None:
-    by = {(r["task"], r["kind"], r.get("demos")): r for r in rows if r.get("pvr", DEFAULT) == DEFAULT}
+    by = {(r["task"], r["kind"], r.get("demos")): r for r in rows if r.get("pvr", DEFAULT) == DEFAULT and _is_clean(r)}
     head = " | ".join(f"BC {d} demos" for d in demo_counts)
     print(f"\n| task | expert (physics) | demo keep rate | {head} |")
     print("|---|---:|---:|" + "---:|" * len(demo_counts))
@@ -182,29 +247,46 @@ def print_table(rows: list[dict], tasks: list[str], demo_counts: list[int]) -> N
 
 
 def print_pvr_differences(rows: list[dict], tasks: list[str], demos: int, pvrs: list[str]) -> None:
-    """Per task and pooled: each PVR minus ``pvrs[0]``, paired over the shared dev starts."""
+    """Per task and pooled: every pair of PVRs, paired over the shared dev starts, with its discordance."""
+    from itertools import combinations
+
     from pvr_gym.bench.stats import ScoreTable
 
     records = [
         dict(task=r["task"], method=r["pvr"], seed=0, condition="clean", episode_seed=e, success=s)
         for r in rows
-        if r["kind"] == "bc" and r.get("demos") == demos and r.get("pvr") in pvrs and r["task"] in tasks
+        if r["kind"] == "bc"
+        and _is_clean(r)
+        and r.get("demos") == demos
+        and r.get("pvr") in pvrs
+        and r["task"] in tasks
         for e, s in zip(r["episode_seeds"], r["per_episode"], strict=True)
     ]
-    ref = pvrs[0]
-    print(f"\n| task | {' | '.join(pvrs)} | " + " | ".join(f"{p} - {ref} (points)" for p in pvrs[1:]) + " |")
-    print("|---|" + "---:|" * (2 * len(pvrs) - 1))
+    print(f"\n| task | {' | '.join(pvrs)} |")
+    print("|---|" + "---:|" * len(pvrs))
+    for task in tasks:
+        by = {
+            r["pvr"]: r
+            for r in rows
+            if r["kind"] == "bc" and _is_clean(r) and r["task"] == task and r.get("demos") == demos
+        }
+        print(
+            f"| {task} | " + " | ".join("-" if p not in by else f"{100 * by[p]['success']:.0f}%" for p in pvrs) + " |"
+        )
+    print("\n| task | A | B | A - B (points) | discordance q | starts |")
+    print("|---|---|---|---:|---:|---:|")
     for task in [*tasks, "all (stratified by task)"]:
         sub = [r for r in records if task.startswith("all") or r["task"] == task]
-        table = ScoreTable.from_records(sub)
-        if not set(pvrs) <= set(table.methods):
+        if not sub:
             continue
-        rates = [f"{100 * table.aggregate(p, 'clean')['mean'][0]:.0f}%" for p in pvrs]
-        diffs = []
-        for p in pvrs[1:]:
-            est, lo, hi = table.difference((p, "clean"), (ref, "clean"))["mean_diff"]
-            diffs.append(f"{100 * est:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}]")
-        print(f"| {task} | {' | '.join(rates)} | {' | '.join(diffs)} |")
+        table = ScoreTable.from_records(sub)
+        for a, b in combinations(pvrs, 2):
+            if (a, "clean") not in table.data or (b, "clean") not in table.data:
+                continue
+            est, lo, hi = table.difference((a, "clean"), (b, "clean"))["mean_diff"]
+            xa, xb = table.data[(a, "clean")], table.data[(b, "clean")]
+            q = float(np.mean(xa != xb))
+            print(f"| {task} | {a} | {b} | {100 * est:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] | {q:.2f} | {xa.size} |")
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ def _top1(enc, image):
         return int(enc.backbone.classify(enc.preprocess(image)).argmax())
 
 
-@pytest.mark.parametrize("name", ["efficientnet-lite2", "efficientnet-lite0"])
+@pytest.mark.parametrize("name", ["efficientnet-lite2", "efficientnet-lite1", "efficientnet-lite0"])
 def test_real_weights_classify_known_photos(name):
     enc = encoders.load(name)
     assert _top1(enc, skimage_data.chelsea()) in (EGYPTIAN_CAT, TABBY, TIGER_CAT)

@@ -27,13 +27,31 @@ def floor_of(pvrs: list[str]) -> str | None:
     return next((p for p in sorted(pvrs) if p.startswith("random-")), None)
 
 
+def floor_for(pvr: str, pvrs: list[str]) -> str | None:
+    """``pvr``'s own floor (``random-<pvr>``: the same architecture with random weights) when it is among
+    ``pvrs``, else the first floor there is; None for a floor itself or where there is none.
+
+    >>> floor_for("mobilenet-v2", ["mobilenet-v2", "random-efficientnet-lite2", "random-mobilenet-v2"])
+    'random-mobilenet-v2'
+    """
+    if pvr.startswith("random-"):
+        return None
+    own = f"random-{pvr}"
+    return own if own in pvrs else floor_of(pvrs)
+
+
 def pvr_table(entries: list[tuple[str, list[dict[str, Any]]]], method: str, condition: str) -> ScoreTable:
     """A score table whose "methods" are the PVRs: ``method``'s episodes in ``condition`` (``perturbed``
-    pools every non-clean condition), aligned by task, seed and episode seed."""
+    pools every non-clean condition, ``all`` every condition), aligned by task, seed and episode seed."""
     records = []
     for pvr, recs in entries:
         for r in recs:
-            wanted = r["condition"] != "clean" if condition == "perturbed" else r["condition"] == condition
+            if condition == "all":
+                wanted = True
+            elif condition == "perturbed":
+                wanted = r["condition"] != "clean"
+            else:
+                wanted = r["condition"] == condition
             if r["method"] != method or not wanted:
                 continue
             # Pooling conditions: the episode key carries the condition so that each stays its own episode.
@@ -50,24 +68,32 @@ def pvr_differences(
     references: tuple[str, ...] | None = None,
     reps: int = 2000,
 ) -> list[dict[str, Any]]:
-    """For each PVR and each reference (the floor and the default, by default): ``pvr - reference`` of
-    ``method``'s mean success per condition, with its 95% interval, P(pvr > reference) and whether the
-    interval excludes 0 (``resolved``). ``entries``: (PVR name, records) of one suite version."""
+    """For each PVR and each reference (by default its floor, :func:`floor_for`, and the default PVR):
+    ``pvr - reference`` of ``method``'s mean success per condition, with its 95% interval, P(pvr >
+    reference) and whether the interval excludes 0 (``resolved``). ``entries``: (PVR name, records) of
+    one suite version."""
     names = [p for p, _ in entries]
     if len(set(names)) != len(names):
         raise ValueError(f"one submission per PVR and suite version, got {sorted(names)}")
-    refs = (
-        references if references is not None else tuple(r for r in (floor_of(names), DEFAULT_REFERENCE) if r in names)
-    )
+
+    def refs_of(pvr: str) -> list[str]:
+        if references is not None:
+            return [r for r in references if r != pvr]
+        default = DEFAULT_REFERENCE if DEFAULT_REFERENCE in names else None
+        return [r for r in (floor_for(pvr, names), default) if r is not None and r != pvr]
+
+    # Reference-major order (each floor, then the default), as the board lists them.
+    floors = sorted({f for p in names if (f := floor_for(p, names)) is not None})
+    ordered = [*floors, DEFAULT_REFERENCE] if references is None else list(references)
     has_perturbed = any(r["condition"] != "clean" for _, recs in entries for r in recs)
     out = []
     for condition in conditions:
         if condition == "perturbed" and not has_perturbed:
             continue
         table = pvr_table(entries, method, condition)
-        for ref in refs:
+        for ref in ordered:
             for pvr in names:
-                if pvr == ref:
+                if pvr == ref or ref not in refs_of(pvr):
                     continue
                 d = table.difference((pvr, condition), (ref, condition), reps)
                 _, lo, hi = d["mean_diff"]
@@ -85,11 +111,9 @@ def pvr_differences(
     return out
 
 
-def pairs_by_suite(documents: list[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
-    """Paired PVR differences within each suite version (same suite hash) of ``documents``
-    (submissions or results-folder summaries: ``suite``, ``pvr``, ``created``, ``records``). For a PVR
-    with several documents of one version the latest counts. ``global+te`` is compared where the suite
-    has it. Each row carries ``suite``: "name vN"."""
+def latest_by_suite(documents: list[dict[str, Any]]) -> list[tuple[dict[str, Any], dict[str, dict[str, Any]]]]:
+    """Group submissions or summaries by suite version (hash): (suite definition, {PVR: its latest
+    document}) for each version with at least two PVRs."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for doc in documents:
         groups.setdefault(doc["suite"]["hash"], []).append(doc)
@@ -98,14 +122,42 @@ def pairs_by_suite(documents: list[dict[str, Any]], reps: int = 2000) -> list[di
         latest: dict[str, dict[str, Any]] = {}
         for doc in sorted(group, key=lambda d: d.get("created", "")):
             latest[doc["pvr"]["name"]] = doc
-        if len(latest) < 2:
-            continue
-        suite = next(iter(latest.values()))["suite"]
-        methods = {r["method"] for d in latest.values() for r in d["records"]}
-        method = "global+te" if "global+te" in methods else sorted(methods)[0]
-        entries = [(name, d["records"]) for name, d in sorted(latest.items())]
-        for d in pvr_differences(entries, method=method, reps=reps):
+        if len(latest) >= 2:
+            out.append((next(iter(latest.values()))["suite"], dict(sorted(latest.items()))))
+    return out
+
+
+def comparison_method(docs: dict[str, dict[str, Any]]) -> str:
+    """The method PVRs are compared on: ``global+te`` where the suite has it, else its first method."""
+    methods = {r["method"] for d in docs.values() for r in d["records"]}
+    return "global+te" if "global+te" in methods else sorted(methods)[0]
+
+
+def pairs_by_suite(documents: list[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
+    """Paired PVR differences within each suite version (same suite hash) of ``documents``
+    (submissions or results-folder summaries: ``suite``, ``pvr``, ``created``, ``records``). For a PVR
+    with several documents of one version the latest counts. ``global+te`` is compared where the suite
+    has it. Each row carries ``suite``: "name vN"."""
+    out = []
+    for suite, latest in latest_by_suite(documents):
+        entries = [(name, d["records"]) for name, d in latest.items()]
+        for d in pvr_differences(entries, method=comparison_method(latest), reps=reps):
             out.append({"suite": f"{suite['name']} v{suite['version']}", **d})
+    return out
+
+
+def rankings_by_suite(documents: list[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
+    """:func:`~pvr_gym.bench.ranking.rank_pvrs` of each suite version with at least three PVRs (with two,
+    the paired rows say it all); each carries ``suite``: "name vN"."""
+    from .ranking import rank_pvrs
+
+    out = []
+    for suite, latest in latest_by_suite(documents):
+        if len(latest) < 3:
+            continue
+        entries = [(name, d["records"]) for name, d in latest.items()]
+        ranking = rank_pvrs(entries, method=comparison_method(latest), reps=reps)
+        out.append({"suite": f"{suite['name']} v{suite['version']}", **ranking})
     return out
 
 

@@ -1,4 +1,4 @@
-"""``pvr-gym bench | report``: run a suite (resumable), read results folders."""
+"""``pvr-gym bench | report | power``: run a suite (resumable), read results folders, size a comparison."""
 
 from __future__ import annotations
 
@@ -60,6 +60,57 @@ def _report(args: argparse.Namespace) -> None:
         print(f"wrote {path}")
 
 
+def _records_of(path: str) -> tuple[str, list[dict]]:
+    """(PVR name, per-episode records) of a results folder (its summary or jobs) or a submission file."""
+    from ..bench.runner import all_records
+
+    p = Path(path)
+    if p.is_dir():
+        if not (p / "meta.json").exists():
+            raise FileNotFoundError(f"{path} is not a results folder (no meta.json)")
+        return json.loads((p / "meta.json").read_text())["pvr"]["name"], all_records(p)
+    if not p.is_file():
+        raise FileNotFoundError(f"{path}: no results folder or submission file there")
+    data = json.loads(p.read_text())
+    if not isinstance(data, dict) or "records" not in data:
+        raise ValueError(f"{path}: not a submission or summary (no 'records')")
+    return data.get("pvr", {}).get("name", p.stem), data["records"]
+
+
+def _power(args: argparse.Namespace) -> None:
+    from ..bench import power
+
+    for name, value in (("--d", args.d), ("--power", args.power), ("--alpha", args.alpha)):
+        if value is None:
+            continue
+        if not (value == value and (0 < value <= 100 if name == "--d" else 0 < value < 1)):
+            valid = "(0, 100] points" if name == "--d" else "(0, 1)"
+            raise ValueError(f"{name} must be in {valid}, got {value!r}")
+    if args.compare:
+        (name_a, recs_a), (name_b, recs_b) = (_records_of(p) for p in args.compare)
+        m = power.discordance(recs_a, recs_b, method=args.method, condition=args.condition)
+        print(
+            f"{name_a} vs {name_b}: {m['n']} paired episodes, {m['only_a']} only {name_a}, {m['only_b']} only "
+            f"{name_b}: discordance q = {m['q']:.3f}, observed difference {100 * m['d']:+.1f} points"
+        )
+        q = m["q"] if args.q is None else args.q
+        if q <= 0:
+            raise ValueError("the two sets of records never disagree (q = 0): no power calculation applies")
+    elif args.q is None:
+        raise ValueError("give a discordance (--q 0.3) or two results folders / submissions (--compare A B)")
+    else:
+        q = args.q
+    d = args.d / 100
+    n = power.pairs_needed(q, d, alpha=args.alpha, power=args.power)
+    z2 = (power.norm.ppf(1 - args.alpha / 2) + power.norm.ppf(args.power)) ** 2
+    print(
+        f"n = (z_{{1-alpha/2}} + z_power)^2 (q - d^2) / d^2 = {z2:.2f} x ({q:.3f} - {d * d:.4f}) / {d * d:.4f} "
+        f"= {n} paired episodes for {100 * args.power:g}% power to resolve d = {args.d:g} points at alpha = {args.alpha:g}"
+    )
+    ns = sorted({12, 60, 120, 240, 480, n, *(args.n or [])})
+    print("\n".join(power.format_table(q, sorted({0.07, 0.10, 0.15, 0.25, d}), ns, alpha=args.alpha)))
+
+
 def register(sub) -> None:
     """Add this group's commands to the ``pvr-gym`` subparsers."""
     from ..bench import SUITES
@@ -100,3 +151,22 @@ def register(sub) -> None:
     )
     rep.add_argument("folders", nargs="+", metavar="folder", help="results folders (one per PVR to compare)")
     rep.set_defaults(func=_report)
+
+    pw = sub.add_parser(
+        "power",
+        help="paired episodes a comparison needs: from a discordance q, or measured from two results folders",
+        description=(
+            "n = (z_{1-alpha/2} + z_power)^2 (q - d^2) / d^2 for a paired difference d of success rates with "
+            "discordance q (the share of starts where exactly one of the two succeeds). Examples: "
+            "'pvr-gym power --q 0.3 --d 15'; 'pvr-gym power --compare results/rank-a results/rank-b --d 15'."
+        ),
+    )
+    pw.add_argument("--q", type=float, default=None, help="discordance in (0, 1] (default: measured by --compare)")
+    pw.add_argument("--d", type=float, default=15.0, help="difference to resolve, in points of success (default 15)")
+    pw.add_argument("--compare", nargs=2, metavar=("A", "B"), help="two results folders or submission files")
+    pw.add_argument("--method", default=None, help="with --compare: only this method's episodes")
+    pw.add_argument("--condition", default=None, help="with --compare: only this condition's episodes")
+    pw.add_argument("--power", type=float, default=0.8, help="wanted power in (0, 1) (default 0.8)")
+    pw.add_argument("--alpha", type=float, default=0.05, help="two-sided test level in (0, 1) (default 0.05)")
+    pw.add_argument("--n", type=int, nargs="*", default=None, help="more episode counts for the table")
+    pw.set_defaults(func=_power)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from ._common import say
 
@@ -23,10 +24,20 @@ def _lb_validate(args: argparse.Namespace) -> None:
         raise ValueError(f"{bad} of {len(args.files)} submission(s) refused")
 
 
+def _board(args: argparse.Namespace) -> Path | None:
+    """``--board DIR``: a board folder of one's own (``submissions/``, ``verifications/``, the built pages)."""
+    if args.board is None:
+        return None
+    root = Path(args.board)
+    if root.exists() and not root.is_dir():
+        raise ValueError(f"--board {args.board}: not a folder")
+    return root
+
+
 def _lb_submit(args: argparse.Namespace) -> None:
     from ..leaderboard import submit
 
-    print(f"submitted: {submit(args.file)}; now run `pvr-gym leaderboard build`")
+    print(f"submitted: {submit(args.file, root=_board(args))}; now run `pvr-gym leaderboard build`")
 
 
 def _lb_verify(args: argparse.Namespace) -> int:
@@ -41,15 +52,18 @@ def _lb_verify(args: argparse.Namespace) -> int:
         return 2
     print(v.format())
     if not args.no_record:
-        print(f"recorded in {record(v)}; run `pvr-gym leaderboard build` to show it on the board")
+        print(f"recorded in {record(v, root=_board(args))}; run `pvr-gym leaderboard build` to show it on the board")
     return EXIT_CODES[v.verdict]
 
 
 def _lb_build(args: argparse.Namespace) -> None:
     from ..leaderboard import build
 
-    for path in build(check=args.check):
+    for path in build(root=_board(args), check=args.check):
         print(f"{'up to date' if args.check else 'wrote'}: {path}")
+
+
+BOARD_HELP = "board folder (default: the checkout's leaderboard/): submissions/, verifications/, the built pages"
 
 
 def register(sub) -> None:
@@ -61,6 +75,7 @@ def register(sub) -> None:
     v.set_defaults(func=_lb_validate)
     sbm = lb_sub.add_parser("submit", help="validate and copy into leaderboard/submissions/")
     sbm.add_argument("file")
+    sbm.add_argument("--board", default=None, help=BOARD_HELP)
     sbm.set_defaults(func=_lb_submit)
     ver = lb_sub.add_parser(
         "verify",
@@ -74,8 +89,10 @@ def register(sub) -> None:
     )
     ver.add_argument("--seed", type=int, default=None, help="the verifier's seed (default: random, printed)")
     ver.add_argument("--workdir", default=None, help="results folder of the rerun (default $PVR_GYM_HOME/verify/...)")
+    ver.add_argument("--board", default=None, help=BOARD_HELP)
     ver.add_argument("--no-record", action="store_true", help="do not add the outcome to leaderboard/verifications/")
     ver.set_defaults(func=_lb_verify)
     b = lb_sub.add_parser("build", help="write leaderboard/README.md and index.html")
     b.add_argument("--check", action="store_true", help="only check that the built board is up to date")
+    b.add_argument("--board", default=None, help=BOARD_HELP)
     b.set_defaults(func=_lb_build)

@@ -1,0 +1,92 @@
+"""Rank the PVRs of one suite version and say which differences are resolved.
+
+Every pair of PVRs is compared on the same episodes (paired, the hierarchical bootstrap of
+:mod:`pvr_gym.bench.stats`); a pair is *resolved* when its 95% interval excludes 0. The PVRs are ordered
+by pooled success (every condition of the suite, clean and perturbed) and given group letters, the
+compact letter display of multiple-comparison tables: PVRs that share a letter are not told apart. The
+intervals are per pair, not corrected for the number of pairs (15 for 6 PVRs): a board of many PVRs
+will show a spurious resolved pair now and then, which is why verdicts quote their intervals.
+
+Example:
+    >>> ranking = rank_pvrs([("lite2", lite2_records), ("lite0", lite0_records), ("random", floor_records)])
+    >>> [(r["pvr"], r["letters"]) for r in ranking["rows"]]
+    [('lite2', 'a'), ('lite0', 'a'), ('random', 'b')]
+"""
+
+from __future__ import annotations
+
+import string
+from itertools import combinations
+from typing import Any
+
+from .compare_pvrs import pvr_table
+
+POOLED = "all"  # every condition of the suite, clean and perturbed
+
+
+def group_letters(order: list[str], resolved: set[frozenset[str]]) -> dict[str, str]:
+    """Letters for PVRs listed best first: each maximal run of consecutive PVRs with no resolved pair
+    inside gets a letter (the "underline" display), and a PVR carries the letters of the runs it is in.
+
+    >>> group_letters(["a", "b", "c"], {frozenset({"a", "c"})})
+    {'a': 'a', 'b': 'ab', 'c': 'b'}
+    """
+    runs: list[tuple[int, int]] = []
+    for i in range(len(order)):
+        j = i
+        while j + 1 < len(order) and all(frozenset({order[k], order[j + 1]}) not in resolved for k in range(i, j + 1)):
+            j += 1
+        if not runs or j > runs[-1][1]:  # a run inside the previous one adds nothing
+            runs.append((i, j))
+    alphabet = string.ascii_lowercase + string.ascii_uppercase
+    letters = {name: "" for name in order}
+    for index, (i, j) in enumerate(runs):
+        for k in range(i, j + 1):
+            letters[order[k]] += alphabet[index % len(alphabet)]
+    return letters
+
+
+def rank_pvrs(
+    entries: list[tuple[str, list[dict[str, Any]]]],
+    method: str = "global+te",
+    reps: int = 2000,
+) -> dict[str, Any]:
+    """Order ``entries`` ((PVR name, records) of one suite version) by ``method``'s pooled success and
+    compare every pair. Returns ``rows`` (best first: pooled / clean / perturbed mean with intervals and
+    the group letters) and ``pairs`` (every pair and condition: ``a - b`` with its interval and
+    ``resolved``)."""
+    names = [p for p, _ in entries]
+    if len(set(names)) != len(names):
+        raise ValueError(f"one submission per PVR and suite version, got {sorted(names)}")
+    has_perturbed = any(r["condition"] != "clean" for _, recs in entries for r in recs)
+    conditions = [POOLED, "clean", *(["perturbed"] if has_perturbed else [])]
+    tables = {c: pvr_table(entries, method, c) for c in conditions}
+    means = {c: {p: tables[c].aggregate(p, c, reps)["mean"] for p in names} for c in conditions}
+    order = sorted(names, key=lambda p: (-means[POOLED][p][0], p))
+    pairs = []
+    for c in conditions:
+        for a, b in combinations(order, 2):  # a ranked above b: a - b is >= 0 on the pooled condition
+            d = tables[c].difference((a, c), (b, c), reps)
+            _, lo, hi = d["mean_diff"]
+            pairs.append(
+                {
+                    "a": a,
+                    "b": b,
+                    "condition": c,
+                    "mean_diff": d["mean_diff"],
+                    "prob_improvement": d["prob_improvement"],
+                    "resolved": bool(lo > 0 or hi < 0),
+                }
+            )
+    resolved = {frozenset({d["a"], d["b"]}) for d in pairs if d["condition"] == POOLED and d["resolved"]}
+    letters = group_letters(order, resolved)
+    rows = [
+        {
+            "pvr": p,
+            "letters": letters[p],
+            **{c: means[c][p] for c in conditions},
+            "episodes": tables[POOLED].data[(p, POOLED)].size,
+        }
+        for p in order
+    ]
+    return {"method": method, "conditions": conditions, "rows": rows, "pairs": pairs}

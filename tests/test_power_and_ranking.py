@@ -1,0 +1,110 @@
+"""The power formula against hand arithmetic, `pvr-gym power`, group letters and the PVR ranking."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pvr_gym.bench import power
+from pvr_gym.bench.compare_pvrs import floor_for, rankings_by_suite
+from pvr_gym.bench.forest import forest_svg
+from pvr_gym.bench.ranking import group_letters, rank_pvrs
+from pvr_gym.cli import main
+
+
+def test_pairs_needed_matches_the_formula_by_hand():
+    # (1.959964 + 0.841621)^2 = 7.848879; q = 0.3, d = 0.15: 7.848879 * (0.3 - 0.0225) / 0.0225 = 96.80 -> 97
+    assert power.pairs_needed(0.3, 0.15) == 97
+    # The standard suite's sizing in the README: q = 0.275, d = 0.07 -> 433
+    assert power.pairs_needed(0.275, 0.07) == 433
+    # 90% power: (1.959964 + 1.281552)^2 = 10.5074; q = 0.4, d = 0.1: 10.5074 * 0.39 / 0.01 = 409.79 -> 410
+    assert power.pairs_needed(0.4, 0.1, power=0.9) == 410
+    # Power at the needed n is at least the wanted power, one pair fewer falls below it.
+    n = power.pairs_needed(0.35, 0.15)
+    assert power.power_at(n, 0.35, 0.15) >= 0.8 > power.power_at(n - 1, 0.35, 0.15)
+    # power_at by hand: n = 450, q = 0.275, d = 0.07: se = sqrt(0.2701 / 450) = 0.024500; 0.07 / se - 1.96 = 0.8971
+    assert power.power_at(450, 0.275, 0.07) == pytest.approx(0.8152, abs=1e-3)
+    assert power.half_width(12, 0.275) == pytest.approx(1.959964 * math.sqrt(0.275 / 12), rel=1e-6)
+
+
+@pytest.mark.parametrize("q, d", [(0.0, 0.1), (0.01, 0.15), (0.3, 0.0), (float("nan"), 0.1), (0.3, 1.5)])
+def test_impossible_inputs_are_refused_with_the_reason(q, d):
+    with pytest.raises(ValueError, match="discordance|difference"):
+        power.pairs_needed(q, d)
+
+
+def _records(pvr_success: dict[str, list[int]], task="T", condition="clean", seed=0):
+    return {
+        pvr: [
+            dict(task=task, seed=seed, condition=condition, method="global+te", episode_seed=e, success=float(s))
+            for e, s in enumerate(outcomes)
+        ]
+        for pvr, outcomes in pvr_success.items()
+    }
+
+
+def test_discordance_counts_the_starts_where_exactly_one_succeeds():
+    recs = _records({"a": [1, 1, 0, 0, 1], "b": [1, 0, 1, 0, 0]})
+    m = power.discordance(recs["a"], recs["b"])
+    assert (m["n"], m["only_a"], m["only_b"]) == (5, 2, 1)
+    assert m["q"] == pytest.approx(0.6) and m["d"] == pytest.approx(0.2)
+    with pytest.raises(ValueError, match="share no episode"):
+        power.discordance(recs["a"], _records({"c": [1]}, task="other")["c"])
+
+
+def test_power_command_prints_the_arithmetic(capsys):
+    assert main(["power", "--q", "0.3", "--d", "15"]) == 0
+    out = capsys.readouterr().out
+    assert "= 97 paired episodes" in out and "| 97 |" in out
+    assert main(["power", "--q", "0.3", "--d", "0"]) == 2
+    assert "--d must be in (0, 100]" in capsys.readouterr().err
+
+
+def test_group_letters_by_hand():
+    # a > b > c > d; resolved: a-c, a-d, b-d. Runs: {a, b}, {b, c}, {c, d}.
+    resolved = {frozenset(p) for p in [("a", "c"), ("a", "d"), ("b", "d")]}
+    assert group_letters(["a", "b", "c", "d"], resolved) == {"a": "a", "b": "ab", "c": "bc", "d": "c"}
+    assert group_letters(["a", "b", "c"], set()) == {"a": "a", "b": "a", "c": "a"}
+    everything = {frozenset(p) for p in [("a", "b"), ("a", "c"), ("b", "c")]}
+    assert group_letters(["a", "b", "c"], everything) == {"a": "a", "b": "b", "c": "c"}
+
+
+def test_rank_orders_by_pooled_success_and_resolves_only_clear_gaps():
+    rng = np.random.default_rng(0)
+    n = 120
+    strong = (rng.random(n) < 0.8).astype(int)
+    close = strong.copy()  # differs from strong on 8 starts, 4 each way: a true difference of 0
+    close[np.flatnonzero(strong == 1)[:4]] = 0
+    close[np.flatnonzero(strong == 0)[:4]] = 1
+    floor = (rng.random(n) < 0.1).astype(int)
+    recs = _records({"strong": strong.tolist(), "close": close.tolist(), "random-x": floor.tolist()})
+    ranking = rank_pvrs(list(recs.items()), reps=500)
+    names = [r["pvr"] for r in ranking["rows"]]
+    assert names[-1] == "random-x"
+    letters = {r["pvr"]: r["letters"] for r in ranking["rows"]}
+    assert set(letters["strong"]) & set(letters["close"])  # not told apart
+    assert not set(letters["random-x"]) & set(letters["strong"])  # 70 points apart: resolved
+    pooled = {frozenset((d["a"], d["b"])): d for d in ranking["pairs"] if d["condition"] == "all"}
+    assert pooled[frozenset(("strong", "random-x"))]["resolved"]
+
+
+def test_rankings_need_three_pvrs_of_one_suite_version_and_own_floors_are_preferred():
+    suite = {"name": "rank", "version": 1, "hash": "h"}
+    recs = _records({"p": [1, 1, 0, 1], "q": [1, 0, 0, 1], "random-p": [0, 0, 0, 1]})
+    docs = [{"suite": suite, "pvr": {"name": k}, "records": v, "created": "x"} for k, v in recs.items()]
+    assert rankings_by_suite(docs[:2]) == []
+    (ranking,) = rankings_by_suite(docs, reps=200)
+    assert ranking["suite"] == "rank v1" and len(ranking["rows"]) == 3
+    assert floor_for("p", ["p", "random-q", "random-p"]) == "random-p"
+    assert floor_for("q", ["q", "random-p"]) == "random-p" and floor_for("random-p", ["random-p"]) is None
+
+
+def test_forest_svg_escapes_names_and_is_deterministic():
+    pair = dict(
+        suite="s v1", pvr="<evil>", reference="ref", condition="clean", mean_diff=(0.2, 0.05, 0.35), resolved=True
+    )
+    svg = forest_svg([pair])
+    assert "<evil>" not in svg and "&lt;evil&gt;" in svg and svg == forest_svg([pair])
+    assert svg.startswith("<svg") and svg.rstrip().endswith("</svg>")
