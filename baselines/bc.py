@@ -347,22 +347,58 @@ class _Recording:
         return metrics
 
 
+POLICY_FORMAT = "pvr-gym-policy/2"  # policy.pt: tensors only (state dict + observation space bounds)
+
+
+class UnsafePolicyError(ValueError):
+    """A ``policy.pt`` that cannot be read as tensors only: an old full pickle, or a file that is not ours."""
+
+
 def save_policy(folder: str | Path, policy, cfg: TrainConfig, meta: dict[str, Any] | None = None) -> Path:
-    """Save an SB3 policy (``policy.pt``) and its configs (``policy.json``)."""
+    """Save a BC policy: ``policy.pt`` (its state dict and its observation space's keys and bounds, tensors
+    only, so :func:`load_policy` reads it with ``weights_only=True``) and ``policy.json`` (its configs)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    policy.save(str(folder / "policy.pt"))
+    space = policy.observation_space
+    payload = {
+        "format": POLICY_FORMAT,
+        "state_dict": policy.state_dict(),
+        "observation_keys": list(space.spaces),
+        "observation_low": [torch.from_numpy(np.asarray(space[k].low)) for k in space.spaces],
+        "observation_high": [torch.from_numpy(np.asarray(space[k].high)) for k in space.spaces],
+    }
+    torch.save(payload, folder / "policy.pt.tmp")
+    (folder / "policy.pt.tmp").replace(folder / "policy.pt")
     atomic_write_text(folder / POLICY_FILE, json.dumps({"train": dataclasses.asdict(cfg), **(meta or {})}, indent=1))
     return folder
 
 
-def is_saved_policy(folder: str | Path) -> bool:
-    """Whether ``folder`` holds a complete saved policy (BC or transformer)."""
-    return (Path(folder) / POLICY_FILE).exists()
+def _read_policy_file(path: Path, allow_unsafe_pickle: bool) -> dict[str, Any]:
+    """``policy.pt`` as tensors only; an old SB3-format pickle only with ``allow_unsafe_pickle``."""
+    import pickle
+
+    try:
+        saved = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        if not allow_unsafe_pickle:
+            raise UnsafePolicyError(
+                f"{path} is not a tensors-only policy file (it is an SB3-format pickle from pvr-gym before "
+                f"{POLICY_FORMAT}, or not a pvr-gym policy at all), and unpickling it can run any code it holds; "
+                "it was not loaded. Retrain it (`pvr-gym bench` retrains a refused policy of its own results "
+                "folder, bitwise the same), or, only for a file you made yourself, "
+                f"load_policy(folder, allow_unsafe_pickle=True). ({str(exc).splitlines()[0][:200]})"
+            ) from None
+        saved = torch.load(path, map_location="cpu", weights_only=False)
+    if not isinstance(saved, dict) or "state_dict" not in saved:
+        raise UnsafePolicyError(f"{path} is not a pvr-gym policy file (no state dict)")
+    return saved
 
 
-def load_policy(folder: str | Path):
-    """Load what :func:`save_policy` wrote: ``(policy, TrainConfig, meta)``."""
+def load_policy(folder: str | Path, allow_unsafe_pickle: bool = False):
+    """Load what :func:`save_policy` wrote: ``(policy, TrainConfig, meta)``. The policy is rebuilt from
+    ``policy.json`` and filled with ``policy.pt``'s tensors, which are read with ``weights_only=True``:
+    no code in a policy file someone sent runs. An old SB3-format ``policy.pt`` (a full pickle) raises
+    :class:`UnsafePolicyError` unless ``allow_unsafe_pickle``."""
     from stable_baselines3.common.policies import ActorCriticPolicy
 
     folder = Path(folder)
@@ -371,8 +407,19 @@ def load_policy(folder: str | Path):
     train["net_arch"] = tuple(train["net_arch"])
     if "standardize" not in train:  # saved by 0.1.0: no standardisation buffers in the state dict
         train["standardize"] = False
-    saved = torch.load(folder / "policy.pt", map_location="cpu", weights_only=False)  # our own file (SB3 format)
-    policy = ActorCriticPolicy(**saved["data"])
+    cfg = TrainConfig(**train)
+    saved = _read_policy_file(folder / "policy.pt", allow_unsafe_pickle)
+    if "data" in saved:  # the old SB3 format (allowed above): its own constructor arguments
+        policy = ActorCriticPolicy(**saved["data"])
+    else:
+        keys, lows, highs = saved["observation_keys"], saved["observation_low"], saved["observation_high"]
+        space = gym.spaces.Dict(
+            {
+                k: gym.spaces.Box(lo.numpy(), hi.numpy(), dtype=np.float32)
+                for k, lo, hi in zip(keys, lows, highs, strict=True)
+            }
+        )
+        policy = make_policy(space, cfg)
     result = policy.load_state_dict(saved["state_dict"], strict=False)
     unexpected = list(result.unexpected_keys)
     missing = [k for k in result.missing_keys if ".standardize." not in k]
@@ -380,4 +427,25 @@ def load_policy(folder: str | Path):
         raise KeyError(
             f"{folder / 'policy.pt'} does not match its policy: missing {missing[:5]}, unexpected {unexpected[:5]}"
         )
-    return policy, TrainConfig(**train), meta
+    return policy, cfg, meta
+
+
+SCENE_FIELDS = ("render_profile", "camera", "image_size")
+
+
+def scene_mismatch(meta: dict[str, Any], env: PVREnvConfig) -> list[str]:
+    """How ``env``'s scene differs from the one the policy was trained in (``policy.json``'s ``env``):
+    ``["render_profile: trained on 'fast', evaluated on 'benchmark'", ...]``; empty when it matches or
+    the policy did not record its scene."""
+    trained = meta.get("env") or {}
+    wanted = env.to_dict()
+    out = []
+    for field in SCENE_FIELDS:
+        if field in trained and trained[field] != wanted.get(field):
+            out.append(f"{field}: trained on {trained[field]!r}, evaluated on {wanted.get(field)!r}")
+    return out
+
+
+def is_saved_policy(folder: str | Path) -> bool:
+    """Whether ``folder`` holds a complete saved policy (BC or transformer)."""
+    return (Path(folder) / POLICY_FILE).exists()

@@ -79,7 +79,10 @@ def attention_maps(
     **env_options,
 ) -> list[AttentionRollout]:
     """Clean (and, if ``perturbation``, perturbed) rollouts of the saved policy in ``policy_dir``."""
+    import warnings
+
     from .baselines import load_policy
+    from .baselines.bc import scene_mismatch
 
     policy, train_cfg, meta = load_policy(policy_dir)
     if train_cfg.head != "afa":
@@ -87,6 +90,9 @@ def attention_maps(
     saved_env = meta.get("env", {})
     base = {k: saved_env[k] for k in ("pvr", "dtype", "render_profile", "camera", "image_size") if k in saved_env}
     cfg = train_cfg.env_config(task=task, **{**base, **env_options})
+    mismatch = scene_mismatch(meta, cfg)
+    if mismatch:
+        warnings.warn(f"{policy_dir} runs in another scene than it was trained in: {'; '.join(mismatch)}", stacklevel=2)
     out = [rollout_attention(policy, cfg, episode_seed, n_frames)]
     if perturbation:
         out.append(rollout_attention(policy, cfg.replace(perturbation=perturbation), episode_seed, n_frames))

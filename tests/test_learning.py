@@ -20,6 +20,7 @@ from pvr_gym.baselines import (
     save_policy,
     train_bc,
 )
+from pvr_gym.baselines.bc import UnsafePolicyError
 from pvr_gym.baselines.transformer import ChunkingAgent, CTConfig, train_transformer
 from pvr_gym.data import DEMO_SEED_BASE, collect_demos, extract_features, load_demo_set
 
@@ -588,3 +589,51 @@ def test_token_batches_from_memory_equal_the_memory_mapped_ones(demos, encoder, 
     assert a["obs"].get("tokens").dtype == np.float32
     np.testing.assert_array_equal(a["obs"].get("tokens"), b["obs"].get("tokens"))
     np.testing.assert_array_equal(a["acts"], b["acts"])
+
+
+class _Payload:
+    """Unpickling this runs code: it writes a marker file (what an attacker's policy.pt would do)."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_policy_files_never_run_code(tmp_path):
+    """A results folder someone sent: a policy.pt that is a full pickle (SB3's old format, or a payload)
+    is refused, nothing in it runs, and the error names the way out; our own files load as tensors only."""
+    demos, cache = _fake_data()
+    cfg = TrainConfig(head="global", n_batches=5, batch_size=32, net_arch=(32,))
+    policy, _ = train_bc(demos, cache, cfg)
+    folder = save_policy(tmp_path / "p", policy, cfg)
+    saved = torch.load(folder / "policy.pt", weights_only=True)  # ours: tensors only
+    assert saved["format"].startswith("pvr-gym-policy/")
+    marker = tmp_path / "pwned"
+    torch.save({"state_dict": policy.state_dict(), "data": {"x": _Payload(marker)}}, folder / "policy.pt")
+    with pytest.raises(UnsafePolicyError, match="can run any code.*Retrain"):
+        load_policy(folder)
+    assert not marker.exists()
+    # The old SB3 format (policy.save) is refused the same way, and loads only when the caller says so.
+    policy.save(str(folder / "policy.pt"))
+    with pytest.raises(UnsafePolicyError):
+        load_policy(folder)
+    old, _, _ = load_policy(folder, allow_unsafe_pickle=True)
+    obs = {k: np.zeros((2, *v.shape), np.float32) for k, v in policy.observation_space.spaces.items()}
+    np.testing.assert_array_equal(old.predict(obs, deterministic=True)[0], policy.predict(obs, deterministic=True)[0])
+
+
+def test_scene_mismatch_names_each_field():
+    from pvr_gym.baselines.bc import scene_mismatch
+    from pvr_gym.config import PVREnvConfig
+
+    trained = PVREnvConfig(render_profile="fast", camera="corner4", image_size=224)
+    meta = {"env": trained.to_dict()}
+    assert scene_mismatch(meta, trained) == []
+    problems = scene_mismatch(meta, trained.replace(render_profile="benchmark", image_size=128))
+    assert problems == [
+        "render_profile: trained on 'fast', evaluated on 'benchmark'",
+        "image_size: trained on 224, evaluated on 128",
+    ]
+    assert scene_mismatch({}, trained) == []  # nothing recorded: nothing to compare

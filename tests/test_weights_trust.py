@@ -206,3 +206,27 @@ def test_every_registered_hash_names_its_source():
         w = spec.weights
         if w is not None and (w.sha256 or w.sha256_prefix or w.md5_prefix):
             assert w.hash_source, f"{spec.name}: a registered hash without a stated source"
+
+
+def test_a_file_swapped_between_hash_and_load_is_never_loaded(tmp_path, monkeypatch):
+    """The race of two opens: the file is verified, then replaced by a payload before the builder reads
+    it. The load must use the bytes that were hashed (no payload runs, the genuine weights load)."""
+    good = tmp_path / "moco.pth.tar"
+    torch.save({"state_dict": {f"module.encoder_q.{k}": v for k, v in _rn50_state().items()}}, good)
+    spec = _REGISTRY["mocov2-rn50"]
+    digest = sha256_file(good)
+    weights = dataclasses.replace(spec.weights, sha256=digest, sha256_prefix=None, md5_prefix=None, size=None)
+    monkeypatch.setitem(_REGISTRY, "mocov2-rn50", dataclasses.replace(spec, weights=weights))
+    marker = tmp_path / "pwned"
+    real_check = encoders.check
+
+    def check_then_swap(*args, **kwargs):
+        out = real_check(*args, **kwargs)  # verified as registered: a full-hash match is trusted to unpickle
+        _hostile(good, _Call(posix.system, f"touch {marker}"))  # the attacker wins the race
+        return out
+
+    monkeypatch.setattr(encoders, "check", check_then_swap)
+    enc = encoders.load("mocov2-rn50", weights=good, arch_kwargs=SMALL_RN)
+    assert not marker.exists()
+    assert enc.weights_sha256 == digest and enc.weights_status == "registered"
+    assert sha256_file(good) != digest  # the file on disk did change under the load

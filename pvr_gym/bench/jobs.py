@@ -16,6 +16,7 @@ import json
 import os
 import platform
 import time
+import warnings
 from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Any
@@ -330,7 +331,7 @@ class _JobRun:
     def _task_policy(self):
         """The job's single-task BC policy (trained unless saved) and the env config that matches it."""
         from ..baselines import TrainConfig, load_policy
-        from ..baselines.bc import is_saved_policy
+        from ..baselines.bc import UnsafePolicyError, is_saved_policy, scene_mismatch
         from ..baselines.fit import fit_bc
 
         job, suite = self.job, self.job.suite
@@ -346,10 +347,20 @@ class _JobRun:
         env_base = cfg.env_config(**self._env_options())
         pdir = _policy_dir(self.results, job.task, job.method, job.seed)
         if is_saved_policy(pdir):
-            policy, _, _ = load_policy(pdir)
-            if self.tracker is not None:
-                self.tracker.skip("train")
-            return policy, env_base
+            try:
+                policy, _, meta = load_policy(pdir)
+            except UnsafePolicyError as exc:  # an old full-pickle file: never unpickled; retrain it (same bits)
+                warnings.warn(f"retraining {pdir}: {exc}", stacklevel=2)
+            else:
+                mismatch = scene_mismatch(meta, env_base)
+                if mismatch:
+                    raise ValueError(
+                        f"{pdir} was trained in another scene than this suite evaluates in ({'; '.join(mismatch)}); "
+                        "use another --out"
+                    )
+                if self.tracker is not None:
+                    self.tracker.skip("train")
+                return policy, env_base
         policy, _ = self._train(
             job.label,
             cfg.n_batches,

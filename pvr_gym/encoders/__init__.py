@@ -11,6 +11,7 @@ Example:
 from __future__ import annotations
 
 import builtins
+import contextlib
 from pathlib import Path
 
 from ..defaults import DEFAULT_PVR
@@ -29,6 +30,7 @@ from .weights import (
     WeightsSource,
     check,
     resolve,
+    verified_snapshot,
 )
 
 
@@ -88,14 +90,20 @@ def load(
     if dtype not in DTYPES:
         raise ValueError(f"unknown dtype {dtype!r}; valid: {', '.join(DTYPES)}")
     wanted = resolve_runtime(runtime, spec.family, device, dtype, spec.frames)
-    sha, status, path = None, "random", None
-    if not spec.random_weights and spec.weights is not None:
-        path = resolve(name, spec.weights, weights)
-        sha, status = check(path, spec.weights, name, allow_mismatch=allow_custom_weights)
-    trusted = [path] if path is not None and (status in FULL_HASH_STATUSES or allow_unsafe_pickle) else []
-    with torch.random.fork_rng(devices=[]), trusted_pickle(*trusted):
-        torch.manual_seed(seed)
-        backbone = spec.build(spec, path, arch_kwargs)
+    sha, status = None, "random"
+    with contextlib.ExitStack() as stack:
+        path = None
+        if not spec.random_weights and spec.weights is not None:
+            user_path = resolve(name, spec.weights, weights)
+            # Hash and load the same bytes: a private copy, hashed as it is made (no swap in between).
+            path, digest = stack.enter_context(verified_snapshot(user_path))
+            sha, status = check(
+                path, spec.weights, name, allow_mismatch=allow_custom_weights, digest=digest, shown=user_path
+            )
+        trusted = [path] if path is not None and (status in FULL_HASH_STATUSES or allow_unsafe_pickle) else []
+        with torch.random.fork_rng(devices=[]), trusted_pickle(*trusted):
+            torch.manual_seed(seed)
+            backbone = spec.build(spec, path, arch_kwargs)
     global_dim, token_dim = spec.global_dim, spec.token_dim
     if arch_kwargs:  # a changed architecture changes the widths: read them off the model
         global_dim, token_dim = _probe_dims(backbone, spec)

@@ -19,11 +19,14 @@ Only a verified file may be fully unpickled (see :func:`~.checkpoints.read_file`
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import os
-from collections.abc import Callable
+import shutil
+import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from ..atomic import atomic_copy, atomic_write_text
@@ -157,6 +160,33 @@ def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
     return digest
 
 
+@contextlib.contextmanager
+def verified_snapshot(path: str | Path, chunk: int = 1 << 20) -> Iterator[tuple[Path, str]]:
+    """A private copy of ``path`` and the sha256 of exactly its bytes, read in one pass.
+
+    Hash-then-load from two opens is a race: a file swapped between the hash and the load would be
+    loaded (and, were its hash trusted, unpickled) while the check reported the original. Loading the
+    copy closes it: the copy lives in a fresh ``0700`` folder only this process knows, and its hash is of
+    the bytes that were copied. The copy keeps the file's name (loaders may read its suffix) and is
+    removed on exit.
+
+    >>> with verified_snapshot("weights.pth") as (copy, sha):
+    ...     state = torch.load(copy, weights_only=True)
+    """
+    src = Path(path)
+    folder = Path(tempfile.mkdtemp(prefix="pvr-gym-weights-"))
+    try:
+        dest = folder / src.name
+        h = hashlib.sha256()
+        with open(src, "rb") as f, open(dest, "wb") as out:
+            while block := f.read(chunk):
+                h.update(block)
+                out.write(block)
+        yield dest, h.hexdigest()
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def md5_file(path: str | Path, chunk: int = 1 << 20) -> str:
     """Hex md5 of a file (only for upstream releases that publish md5 prefixes)."""
     h = hashlib.md5(usedforsecurity=False)
@@ -197,27 +227,37 @@ def _mismatch(pvr: str, path, actual: str, expected: str, what: str, hash_name: 
     )
 
 
-def check(path: str | Path, source: WeightsSource, pvr: str, allow_mismatch: bool = False) -> tuple[str, str]:
-    """Verify a weights file; returns ``(sha256, status)``.
+def check(
+    path: str | Path,
+    source: WeightsSource,
+    pvr: str,
+    allow_mismatch: bool = False,
+    digest: str | None = None,
+    shown: str | Path | None = None,
+) -> tuple[str, str]:
+    """Verify a weights file; returns ``(sha256, status)``. ``digest``: the sha256 of ``path``'s bytes
+    when the caller already has it (:func:`verified_snapshot`); ``shown``: the path error messages name
+    (the user's file, not the private copy).
 
     status: ``registered`` (matches the registry's sha256), ``prefix`` (matches the sha256 / md5
     prefix upstream publishes), ``pinned`` (matches the local pin), ``unpinned`` (nothing to compare
     with yet) or ``custom`` (a mismatch accepted with ``allow_mismatch``).
     """
+    where = shown if shown is not None else path
     if source.size is not None and not allow_mismatch:
         size = Path(path).stat().st_size
         if size != source.size:
             raise WeightsChecksumError(
-                f"weights for {pvr!r} at {path} are {size:,} bytes, but the upstream file is {source.size:,} bytes "
+                f"weights for {pvr!r} at {where} are {size:,} bytes, but the upstream file is {source.size:,} bytes "
                 f"(truncated or a different file). Delete it and download again (`pvr-gym pvr download {pvr}`), "
                 "or pass allow_custom_weights=True (CLI: --allow-custom-weights) to use it deliberately."
             )
-    actual = sha256_file(path)
+    actual = digest if digest is not None else sha256_file(path)
     if source.sha256 is not None:
         if actual == source.sha256:
             return actual, "registered"
         if not allow_mismatch:
-            raise _mismatch(pvr, path, actual, source.sha256, "the registry expects")
+            raise _mismatch(pvr, where, actual, source.sha256, "the registry expects")
         return actual, "custom"
     if source.sha256_prefix is not None or source.md5_prefix is not None:
         want: str
@@ -229,7 +269,7 @@ def check(path: str | Path, source: WeightsSource, pvr: str, allow_mismatch: boo
             # Imported after a layout check: the user's pin of the full hash (the stronger statement).
             return actual, "pinned" if read_pin(pvr, source.filename) == actual else "prefix"
         if not allow_mismatch:
-            raise _mismatch(pvr, path, have, f"{want}...", f"upstream publishes the {hash_name} prefix", hash_name)
+            raise _mismatch(pvr, where, have, f"{want}...", f"upstream publishes the {hash_name} prefix", hash_name)
         return actual, "custom"
     pin = read_pin(pvr, source.filename)
     if pin is None:
@@ -237,7 +277,7 @@ def check(path: str | Path, source: WeightsSource, pvr: str, allow_mismatch: boo
     if actual == pin:
         return actual, "pinned"
     if not allow_mismatch:
-        raise _mismatch(pvr, path, actual, pin, "it was pinned locally at import/download as")
+        raise _mismatch(pvr, where, actual, pin, "it was pinned locally at import/download as")
     return actual, "custom"
 
 
