@@ -199,3 +199,32 @@ def test_results_folder_holds_one_runtime(tmp_path):
     ResultsFolder(tmp_path, suite, "efficientnet-lite2", None, "cpu", runtime="torch")
     with pytest.raises(ValueError, match="encoded on the torch runtime, not onnx.*same --runtime"):
         ResultsFolder(tmp_path, suite, "efficientnet-lite2", None, "cpu", runtime="onnx")
+
+
+class _Scaled(torch.nn.Module):
+    """A tampered graph: the real backbone with its features multiplied by ``k`` (0 zeroes them)."""
+
+    def __init__(self, backbone, k):
+        super().__init__()
+        self.backbone, self.k = backbone, k
+
+    def forward(self, x):
+        g, t = self.backbone(x)
+        return g * self.k, t * self.k
+
+
+@pytest.mark.parametrize("k", [0.5, 0.0])
+def test_a_cached_graph_tampered_with_its_record_is_caught_and_rebuilt(pvr_home, frames, k):
+    enc = encoders.load("efficientnet-lite2", runtime="onnx")
+    (record_path,) = _records(pvr_home)
+    model = record_path.with_suffix(".onnx")
+    rt._export(_Scaled(enc.backbone, k).eval(), enc.preprocessing.input_size, model)  # graph and record together
+    record = json.loads(record_path.read_text())
+    record_path.write_text(json.dumps({**record, "sha256": sha256_file(model)}))
+    with pytest.warns(rt.OnnxCacheWarning, match="changed after its export"):
+        session, how = rt.onnx_backbone(enc)
+    assert how == "exported"
+    x = enc.preprocess(frames[:2])
+    with torch.inference_mode():
+        ref = enc.backbone(x)
+    assert max(rt.relative_errors(ref, session(x))) < rt.ONNX_TOLERANCE  # the real features again

@@ -3,7 +3,8 @@
 On this project's CPUs the CNN PVRs are encoder-bound, and ONNX Runtime runs their backbones about
 twice as fast as PyTorch eager (``pvr-gym throughput`` prints both rows). The export happens once per
 (PVR, weights, input size, software versions) and is cached under ``$PVR_GYM_HOME/onnx``; every new
-export is **verified** against PyTorch on fixed inputs before it is used. A missing ``onnxruntime``,
+export is **verified** against PyTorch on fixed inputs before it is used, and so is every cached graph
+at every load (a graph replaced together with its record is caught, warned about and exported again). A missing ``onnxruntime``,
 a failed export or a verification above :data:`ONNX_TOLERANCE` warns (:class:`RuntimeFallbackWarning`)
 and leaves the encoder on PyTorch: nothing is lost but speed.
 
@@ -44,6 +45,10 @@ DATA_PARALLEL = True  # batches split over single-threaded sessions (see OnnxBac
 
 class RuntimeFallbackWarning(UserWarning):
     """ONNX Runtime was asked for (or chosen by ``auto``) but the encoder stays on PyTorch."""
+
+
+class OnnxCacheWarning(UserWarning):
+    """A cached ONNX graph no longer matches its PyTorch backbone (changed after export): it is re-exported."""
 
 
 def resolve_runtime(requested: str, family: str, device: str | torch.device, dtype: str, frames: int = 1) -> str:
@@ -199,10 +204,16 @@ def _export(backbone: torch.nn.Module, size: int, dest: Path) -> None:
         )
 
 
-def verify(encoder, session: OnnxBackbone) -> list[float]:
+def verify(encoder, session: OnnxBackbone, fresh: bool = False) -> list[float]:
     """Relative errors of ``session`` against the encoder's PyTorch backbone on the fixed inputs,
-    at batch 3 and batch 1 (the dynamic batch axis)."""
-    x = encoder.preprocess(verification_images(encoder))
+    at batch 3 and batch 1 (the dynamic batch axis); with ``fresh``, plus one noise image drawn from the
+    OS's entropy (not reproducible, which is the point: no graph can know it in advance)."""
+    images = verification_images(encoder)
+    if fresh:
+        size = encoder.preprocessing.input_size
+        noise = np.random.default_rng().integers(0, 256, (1, size, size, 3), dtype=np.uint8)
+        images = np.concatenate([images, noise])
+    x = encoder.preprocess(images)
     with torch.inference_mode():
         ref = encoder.backbone(x)
     errors = relative_errors(ref, session(x))
@@ -230,10 +241,22 @@ def onnx_backbone(encoder) -> tuple[OnnxBackbone | None, str]:
         if not record.get("verified"):
             return None, record.get("reason", "an earlier export failed verification")
         if model.is_file() and sha256_file(model) == record.get("sha256"):
+            # The record vouches for the file only as far as whoever wrote both: a graph replaced together
+            # with its record's sha256 would pass. So every cached graph is checked against PyTorch again,
+            # on the fixed inputs plus one drawn fresh for this load (a graph cannot special-case it).
             try:
-                return OnnxBackbone(model), "cached"
+                session = OnnxBackbone(model)
+                worst = max(verify(encoder, session, fresh=True))
             except Exception:  # unreadable despite its hash: export again below
-                pass
+                worst = float("inf")
+            if worst <= ONNX_TOLERANCE:
+                return session, "cached"
+            warnings.warn(
+                f"the cached ONNX model {model} differs from {encoder.name}'s PyTorch backbone by {worst:.2e} "
+                f"(relative, tolerance {ONNX_TOLERANCE:.0e}): it was changed after its export; exporting it again",
+                OnnxCacheWarning,
+                stacklevel=3,
+            )
     # Export, verify, then publish the file and its record (a kill leaves neither half-written).
     try:
         folder.mkdir(parents=True, exist_ok=True)
