@@ -35,6 +35,17 @@ def submissions_dir(root: Path | None = None) -> Path:
     return local if local.is_dir() else PACKAGED / "submissions"
 
 
+def md_cell(text: Any) -> str:
+    """A value as one Markdown table cell: no line break, no pipe, no raw HTML.
+
+    >>> md_cell("evil\\n| 1 | <b>x</b>")
+    'evil &#124; 1 &#124; &lt;b&gt;x&lt;/b&gt;'
+    """
+    import html
+
+    return html.escape(" ".join(str(text).split())).replace("|", "&#124;")
+
+
 def sha256_of(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -44,9 +55,16 @@ def verifications_file(submission_stem: str, root: Path | None = None) -> Path:
 
 
 def verifications_of(submission: Path, root: Path) -> list[dict[str, Any]]:
-    """The recorded verifications of this exact submission file (matched by its sha256), oldest first."""
+    """The recorded verifications of this exact submission file (matched by its sha256), oldest first.
+    A file that is not a JSON list of objects raises ``ValueError`` naming it (one line)."""
     path = verifications_file(submission.stem, root)
     if not path.exists():
         return []
+    try:
+        history = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a readable JSON verification file ({exc})") from None
+    if not isinstance(history, list) or not all(isinstance(v, dict) for v in history):
+        raise ValueError(f"{path}: a verification file must be a JSON list of records (objects)")
     digest = sha256_of(submission)
-    return [v for v in json.loads(path.read_text()) if v.get("submission_sha256") == digest]
+    return [v for v in history if v.get("submission_sha256") == digest]

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from .atomic import atomic_copy, atomic_write_text
-from .board_files import ROOT, data_file, verifications_of
+from .board_files import ROOT, data_file, md_cell, verifications_file, verifications_of
 
 MAX_BYTES = 64 * 1024 * 1024
 
@@ -119,6 +119,36 @@ def _protocol_problems(data: dict) -> list[str]:
     return problems
 
 
+def _provenance_problems(data: dict) -> list[str]:
+    """The PVR must be one this install knows (built in, or from an installed plugin), and the weights
+    the submission names must be the ones that PVR loads: the registry's sha256, else the prefix upstream
+    publishes, else this machine's pin; a random-weight PVR names none, a pretrained one must."""
+    from .encoders import get_spec
+    from .encoders.weights import read_pin
+
+    name, sha = data["pvr"]["name"], data["pvr"].get("weights_sha256")
+    try:
+        spec = get_spec(name)
+    except ValueError:
+        return [
+            f"pvr: {name!r} is not a registered PVR nor one of an installed plugin (`pvr-gym pvr list`); "
+            "install the package that provides it, then validate again"
+        ]
+    if spec.random_weights or spec.weights is None:
+        return [] if sha is None else [f"pvr: {name!r} has random weights, but the submission names weights {sha[:12]}"]
+    if not sha:
+        return [f"pvr: {name!r} is pretrained, but the submission names no weights_sha256"]
+    w = spec.weights
+    if w.sha256 is not None:
+        ok, want = sha == w.sha256, f"the registry's {w.sha256[:12]}"
+    elif w.sha256_prefix is not None:
+        ok, want = sha.startswith(w.sha256_prefix), f"one starting {w.sha256_prefix} (upstream's prefix)"
+    else:
+        pin = read_pin(name, w.filename)
+        ok, want = pin is None or sha == pin, f"this machine's pin {pin[:12] if pin else ''}"
+    return [] if ok else [f"pvr: weights {sha[:12]} are not {name!r}'s: expected {want}"]
+
+
 def _compare(claimed: Any, actual: Any, path: str, out: list[str]) -> None:
     if len(out) >= 10:
         return
@@ -151,7 +181,7 @@ def validate(path: str | Path) -> list[str]:
     problems = _schema_problems(data)
     if problems:
         return problems
-    problems = _protocol_problems(data)
+    problems = _protocol_problems(data) + _provenance_problems(data)
     if problems:
         return problems
     recomputed = json.loads(json.dumps(summarize(data["records"])))
@@ -211,15 +241,27 @@ def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             else None,
             "methods": {"te": te, "afa": afa},
             "factors": _factor_rows(table, te, afa),
-            "verification": _latest_verification(path),
+            "verification": _latest_verification(path, data),
         }
         rows.append(row)
     # A refuted submission is shown, last in its suite, and not ranked.
     return sorted(rows, key=lambda r: (r["suite"], _refuted(r), -r["clean"][0]))
 
 
-def _latest_verification(path: Path) -> dict[str, Any] | None:
-    history = verifications_of(path, path.parent.parent)
+def _latest_verification(path: Path, data: dict[str, Any]) -> dict[str, Any] | None:
+    """The latest verification record of the submission at ``path``; a record that cannot be what
+    ``pvr-gym leaderboard verify`` wrote (schema, draw, counts) refuses the build with its reason."""
+    from .bench.verify import record_problems
+
+    try:
+        history = verifications_of(path, path.parent.parent)
+    except ValueError as exc:
+        raise SubmissionError(path, [str(exc)]) from None
+    for i, v in enumerate(history):
+        problems = record_problems(v, data)
+        if problems:
+            where = verifications_file(path.stem, path.parent.parent)
+            raise SubmissionError(where, [f"record {i}: {p}" for p in problems])
     return history[-1] if history else None
 
 
@@ -269,9 +311,7 @@ def _pct(ci) -> str:
     return "-" if ci is None else f"{100 * ci[0]:.1f}% [{100 * ci[1]:.1f}, {100 * ci[2]:.1f}]"
 
 
-def _md(text: Any) -> str:
-    """A value as one Markdown table cell: no line break, no pipe, no raw HTML."""
-    return html.escape(" ".join(str(text).split())).replace("|", "&#124;")
+_md = md_cell
 
 
 def _points(ci) -> str:
@@ -360,9 +400,9 @@ def render_markdown(
         lines.append("| - | no submissions yet | | | | | | | | | | | |")
     for rank, r in _ranked(rows):
         lines.append(
-            f"| {rank} | {r['pvr']} | {r['suite']} | {_pct(r['clean'])} | {_pct(r['perturbed'])} | {_pct(r['drop'])} "
-            f"| {_pct(r['te_gain'])} | {_pct(r['afa_perturbed'])} | {_pct(r['afa_gain'])} | {r['episodes']} "
-            f"| `{r['weights']}` | {r['device']} | {_verified(r)} |"
+            f"| {rank} | {_md(r['pvr'])} | {_md(r['suite'])} | {_pct(r['clean'])} | {_pct(r['perturbed'])} "
+            f"| {_pct(r['drop'])} | {_pct(r['te_gain'])} | {_pct(r['afa_perturbed'])} | {_pct(r['afa_gain'])} "
+            f"| {r['episodes']} | `{_md(r['weights'])}` | {_md(r['device'])} | {_md(_verified(r))} |"
         )
     factor_rows = [(r, f) for r in rows for f in r["factors"]]
     if factor_rows:
@@ -378,7 +418,7 @@ def render_markdown(
         ]
         for r, f in factor_rows:
             lines.append(
-                f"| {r['pvr']} | {r['suite']} | {f['factor']} ({', '.join(f['conditions'])}) | {_pct(f['te'])} "
+                f"| {_md(r['pvr'])} | {_md(r['suite'])} | {_md(f['factor'])} ({_md(', '.join(f['conditions']))}) | {_pct(f['te'])} "
                 f"| {_pct(f['te_retained'])} | {_pct(f['afa'])} | {_pct(f['afa_gain'])} |"
             )
     lines += ["", *render_rankings_markdown(rankings or [])]

@@ -36,6 +36,34 @@ def thumbnail(frame: np.ndarray, size: int = 16) -> np.ndarray:
     return frame.reshape(size, h // size, size, w // size, 3).mean(axis=(1, 3))
 
 
+TEST_PVRS = ("my-pvr", "other-pvr", "hand")  # made-up PVRs of the board tests, registered by test_pvrs_registered
+TEST_SHA = "a" * 64
+
+
+def _weights_of(pvr: str) -> str | None:
+    """The sha256 a submission of ``pvr`` must name: the registry's (None for random weights)."""
+    from pvr_gym import encoders
+
+    if pvr in TEST_PVRS or pvr not in encoders.registered():
+        return TEST_SHA
+    spec = encoders.get_spec(pvr)
+    return None if spec.random_weights or spec.weights is None else spec.weights.sha256
+
+
+@pytest.fixture
+def test_pvrs_registered(monkeypatch):
+    """Register the made-up PVRs of :func:`smoke_submission` (weights sha256 ``TEST_SHA``) for one test."""
+    import dataclasses
+
+    from pvr_gym import encoders
+    from pvr_gym.encoders.registry import _REGISTRY
+
+    base = encoders.get_spec("efficientnet-lite0")
+    for name in TEST_PVRS:
+        weights = dataclasses.replace(base.weights, sha256=TEST_SHA)
+        monkeypatch.setitem(_REGISTRY, name, dataclasses.replace(base, name=name, weights=weights))
+
+
 def smoke_submission(success=lambda m, c, e: e % 2 == 0, pvr: str = "my-pvr") -> dict:
     """A complete smoke-suite submission with synthetic outcomes (``success(method, condition,
     episode_seed)``), its aggregates computed as ``pvr-gym bench`` does; JSON round-tripped."""
@@ -66,7 +94,7 @@ def smoke_submission(success=lambda m, c, e: e % 2 == 0, pvr: str = "my-pvr") ->
         "schema": RESULTS_SCHEMA,
         "schema_version": RESULTS_SCHEMA_VERSION,
         "suite": {"name": suite.name, "version": suite.version, "hash": suite.hash, "definition": suite.to_dict()},
-        "pvr": {"name": pvr, "weights_sha256": "a" * 64},
+        "pvr": {"name": pvr, "weights_sha256": _weights_of(pvr)},
         "versions": {"pvr-gym": "0.1.0"},
         "machine": {"device": "cpu"},
         "created": "2026-12-12T00:00:00Z",

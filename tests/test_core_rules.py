@@ -12,6 +12,8 @@ from pvr_gym.data import collect_demos
 
 from conftest import FAST, smoke_submission
 
+pytestmark = pytest.mark.usefixtures("test_pvrs_registered")
+
 pytest.importorskip("imitation", reason="install with scripts/setup.sh")
 
 DEMO = dict(task="DrawerOpen", render_profile="fast", image_size=64)

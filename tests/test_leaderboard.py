@@ -15,6 +15,7 @@ from pvr_gym.bench import summarize
 from conftest import smoke_submission
 
 pytest.importorskip("jsonschema")
+pytestmark = pytest.mark.usefixtures("test_pvrs_registered")
 
 
 def _submission(success=lambda m, c, e: e % 2 == 0):
@@ -194,8 +195,7 @@ def test_board_shows_paired_pvr_differences_to_the_floor_and_the_default(tmp_pat
     }
     subs = {}
     for name, rule in rules.items():
-        d = _submission(success=rule)
-        d["pvr"]["name"] = name
+        d = smoke_submission(rule, pvr=name)
         subs[name] = d
         leaderboard.submit(_write(tmp_path, d, f"{name}.json"), root=board)
     entries = [(n, d["records"]) for n, d in sorted(subs.items())]
@@ -245,3 +245,94 @@ def test_report_of_several_folders_prints_paired_pvr_differences(tmp_path, capsy
     assert "never compared" in out and "smoke v99" in out and "Nothing to compare" in out
     assert main(["report", str(folders[0]), str(folders[0])]) == 2
     assert "one results folder per PVR" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "pvr, sha, reason",
+    [
+        ("dinov2-vitb14", "b" * 64, r"weights bbbbbbbbbbbb are not 'dinov2-vitb14''s: expected the registry's"),
+        ("no-such-pvr", "a" * 64, r"'no-such-pvr' is not a registered PVR nor one of an installed plugin"),
+        ("efficientnet-lite2", None, r"'efficientnet-lite2' is pretrained, but the submission names no weights"),
+        ("random-efficientnet-lite2", "a" * 64, r"has random weights, but the submission names weights"),
+    ],
+)
+def test_relabelled_or_unregistered_submissions_are_refused(tmp_path, pvr, sha, reason):
+    d = _submission()
+    d["pvr"] = {"name": pvr, "weights_sha256": sha}
+    problems = leaderboard.validate(_write(tmp_path, d))
+    assert any(re.search(reason, p) for p in problems), problems
+
+
+def _verified_board(tmp_path, board):
+    """A board with one submission and a verification record as `leaderboard verify` would write it."""
+    from pvr_gym.bench.verify import draw
+    from pvr_gym.board_files import sha256_of
+
+    path = leaderboard.submit(_write(tmp_path, _submission()), root=board)
+    data = json.loads(path.read_text())
+    jobs = draw(data["records"], 1, 1, seed=5)
+    record = {
+        "submission": path.name,
+        "submission_sha256": sha256_of(path),
+        "verdict": "identical",
+        "seed": 5,
+        "jobs": jobs,
+        "episodes": 2,  # one episode seed in the smoke suite's two conditions
+        "identical": 2,
+        "differing": [],
+        "date": "2026-12-18T00:00:00Z",
+        "machine": {"cpus": 2, "device": "cpu", "runtime": "onnx"},
+    }
+    vfile = board / "verifications" / f"{path.stem}.json"
+    vfile.parent.mkdir(parents=True, exist_ok=True)
+    return path, record, vfile
+
+
+def test_a_hand_written_verification_record_fails_the_build(tmp_path, board):
+    path, record, vfile = _verified_board(tmp_path, board)
+    vfile.write_text(json.dumps([record]))
+    leaderboard.build(board)  # what the verifier writes is accepted
+    assert "identical: 1 job(s), 2 episodes" in (board / "README.md").read_text()
+    other = [s for s in range(20) if s != record["jobs"][0]["episode_seeds"][0]][0]
+    forged = {**record, "jobs": [{**record["jobs"][0], "episode_seeds": [other]}]}  # a hand-picked sample
+    for bad, reason in [
+        (forged, "not what seed 5 draws"),
+        ({**record, "identical": 1}, "counts do not add up"),
+        ({**record, "verdict": "verified!"}, "not one of identical"),
+        ({k: v for k, v in record.items() if k != "seed"}, "field 'seed' missing"),
+    ]:
+        vfile.write_text(json.dumps([bad]))
+        with pytest.raises(leaderboard.SubmissionError, match=reason):
+            leaderboard.build(board)
+    vfile.write_text("{not json")
+    with pytest.raises(leaderboard.SubmissionError, match="not a readable JSON verification file"):
+        leaderboard.build(board)
+
+
+def test_malformed_verification_file_is_one_line_from_the_cli(tmp_path, board, capsys):
+    from pvr_gym.cli import main
+
+    path, record, vfile = _verified_board(tmp_path, board)
+    vfile.write_text("[1, 2]")
+    assert main(["leaderboard", "build", "--board", str(board)]) == 2
+    err = capsys.readouterr().err
+    assert "must be a JSON list of records" in err and "Traceback" not in err
+
+
+def test_names_cannot_inject_markdown_rows(tmp_path, board, monkeypatch):
+    import dataclasses
+
+    from pvr_gym import encoders
+    from pvr_gym.encoders.registry import _REGISTRY
+
+    evil = "x\n| 1 | fake | rank v9 | 100% | identical |"
+    base = encoders.get_spec("my-pvr")
+    monkeypatch.setitem(_REGISTRY, evil, dataclasses.replace(base, name=evil))
+    d = _submission()
+    d["pvr"]["name"] = evil
+    d["machine"]["device"] = "cpu\n| 2 | also fake |"
+    leaderboard.submit(_write(tmp_path, d), root=board)
+    leaderboard.build(board)
+    md = (board / "README.md").read_text()
+    assert not any(line.startswith("| 1 | fake") or line.startswith("| 2 | also fake") for line in md.splitlines())
+    assert "&#124; 1 &#124; fake" in md

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..board_files import md_cell as _md
 from ..defaults import DEFAULT_PVR
 from .stats import ScoreTable
 
@@ -175,7 +176,7 @@ def format_pairs(pairs: list[dict[str, Any]]) -> list[str]:
     for d in pairs:
         p, plo, phi = d["prob_improvement"]
         lines.append(
-            f"| {d['suite']} | {d['pvr']} | {d['reference']} | {d['method']} | {d['condition']} | "
+            f"| {_md(d['suite'])} | {_md(d['pvr'])} | {_md(d['reference'])} | {_md(d['method'])} | {d['condition']} | "
             f"{_pct(d['mean_diff'])} | {100 * p:.0f}% [{100 * plo:.0f}, {100 * phi:.0f}] | "
             f"{'yes' if d['resolved'] else 'no: not resolved'} |"
         )

@@ -119,6 +119,60 @@ def draw(records: list[dict[str, Any]], jobs: int, episodes: int, seed: int) -> 
     return out
 
 
+_RECORD_FIELDS: dict[str, type | tuple[type, ...]] = {
+    "submission": str,
+    "submission_sha256": str,
+    "verdict": str,
+    "seed": int,
+    "jobs": list,
+    "episodes": int,
+    "identical": int,
+    "differing": list,
+    "date": str,
+    "machine": dict,
+}
+
+
+def record_problems(v: Any, submission: dict[str, Any]) -> list[str]:
+    """Why a verification record cannot be what :func:`verify` wrote for ``submission`` (empty: it can).
+
+    The schema (fields and types, a known verdict), the draw (``jobs`` must be exactly what the record's
+    ``seed`` draws from the submission's records: a hand-picked sample is refused), and the counts (the
+    verdict follows from ``identical`` of ``episodes``, the differing episodes are the rest)."""
+    if not isinstance(v, dict):
+        return [f"a verification record must be an object, got {type(v).__name__}"]
+    problems = [
+        f"field {k!r} missing or not {t.__name__ if isinstance(t, type) else t}"
+        for k, t in _RECORD_FIELDS.items()
+        if not isinstance(v.get(k), t) or (t is int and isinstance(v.get(k), bool))
+    ]
+    if problems:
+        return problems
+    if v["verdict"] not in VERDICTS:
+        return [f"verdict {v['verdict']!r} is not one of {', '.join(VERDICTS)}"]
+    jobs = v["jobs"]
+    if not jobs or not all(isinstance(j, dict) and isinstance(j.get("episode_seeds"), list) for j in jobs):
+        return ["jobs: not a list of drawn jobs with their episode_seeds"]
+    per_job = max(len(j["episode_seeds"]) for j in jobs)
+    try:
+        expected = draw(submission["records"], len(jobs), per_job, v["seed"])
+    except (ValueError, KeyError, TypeError) as exc:
+        return [f"the draw of seed {v['seed']} cannot be recomputed ({exc})"]
+    if jobs != expected:
+        return [f"jobs are not what seed {v['seed']} draws from the submission (a hand-picked or edited sample)"]
+    if v["identical"] + len(v["differing"]) != v["episodes"] or v["identical"] < 0:
+        return [
+            f"counts do not add up: {v['identical']} identical + {len(v['differing'])} differing != {v['episodes']}"
+        ]
+    if (v["verdict"] == "identical") != (v["identical"] == v["episodes"]):
+        return [f"verdict {v['verdict']!r} contradicts {v['identical']}/{v['episodes']} identical episodes"]
+    conditions = {r["condition"] for r in submission["records"]}
+    drawn = sum(len(j["episode_seeds"]) for j in jobs) * len(conditions)
+    if v["episodes"] != drawn:
+        return [f"episodes {v['episodes']} is not the {drawn} the drawn jobs hold in {len(conditions)} condition(s)"]
+    return []
+
+
 def replays_a_subset(runtime: str) -> bool:
     """Whether the drawn episodes alone can be rerun and still match: an episode's outcome must not depend
     on the episodes that share its steps. The policy is called on fixed-size batches
