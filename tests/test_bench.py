@@ -527,3 +527,51 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     assert main(["leaderboard", "verify", str(sub_other), "--no-record"]) == 2
     err = capsys.readouterr().err
     assert "cannot verify" in err and "'not-a-pvr' is not installed here" in err
+
+
+def test_a_lock_file_planted_as_a_symlink_is_never_written_through(tmp_path):
+    from pvr_gym.bench.lock import FolderInUseError, writer_lock
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    log = tmp_path / "out" / "results.jsonl"
+    log.parent.mkdir()
+    (log.parent / "results.jsonl.lock").symlink_to(victim)
+    with pytest.raises(FolderInUseError, match="symbolic link"):
+        with writer_lock(log):
+            pass
+    assert victim.read_text() == "precious"
+
+
+def _rec(e, success, steps=50):
+    return {
+        "task": "T",
+        "method": "m",
+        "seed": 0,
+        "condition": "clean",
+        "episode_seed": e,
+        "success": success,
+        "steps": steps,
+    }
+
+
+def test_contradictory_records_name_both_lines_and_non_records_their_line(tmp_path):
+    from pvr_gym.bench.jobs import RecordsError, UnreadableLineWarning, all_records
+
+    out = tmp_path / "r"
+    (out / "jobs").mkdir(parents=True)
+    log = out / "results.jsonl"
+    log.write_text("\n".join(json.dumps(r) for r in [_rec(0, False, 175), _rec(1, True)]) + "\n")
+    (out / "jobs" / "a.jsonl").write_text(json.dumps(_rec(1, True)) + "\n")  # the same outcome twice: fine
+    assert len(all_records(out)) == 2
+    (out / "jobs" / "b.jsonl").write_text(json.dumps(_rec(2, True)) + "\n" + json.dumps(_rec(0, True, 60)) + "\n")
+    with pytest.raises(RecordsError, match=r"results.jsonl:1 says success=False.*b.jsonl:2 says success=True"):
+        all_records(out)
+    (out / "jobs" / "b.jsonl").unlink()
+    for junk in ("{}", "123"):
+        (out / "jobs" / "c.jsonl").write_text(json.dumps(_rec(3, True)) + "\n" + junk + "\n")
+        with pytest.raises(RecordsError, match=r"c.jsonl:2: not an episode record"):
+            all_records(out)
+    (out / "jobs" / "c.jsonl").write_text('{"task": "T", "meth\n' + json.dumps(_rec(3, True)) + "\n")
+    with pytest.warns(UnreadableLineWarning, match=r"c.jsonl:1: skipped a line that is not JSON"):
+        assert len(all_records(out)) == 3

@@ -44,28 +44,71 @@ def machine_info(device: str, dtype: str | None = None, runtime: str | None = No
     return info
 
 
-def read_records(path: Path) -> list[dict[str, Any]]:
-    """The records in a results log; a torn last line (killed mid-write) is ignored."""
+RECORD_KEYS = ("task", "method", "seed", "condition", "episode_seed", "success")
+
+
+class RecordsError(ValueError):
+    """A results log holds something that is not an episode record, or two outcomes for one episode."""
+
+
+class UnreadableLineWarning(UserWarning):
+    """A results log line that is not JSON (a write cut short by a kill): skipped, with its file and line."""
+
+
+def _located_records(path: Path) -> list[tuple[int, dict[str, Any]]]:
+    """(line number, record) for each record of a results log. A line that is not JSON is skipped with a
+    warning naming it (a write cut short by a kill; the writer ends such a line before appending); JSON
+    that is not an episode record is an error naming the file and line."""
     if not path.exists():
         return []
     out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except ValueError:
+    lines = path.read_text().splitlines()
+    for number, line in enumerate(lines, 1):
+        if not line.strip():
             continue
+        try:
+            r = json.loads(line)
+        except ValueError:
+            if number != len(lines):  # the torn last line of a killed run is expected: only earlier ones are news
+                warnings.warn(
+                    f"{path}:{number}: skipped a line that is not JSON ({line[:60]!r}): a write cut short?",
+                    UnreadableLineWarning,
+                    stacklevel=3,
+                )
+            continue
+        if not isinstance(r, dict) or any(k not in r for k in RECORD_KEYS):
+            raise RecordsError(
+                f"{path}:{number}: not an episode record (needs {', '.join(RECORD_KEYS)}): {line[:80]!r}"
+            )
+        out.append((number, r))
     return out
 
 
+def read_records(path: Path) -> list[dict[str, Any]]:
+    """The records in a results log; a torn last line (killed mid-write) is ignored."""
+    return [r for _, r in _located_records(path)]
+
+
 def all_records(out: Path) -> list[dict[str, Any]]:
-    """Every record of a results folder: results.jsonl plus any per-job logs, without duplicates."""
-    seen, out_records = set(), []
+    """Every record of a results folder: results.jsonl plus any per-job logs, without duplicates. Two
+    records of one episode with different outcomes raise :class:`RecordsError` naming both lines."""
+    seen: dict[tuple, tuple[str, dict[str, Any]]] = {}
+    out_records = []
     for path in [out / "results.jsonl", *sorted((out / "jobs").glob("*.jsonl"))]:
-        for r in read_records(path):
+        for number, r in _located_records(path):
             key = _record_key(r)
-            if key not in seen:
-                seen.add(key)
-                out_records.append(r)
+            where = f"{path}:{number}"
+            if key in seen:
+                first_where, first = seen[key]
+                if (first["success"], first.get("steps")) != (r["success"], r.get("steps")):
+                    raise RecordsError(
+                        f"contradictory records for episode {key}: {first_where} says success={first['success']} "
+                        f"steps={first.get('steps')}, {where} says success={r['success']} steps={r.get('steps')}; "
+                        "remove the wrong one (or rerun into a fresh --out)"
+                    )
+                continue
+            seen[key] = (where, r)
+            out_records.append(r)
     return out_records
 
 

@@ -52,7 +52,18 @@ def writer_lock(log: str | Path) -> Iterator[None]:
         f, depth = _held[key]
         _held[key] = (f, depth + 1)
     else:
-        f = open(log.with_name(log.name + ".lock"), "a+")
+        lock_path = log.with_name(log.name + ".lock")
+        try:
+            # O_NOFOLLOW: a lock file planted as a symlink must not make us truncate the file it points to.
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        except OSError as exc:
+            if lock_path.is_symlink():
+                raise FolderInUseError(
+                    f"{lock_path} is a symbolic link (to {os.readlink(lock_path)}); pvr-gym never writes through one. "
+                    "Remove it and run again"
+                ) from None
+            raise
+        f = os.fdopen(fd, "r+")
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
