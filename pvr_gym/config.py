@@ -22,6 +22,10 @@ TEMPORAL_MODES = ("none", "te", "flare", "stack")
 RENDER_MODES = ("rgb_array", None)
 
 
+
+MIN_IMAGE_SIZE, MAX_IMAGE_SIZE = 16, 1024  # 1024 px is a 3 MB frame: far past any PVR input; beyond it, a typo
+MAX_HISTORY = 64  # FLARE / stack windows: the paper's is 3; 64 x 1280 floats per sub-env is already 320 kB
+
 @dataclasses.dataclass(frozen=True)
 class PVREnvConfig:
     """Options of a PVR env (all are keyword overrides at ``gym.make``).
@@ -130,8 +134,11 @@ class PVREnvConfig:
             raise ValueError(f"unknown camera {self.camera!r}; valid cameras: {', '.join(CAMERAS)}")
         if self.render_mode not in RENDER_MODES:
             raise ValueError(f"unknown render_mode {self.render_mode!r}; valid: {', '.join(map(repr, RENDER_MODES))}")
-        if self.image_size is not None and self.image_size < 16:
-            raise ValueError(f"image_size {self.image_size!r} is too small; use at least 16 pixels")
+        if self.image_size is not None and not MIN_IMAGE_SIZE <= self.image_size <= MAX_IMAGE_SIZE:
+            raise ValueError(
+                f"image_size {self.image_size!r} is out of range: valid {MIN_IMAGE_SIZE} .. {MAX_IMAGE_SIZE} pixels "
+                "(a frame's memory grows with its square)"
+            )
         if self.horizon is not None and self.horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {self.horizon!r}")
         if self.render_profile not in RENDER_PROFILES:
@@ -139,6 +146,8 @@ class PVREnvConfig:
         if self.temporal == "te":
             check_te_params(self.te_frequencies, self.te_scale, self.te_mode)
         if self.temporal in ("flare", "stack"):
+            if isinstance(self.history, int) and self.history > MAX_HISTORY:
+                raise ValueError(f"history {self.history!r} is out of range: valid 2 .. {MAX_HISTORY} steps")
             FeatureHistory(1, self.history, 1, self.temporal)  # validates history
         _check_device(self.device)
         from .envs.perturbations import PerturbationSet

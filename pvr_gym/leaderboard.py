@@ -18,6 +18,7 @@ import hashlib
 import html
 import json
 import math
+import re
 from collections import Counter
 from collections.abc import Collection
 from pathlib import Path
@@ -27,6 +28,7 @@ from .atomic import atomic_copy, atomic_write_text
 from .board_files import ROOT, data_file, md_cell, verifications_file, verifications_of
 
 MAX_BYTES = 64 * 1024 * 1024
+PVR_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,99}")
 
 
 class SubmissionError(ValueError):
@@ -53,6 +55,8 @@ def _load(path: Path) -> tuple[Any, list[str]]:
         return None, [f"not UTF-8 text ({exc.reason} at byte {exc.start})"]
     try:
         return json.loads(text), []
+    except RecursionError:
+        return None, ["JSON nested too deeply to read (a submission is a flat object of records)"]
     except json.JSONDecodeError as exc:
         truncated = exc.pos >= len(text.rstrip()) - 1 or exc.msg.startswith("Unterminated string")
         hint = " (the file looks truncated)" if truncated else ""
@@ -127,6 +131,11 @@ def _provenance_problems(data: dict) -> list[str]:
     from .encoders.weights import read_pin
 
     name, sha = data["pvr"]["name"], data["pvr"].get("weights_sha256")
+    if not PVR_NAME.fullmatch(name):
+        return [
+            f"pvr: name {name[:60]!r}{'...' if len(name) > 60 else ''} is not a PVR name "
+            "(1-100 characters: letters, digits and . _ + -, starting with a letter or digit)"
+        ]
     try:
         spec = get_spec(name)
     except ValueError:

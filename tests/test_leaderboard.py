@@ -319,20 +319,19 @@ def test_malformed_verification_file_is_one_line_from_the_cli(tmp_path, board, c
     assert "must be a JSON list of records" in err and "Traceback" not in err
 
 
-def test_names_cannot_inject_markdown_rows(tmp_path, board, monkeypatch):
-    import dataclasses
-
-    from pvr_gym import encoders
-    from pvr_gym.encoders.registry import _REGISTRY
-
-    evil = "x\n| 1 | fake | rank v9 | 100% | identical |"
-    base = encoders.get_spec("my-pvr")
-    monkeypatch.setitem(_REGISTRY, evil, dataclasses.replace(base, name=evil))
+def test_strings_cannot_inject_markdown_rows(tmp_path, board):
     d = _submission()
-    d["pvr"]["name"] = evil
-    d["machine"]["device"] = "cpu\n| 2 | also fake |"
+    d["machine"]["device"] = "cpu\n| 1 | fake | rank v9 | 100% | identical |"
     leaderboard.submit(_write(tmp_path, d), root=board)
     leaderboard.build(board)
     md = (board / "README.md").read_text()
-    assert not any(line.startswith("| 1 | fake") or line.startswith("| 2 | also fake") for line in md.splitlines())
+    assert not any(line.startswith("| 1 | fake") for line in md.splitlines())
     assert "&#124; 1 &#124; fake" in md
+
+
+@pytest.mark.parametrize("name", ["x" * 300, "my-pvr\n| 1 | fake |", "<b>pvr</b>", ""])
+def test_pvr_names_that_are_not_names_are_refused(tmp_path, name):
+    d = _submission()
+    d["pvr"]["name"] = name
+    problems = leaderboard.validate(_write(tmp_path, d))
+    assert any("is not a PVR name" in p or "schema" in p for p in problems), problems

@@ -56,7 +56,7 @@ def writer_lock(log: str | Path) -> Iterator[None]:
         try:
             # O_NOFOLLOW: a lock file planted as a symlink must not make us truncate the file it points to.
             fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
-        except OSError as exc:
+        except OSError:
             if lock_path.is_symlink():
                 raise FolderInUseError(
                     f"{lock_path} is a symbolic link (to {os.readlink(lock_path)}); pvr-gym never writes through one. "

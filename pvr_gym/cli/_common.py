@@ -14,6 +14,40 @@ UNSAFE_PICKLE_HELP = (
 )
 
 
+def bounded(kind: type, lo: float, hi: float):
+    """An argparse ``type`` for a number in ``[lo, hi]``: anything else (NaN, inf, 0 where 1 is the least,
+    a size that would not fit in memory) is refused before any work starts, naming the value and the range.
+
+    >>> bounded(int, 1, 64)("4")
+    4
+    """
+
+    def parse(text: str):
+        import math
+
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if isinstance(value, float) and not math.isfinite(value) or not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{text} is out of range: valid {_num(lo)} .. {_num(hi)}")
+        return value
+
+    parse.__name__ = f"{kind.__name__} in [{_num(lo)}, {_num(hi)}]"
+    return parse
+
+
+def _num(x: float) -> str:
+    return f"{int(x):,}" if float(x).is_integer() else f"{x:g}"
+
+
+# Bounds that fit a machine: what the CLI refuses before starting (the library checks the same in configs).
+IMAGE_SIZE = bounded(int, 16, 1024)
+NUM_ENVS = bounded(int, 1, 64)
+EPISODES = bounded(int, 1, 100_000)
+SECONDS = bounded(float, 0.1, 3600)
+
+
 def say(msg: str) -> None:
     """A progress line on stderr (stdout stays the command's result)."""
     print(f"  {msg}", file=sys.stderr, flush=True)
@@ -31,9 +65,9 @@ def csv(text: str | None, kind=str, option: str = ""):
 
 def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", default="BinPicking")
-    p.add_argument("--n", type=int, default=25, help="successful demos")
+    p.add_argument("--n", type=bounded(int, 1, 10_000), default=25, help="successful demos")
     p.add_argument("--camera", default=None)
-    p.add_argument("--size", type=int, default=None, help="image size (default: the task table's)")
+    p.add_argument("--size", type=IMAGE_SIZE, default=None, help="image size (default: the task table's)")
     p.add_argument("--render-profile", default=DEFAULT_RENDER_PROFILE)
     p.add_argument("--stop", default="success", help="success (end at first success) or horizon")
     p.add_argument("--root", default=None, help="demo root (default $PVR_GYM_HOME/demos)")

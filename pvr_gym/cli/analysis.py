@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ..defaults import DEFAULT_PVR
-from ._common import csv, say
+from ._common import IMAGE_SIZE, bounded, csv, say
 
 
 def _probe(args: argparse.Namespace) -> None:
@@ -69,11 +69,15 @@ def register(sub) -> None:
     pr = sub.add_parser("probe", help="temporal entanglement of PVRs on expert demos (no policy training)")
     pr.add_argument("--task", default="BinPicking")
     pr.add_argument("--pvr", default=DEFAULT_PVR, help="one or more PVRs, comma-separated")
-    pr.add_argument("--demos", type=int, default=25, help="expert demos (the last 20%% are held out)")
-    pr.add_argument("--held-out", type=int, default=None, help="held-out episodes (default 20%% of --demos)")
-    pr.add_argument("--k", type=int, default=5, help="neighbours for the k-NN action estimate")
+    pr.add_argument(
+        "--demos", type=bounded(int, 2, 10_000), default=25, help="expert demos (the last 20%% are held out)"
+    )
+    pr.add_argument(
+        "--held-out", type=bounded(int, 1, 10_000), default=None, help="held-out episodes (default 20%% of --demos)"
+    )
+    pr.add_argument("--k", type=bounded(int, 1, 1000), default=5, help="neighbours for the k-NN action estimate")
     pr.add_argument("--render-profile", default="fast")
-    pr.add_argument("--image-size", type=int, default=None, help="default: the task table's")
+    pr.add_argument("--image-size", type=IMAGE_SIZE, default=None, help="default: the task table's")
     pr.add_argument("--device", default="cpu")
     pr.add_argument("--out", default="probe")
     pr.add_argument(
@@ -90,8 +94,8 @@ def register(sub) -> None:
     at.add_argument("--task", default="BinPicking")
     at.add_argument("--episode-seed", type=int, default=0)
     at.add_argument("--perturbation", default=None, help="e.g. texture: a second row group in that scene")
-    at.add_argument("--frames", type=int, default=6, help="evenly spaced steps to show")
-    at.add_argument("--image-size", type=int, default=None, help="default: the policy's env")
+    at.add_argument("--frames", type=bounded(int, 1, 64), default=6, help="evenly spaced steps to show")
+    at.add_argument("--image-size", type=IMAGE_SIZE, default=None, help="default: the policy's env")
     at.add_argument("--out", default="attention.png")
     at.set_defaults(func=_attention)
 

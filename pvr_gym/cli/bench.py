@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from ..defaults import DEFAULT_PVR
-from ._common import csv, say
+from ._common import bounded, csv, say
 
 
 def _bench(args: argparse.Namespace) -> None:
@@ -15,6 +15,8 @@ def _bench(args: argparse.Namespace) -> None:
 
     suite = get_suite(args.suite)
     out = Path(args.out or f"results/{suite.name}-{args.pvr}")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: a file is there; a results folder is a folder (give a new or existing one)")
     print(f"suite {suite.name} v{suite.version} ({suite.hash[:12]}): {suite.description}", flush=True)
     print(
         f"  {len(suite.tasks)} task(s), {len(suite.methods)} method(s), {len(suite.seeds)} seed(s), "
@@ -168,5 +170,7 @@ def register(sub) -> None:
     pw.add_argument("--condition", default=None, help="with --compare: only this condition's episodes")
     pw.add_argument("--power", type=float, default=0.8, help="wanted power in (0, 1) (default 0.8)")
     pw.add_argument("--alpha", type=float, default=0.05, help="two-sided test level in (0, 1) (default 0.05)")
-    pw.add_argument("--n", type=int, nargs="*", default=None, help="more episode counts for the table")
+    pw.add_argument(
+        "--n", type=bounded(int, 1, 10_000_000), nargs="*", default=None, help="more episode counts for the table"
+    )
     pw.set_defaults(func=_power)

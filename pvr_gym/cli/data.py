@@ -7,7 +7,7 @@ import argparse
 import numpy as np
 
 from ..defaults import DEFAULT_PVR
-from ._common import add_demo_args, demo_set, say
+from ._common import add_demo_args, bounded, demo_set, say
 
 
 def _demos_collect(args: argparse.Namespace) -> None:
@@ -61,7 +61,12 @@ def register(sub) -> None:
     demos_sub = demos.add_subparsers(dest="demos_command", required=True)
     dc = demos_sub.add_parser("collect", help="collect (or complete) successful demos; resumable")
     add_demo_args(dc)
-    dc.add_argument("--workers", type=int, default=None, help="render processes (default: one per CPU core, at most 4)")
+    dc.add_argument(
+        "--workers",
+        type=bounded(int, 1, 64),
+        default=None,
+        help="render processes (default: one per CPU core, at most 4)",
+    )
     dc.set_defaults(func=_demos_collect)
 
     feats = sub.add_parser("features", help="the feature cache")
@@ -73,5 +78,5 @@ def register(sub) -> None:
     fe.add_argument("--device", default="cpu")
     fe.add_argument("--dtype", default="fp32")
     fe.add_argument("--runtime", default="auto", choices=("auto", "torch", "onnx"), help="encoder backbone runtime")
-    fe.add_argument("--batch", type=int, default=32)
+    fe.add_argument("--batch", type=bounded(int, 1, 4096), default=32)
     fe.set_defaults(func=_features_extract)

@@ -6,13 +6,14 @@ import argparse
 import sys
 
 from ..defaults import DEFAULT_PVR, DEFAULT_RENDER_PROFILE
+from ._common import EPISODES, NUM_ENVS, SECONDS, bounded
 
 
 def _add_throughput_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", default="BinPicking", help="task display or MetaWorld name")
     p.add_argument("--pvr", default=DEFAULT_PVR, help="encoder name (see `pvr-gym pvr list`)")
-    p.add_argument("--num-envs", type=int, default=4, help="sub-envs in the vector env")
-    p.add_argument("--seconds", type=float, default=4.0, help="seconds per measured row")
+    p.add_argument("--num-envs", type=NUM_ENVS, default=4, help="sub-envs in the vector env")
+    p.add_argument("--seconds", type=SECONDS, default=4.0, help="seconds per measured row")
     p.add_argument("--render-profile", default=DEFAULT_RENDER_PROFILE, help="benchmark (shadows) or fast")
     p.add_argument("--device", default="cpu")
     p.add_argument("--dtype", default="fp32", help="fp32, bf16 or fp16")
@@ -63,6 +64,14 @@ def _throughput(args: argparse.Namespace) -> None:
 
 def _demo(args: argparse.Namespace) -> None:
     from ..demo import expert_rollouts, format_reports
+    from ..registration import list_envs
+
+    if args.env_id not in list_envs():
+        import difflib
+
+        close = difflib.get_close_matches(args.env_id, list_envs(), n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise ValueError(f"unknown env id {args.env_id!r}{hint} (all ids: `pvr-gym envs --all`)")
 
     reports, shapes = expert_rollouts(
         args.env_id,
@@ -116,7 +125,7 @@ def register(sub) -> None:
     """Add this group's commands to the ``pvr-gym`` subparsers."""
     demo = sub.add_parser("demo", help="scripted-expert rollout in a PVR env, then the throughput table")
     demo.add_argument("--env-id", default="PVR-BinPicking-TE-v0")
-    demo.add_argument("--episodes", type=int, default=2)
+    demo.add_argument("--episodes", type=EPISODES, default=2)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--no-throughput", action="store_true", help="skip the throughput table")
     _add_throughput_args(demo)
@@ -137,6 +146,6 @@ def register(sub) -> None:
     gal.add_argument("--split", default="eval", help="train or eval")
     gal.add_argument("--level", default="medium", help="easy, medium or hard")
     gal.add_argument("--seed", type=int, default=0)
-    gal.add_argument("--size", type=int, default=224, help="tile size in pixels")
+    gal.add_argument("--size", type=bounded(int, 16, 512), default=224, help="tile size in pixels")
     gal.add_argument("--render-profile", default=DEFAULT_RENDER_PROFILE)
     gal.set_defaults(func=_gallery)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._common import say
+from ._common import bounded, say
 
 
 def _lb_validate(args: argparse.Namespace) -> None:
@@ -83,9 +83,11 @@ def register(sub) -> None:
         "3 within tolerance, 1 refuted, 2 cannot verify)",
     )
     ver.add_argument("file", help="a submission (leaderboard/submissions/*.json or a summary.json)")
-    ver.add_argument("--jobs", type=int, default=1, help="(task, method, seed) jobs to draw (default 1)")
     ver.add_argument(
-        "--episodes", type=int, default=4, help="episode seeds per drawn job, in every condition (default 4)"
+        "--jobs", type=bounded(int, 1, 10_000), default=1, help="(task, method, seed) jobs to draw (default 1)"
+    )
+    ver.add_argument(
+        "--episodes", type=bounded(int, 1, 10_000), default=4, help="episode seeds per drawn job, in every condition (default 4)"
     )
     ver.add_argument("--seed", type=int, default=None, help="the verifier's seed (default: random, printed)")
     ver.add_argument("--workdir", default=None, help="results folder of the rerun (default $PVR_GYM_HOME/verify/...)")

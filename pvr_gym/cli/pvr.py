@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ._common import UNSAFE_PICKLE_HELP
+from ._common import SECONDS, UNSAFE_PICKLE_HELP, bounded
 
 
 def _pvr_list(args: argparse.Namespace) -> None:
@@ -105,8 +105,8 @@ def register(sub) -> None:
     imp.set_defaults(func=_pvr_import)
     bn = pvr_sub.add_parser("bench", help="img/s at batch 1 and N, fp32 / bf16, vs a plain forward")
     bn.add_argument("names", nargs="+")
-    bn.add_argument("--batch", type=int, default=8)
+    bn.add_argument("--batch", type=bounded(int, 1, 4096), default=8)
     bn.add_argument("--dtypes", default="fp32,bf16")
-    bn.add_argument("--seconds", type=float, default=3.0)
+    bn.add_argument("--seconds", type=SECONDS, default=3.0)
     bn.add_argument("--device", default="cpu")
     bn.set_defaults(func=_pvr_bench)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import TEMPORAL_MODES, PVREnvConfig
-from ._common import add_demo_args, add_encoder_args, demo_set, say
+from ._common import NUM_ENVS, add_demo_args, add_encoder_args, bounded, demo_set, say
 
 
 def _evaluate(policy, env_cfgs: dict[str, PVREnvConfig], args: argparse.Namespace, out: Path, single: bool) -> None:
@@ -143,13 +143,17 @@ def register(sub) -> None:
         choices=tuple(LOSSES),
         help="mse (the paper's L2) or nll (imitation's default)",
     )
-    tr.add_argument("--batches", type=int, default=TrainConfig.n_batches)
-    tr.add_argument("--batch-size", type=int, default=None, help="default: 256 (BC), 64 windows (ct)")
-    tr.add_argument("--lr", type=float, default=TrainConfig.lr)
+    tr.add_argument("--batches", type=bounded(int, 1, 10_000_000), default=TrainConfig.n_batches)
+    tr.add_argument(
+        "--batch-size", type=bounded(int, 1, 1 << 20), default=None, help="default: 256 (BC), 64 windows (ct)"
+    )
+    tr.add_argument("--lr", type=bounded(float, 1e-12, 10.0), default=TrainConfig.lr)
     tr.add_argument("--seed", type=int, default=TrainConfig.seed)
     tr.add_argument("--out", default=None, help="policy folder (default runs/<task>-<pvr>-<head>-<temporal>-s<seed>)")
-    tr.add_argument("--episodes", type=int, default=10, help="evaluation episodes after training (0: none)")
+    tr.add_argument(
+        "--episodes", type=bounded(int, 0, 100_000), default=10, help="evaluation episodes after training (0: none)"
+    )
     tr.add_argument("--eval-seed", type=int, default=0, help="first evaluation reset seed (demos use >= 1e6)")
-    tr.add_argument("--num-envs", type=int, default=2)
+    tr.add_argument("--num-envs", type=NUM_ENVS, default=2)
     tr.add_argument("--perturbation", default=None, help="evaluate in perturbed scenes, e.g. texture")
     tr.set_defaults(func=_train)
