@@ -22,9 +22,9 @@ TEMPORAL_MODES = ("none", "te", "flare", "stack")
 RENDER_MODES = ("rgb_array", None)
 
 
-
 MIN_IMAGE_SIZE, MAX_IMAGE_SIZE = 16, 1024  # 1024 px is a 3 MB frame: far past any PVR input; beyond it, a typo
 MAX_HISTORY = 64  # FLARE / stack windows: the paper's is 3; 64 x 1280 floats per sub-env is already 320 kB
+
 
 @dataclasses.dataclass(frozen=True)
 class PVREnvConfig:

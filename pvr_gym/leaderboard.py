@@ -260,7 +260,7 @@ def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
 def _latest_verification(path: Path, data: dict[str, Any]) -> dict[str, Any] | None:
     """The latest verification record of the submission at ``path``; a record that cannot be what
     ``pvr-gym leaderboard verify`` wrote (schema, draw, counts) refuses the build with its reason."""
-    from .bench.verify import record_problems
+    from .bench.verification_record import record_problems
 
     try:
         history = verifications_of(path, path.parent.parent)
@@ -585,8 +585,8 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
     paper = json.loads(data_file("paper_reported.json").read_text())
     submissions = load_submissions(root)
     rows = _rows(submissions)
-    from .bench.compare_pvrs import rankings_by_suite
     from .bench.forest import forest_svg
+    from .bench.ranking import rankings_by_suite
 
     refuted = {r["file"] for r in rows if _refuted(r)}
     pairs = pvr_pairs(submissions, refuted=refuted)

@@ -76,7 +76,8 @@ def test_suites_are_hashed_paired_and_validated():
     assert len(paper.tasks) == 10 and paper.demos == 25 and len(paper.seeds) == 5
     assert {c.name for c in paper.conditions} == {"clean", "texture", "light"}
     with pytest.raises(
-        ValueError, match="unknown suite .fast.; valid suites: smoke, quick, standard, robustness, paper, ct, video"
+        ValueError,
+        match="unknown suite .fast.; valid suites: smoke, quick, standard, robustness, rank, paper, ct, video",
     ):
         get_suite("fast")
 

@@ -103,7 +103,7 @@ def test_spec_describes_the_whole_stack_and_rebuilds_it():
         ({"horizon": 2.5}, "option 'horizon' must be int or None"),
         ({"tokens": "yes"}, "option 'tokens' must be bool"),
         ({"te_scale": "4"}, "option 'te_scale' must be float"),
-        ({"image_size": 8}, "too small"),
+        ({"image_size": 8}, "image_size 8 is out of range: valid 16 .. 1024"),
     ],
 )
 def test_option_type_errors_name_the_option(kwargs, match):

@@ -265,7 +265,7 @@ def test_relabelled_or_unregistered_submissions_are_refused(tmp_path, pvr, sha, 
 
 def _verified_board(tmp_path, board):
     """A board with one submission and a verification record as `leaderboard verify` would write it."""
-    from pvr_gym.bench.verify import draw
+    from pvr_gym.bench.verification_record import draw
     from pvr_gym.board_files import sha256_of
 
     path = leaderboard.submit(_write(tmp_path, _submission()), root=board)

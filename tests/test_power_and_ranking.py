@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from pvr_gym.bench import power
-from pvr_gym.bench.compare_pvrs import floor_for, rankings_by_suite
+from pvr_gym.bench.compare_pvrs import floor_for
 from pvr_gym.bench.forest import forest_svg
-from pvr_gym.bench.ranking import group_letters, rank_pvrs
+from pvr_gym.bench.ranking import group_letters, rank_pvrs, rankings_by_suite
 from pvr_gym.cli import main
 
 

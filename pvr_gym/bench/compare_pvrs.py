@@ -147,21 +147,6 @@ def pairs_by_suite(documents: list[dict[str, Any]], reps: int = 2000) -> list[di
     return out
 
 
-def rankings_by_suite(documents: list[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
-    """:func:`~pvr_gym.bench.ranking.rank_pvrs` of each suite version with at least three PVRs (with two,
-    the paired rows say it all); each carries ``suite``: "name vN"."""
-    from .ranking import rank_pvrs
-
-    out = []
-    for suite, latest in latest_by_suite(documents):
-        if len(latest) < 3:
-            continue
-        entries = [(name, d["records"]) for name, d in latest.items()]
-        ranking = rank_pvrs(entries, method=comparison_method(latest), reps=reps)
-        out.append({"suite": f"{suite['name']} v{suite['version']}", **ranking})
-    return out
-
-
 def _pct(ci) -> str:
     est, lo, hi = ci
     return f"{100 * est:+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}]"

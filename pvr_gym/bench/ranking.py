@@ -19,7 +19,7 @@ import string
 from itertools import combinations
 from typing import Any
 
-from .compare_pvrs import pvr_table
+from .compare_pvrs import comparison_method, latest_by_suite, pvr_table
 
 POOLED = "all"  # every condition of the suite, clean and perturbed
 
@@ -90,3 +90,16 @@ def rank_pvrs(
         for p in order
     ]
     return {"method": method, "conditions": conditions, "rows": rows, "pairs": pairs}
+
+
+def rankings_by_suite(documents: list[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
+    """:func:`~pvr_gym.bench.ranking.rank_pvrs` of each suite version with at least three PVRs (with two,
+    the paired rows say it all); each carries ``suite``: "name vN"."""
+    out = []
+    for suite, latest in latest_by_suite(documents):
+        if len(latest) < 3:
+            continue
+        entries = [(name, d["records"]) for name, d in latest.items()]
+        ranking = rank_pvrs(entries, method=comparison_method(latest), reps=reps)
+        out.append({"suite": f"{suite['name']} v{suite['version']}", **ranking})
+    return out

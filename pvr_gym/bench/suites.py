@@ -154,6 +154,8 @@ def severity(factor: str, level: str) -> Condition:
     return Condition(f"{factor}-{level}", factor, "eval", level)
 
 
+RANK_TEXTURE, RANK_LIGHT = "3", "3"  # the rank suite's severities (README "The rank suite": measured per task)
+
 SUITES: dict[str, Suite] = {
     "smoke": Suite(
         name="smoke",
@@ -235,6 +237,30 @@ SUITES: dict[str, Suite] = {
             "light (README 'Severities, measured'): 3 mid-range tasks x 2 seeds x 4 perturbed conditions x 10 = 240 "
             "paired perturbed episodes per method (80% power for a 10-point paired difference); ~2 h on 2 CPU cores "
             "(resumable)"
+        ),
+    ),
+    "rank": Suite(
+        name="rank",
+        # v1: tasks and severities chosen on dev starts (README "The rank suite"): the three tasks of five
+        # mid-range ones where the offline PVRs differ most and the random floor is off every pretrained
+        # PVR; texture and light at the severity that grades on all three.
+        version=1,
+        tasks=("CoffeePull", "PegInsertSide", "Disassemble"),
+        demos=25,
+        seeds=(0, 1, 2),
+        episodes=12,
+        methods=(Method("global", "te"),),
+        conditions=(CLEAN, severity("texture", RANK_TEXTURE), severity("light", RANK_LIGHT)),
+        render_profile="fast",
+        n_batches=2000,
+        batch_size=256,
+        num_envs=4,
+        runtime="onnx",
+        description=(
+            "ranks PVRs: global+te on 3 tasks x 3 training seeds x 3 conditions (clean, texture, light) x 12 = 324 "
+            "paired episodes per PVR, sized by `pvr-gym power` to resolve a 15-point pooled PVR-minus-PVR "
+            "difference with margin for the training seeds (measured q 0.22-0.28: 90 pairs for 80% power); "
+            "~30 min per PVR on a 2-core CPU (resumable)"
         ),
     ),
     "paper": Suite(

@@ -87,7 +87,10 @@ def register(sub) -> None:
         "--jobs", type=bounded(int, 1, 10_000), default=1, help="(task, method, seed) jobs to draw (default 1)"
     )
     ver.add_argument(
-        "--episodes", type=bounded(int, 1, 10_000), default=4, help="episode seeds per drawn job, in every condition (default 4)"
+        "--episodes",
+        type=bounded(int, 1, 10_000),
+        default=4,
+        help="episode seeds per drawn job, in every condition (default 4)",
     )
     ver.add_argument("--seed", type=int, default=None, help="the verifier's seed (default: random, printed)")
     ver.add_argument("--workdir", default=None, help="results folder of the rerun (default $PVR_GYM_HOME/verify/...)")
