@@ -180,7 +180,7 @@ def main() -> None:
             print(
                 f"{task} {d} demos {pvr} {args.method} {condition}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate "
                 f"{keep_rate:.0%}, train {stats['train_loss']:.4f} val {stats['val_loss']:.4f}; collect "
-                f"{collect_s:.0f} s, extract {extract_s:.0f} s, train {stats['train_seconds']:.0f} s, eval {secs:.0f} s",
+                f"{collect_s:.0f} s, extract {extract_s:.0f} s, train {stats['train_seconds'] if fresh else 0:.0f} s, eval {secs:.0f} s",
                 flush=True,
             )
             collect_s = 0.0  # charged once per task

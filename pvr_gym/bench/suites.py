@@ -154,7 +154,7 @@ def severity(factor: str, level: str) -> Condition:
     return Condition(f"{factor}-{level}", factor, "eval", level)
 
 
-RANK_TEXTURE, RANK_LIGHT = "3", "3"  # the rank suite's severities (README "The rank suite": measured per task)
+RANK_TEXTURE, RANK_LIGHT = "3", "2"  # measured on dev starts per task (README "The rank suite")
 
 SUITES: dict[str, Suite] = {
     "smoke": Suite(
@@ -243,7 +243,7 @@ SUITES: dict[str, Suite] = {
         name="rank",
         # v1: tasks and severities chosen on dev starts (README "The rank suite"): the three tasks of five
         # mid-range ones where the offline PVRs differ most and the random floor is off every pretrained
-        # PVR; texture and light at the severity that grades on all three.
+        # PVR; texture 3 and light 2, the severities that grade (below clean, off the floor) on all three.
         version=1,
         tasks=("CoffeePull", "PegInsertSide", "Disassemble"),
         demos=25,
