@@ -82,6 +82,9 @@ def test_suites_are_hashed_paired_and_validated():
         get_suite("fast")
 
 
+SMOKE_PROGRESS: list[str] = []  # the progress lines of the module's smoke run
+
+
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
     from pvr_gym.bench import run_suite
@@ -90,7 +93,8 @@ def smoke_run(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setenv("PVR_GYM_HOME", str(home))
     out = tmp_path_factory.mktemp("results") / "smoke"
-    summary = run_suite(get_suite("smoke"), out)
+    SMOKE_PROGRESS.clear()
+    summary = run_suite(get_suite("smoke"), out, progress=SMOKE_PROGRESS.append)
     yield out, summary, mp
     mp.undo()
 
@@ -160,22 +164,35 @@ def test_bad_names_fail_before_any_work(tmp_path):
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
-def test_sweep_on_a_local_ray_instance(smoke_run, tmp_path):
-    pytest.importorskip("ray")
+def test_a_second_run_on_ray_reproduces_the_first_and_the_check_says_so(smoke_run, tmp_path):
+    """The suite run again from scratch (retrained, re-evaluated), here as a sweep on a local Ray instance
+    (one rerun serves both checks: the distributed path and reproducibility), gives identical records."""
     from pvr_gym.bench import run_suite
+    from pvr_gym.bench.reference import compare
 
-    summary = run_suite(get_suite("smoke"), tmp_path / "ray", ray_address="local")
-    assert len(summary["records"]) == len(smoke_run[1]["records"])
-    assert sorted(p.name for p in (tmp_path / "ray" / "jobs").glob("*.jsonl")) == [
-        "DrawerOpen-global+te-s0.jsonl",
-        "DrawerOpen-global-s0.jsonl",
-    ]
+    try:
+        import ray  # noqa: F401
 
-    # Same seeds, same demos and recipe: the distributed run reproduces the local one, episode for episode.
-    def outcomes(records):
-        return {(r["method"], r["condition"], r["episode_seed"]): (r["success"], r["steps"]) for r in records}
-
-    assert outcomes(summary["records"]) == outcomes(smoke_run[1]["records"])
+        again = run_suite(get_suite("smoke"), tmp_path / "ray", ray_address="local")
+        assert sorted(p.name for p in (tmp_path / "ray" / "jobs").glob("*.jsonl")) == [
+            "DrawerOpen-global+te-s0.jsonl",
+            "DrawerOpen-global-s0.jsonl",
+        ]
+    except ImportError:  # no Ray: the rerun is local
+        again = run_suite(get_suite("smoke"), tmp_path / "again")
+    first = smoke_run[1]["records"]
+    outcome = lambda rs: sorted((r["method"], r["condition"], r["episode_seed"], r["success"], r["steps"]) for r in rs)  # noqa: E731
+    assert outcome(again["records"]) == outcome(first)  # retrained and re-evaluated: identical
+    report = compare(again["records"], first)
+    assert report.verdict == "identical" and report.identical == report.episodes == len(again["records"])
+    # What a user sees while it runs: stages, counts, successes so far and an ETA.
+    text = "\n".join(SMOKE_PROGRESS)
+    assert "prepare DrawerOpen" in text and "train DrawerOpen global+te s0" in text and "evaluated DrawerOpen" in text
+    assert "left]" in text and f"episodes {len(first)}/{len(first)}" in text
+    # A different outcome is told apart: every success flipped is "different".
+    flipped = [{**r, "success": not r["success"]} for r in again["records"]]
+    assert compare(flipped, first).verdict == "different"
+    assert compare(again["records"][:-1], first).verdict == "incomplete"
 
 
 def test_ray_plan_trains_each_causal_transformer_once():
@@ -192,26 +209,6 @@ def test_ray_plan_trains_each_causal_transformer_once():
         if wait_for is not None:
             assert wait_for == trainers[(method.name, seed)] and jobs[wait_for][0] != task
     assert job_plan(job_list(get_suite("quick"))) == [None] * len(job_list(get_suite("quick")))
-
-
-def test_same_suite_twice_gives_identical_records_and_the_check_says_so(smoke_run, tmp_path):
-    from pvr_gym.bench import run_suite
-    from pvr_gym.bench.reference import compare
-
-    lines = []
-    again = run_suite(get_suite("smoke"), tmp_path / "again", progress=lines.append)
-    outcome = lambda rs: sorted((r["method"], r["condition"], r["episode_seed"], r["success"], r["steps"]) for r in rs)  # noqa: E731
-    assert outcome(again["records"]) == outcome(smoke_run[1]["records"])  # retrained and re-evaluated: identical
-    report = compare(again["records"], smoke_run[1]["records"])
-    assert report.verdict == "identical" and report.identical == report.episodes == len(again["records"])
-    # What a user sees while it runs: stages, counts, successes so far and an ETA.
-    text = "\n".join(lines)
-    assert "prepare DrawerOpen" in text and "train DrawerOpen global+te s0" in text and "evaluated DrawerOpen" in text
-    assert "left]" in text and f"episodes {len(again['records'])}/{len(again['records'])}" in text
-    # A different outcome is told apart: every success flipped is "different".
-    flipped = [{**r, "success": not r["success"]} for r in again["records"]]
-    assert compare(flipped, smoke_run[1]["records"]).verdict == "different"
-    assert compare(again["records"][:-1], smoke_run[1]["records"]).verdict == "incomplete"
 
 
 def test_statistics_agree_with_rliable_on_the_same_scores():
