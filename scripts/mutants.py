@@ -196,8 +196,8 @@ MUTANTS = [
     Mutant(
         "onnx-cache-trusted-on-its-record",
         "pvr_gym/encoders/runtime.py",
-        "            if worst <= ONNX_TOLERANCE:\n                return session, \"cached\"",
-        "            if True:\n                return session, \"cached\"",
+        '            if worst <= ONNX_TOLERANCE:\n                return session, "cached"',
+        '            if True:\n                return session, "cached"',
         ("tests/test_runtime.py::test_a_cached_graph_tampered_with_its_record_is_caught_and_rebuilt",),
         "a cached ONNX graph replaced together with its record is used silently",
     ),

@@ -509,7 +509,8 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     other["pvr"]["weights_sha256"] = "c" * 64
     sub_other = tmp_path / "other.json"
     sub_other.write_text(json.dumps(other))
-    with pytest.raises(VerificationRefused, match="are not the submission's"):
+    # Weights that are not the PVR's are refused before any rerun (the submission does not validate).
+    with pytest.raises(VerificationRefused, match="weights cccccccccccc are not 'efficientnet-lite2''s"):
         verify(sub_other, workdir=tmp_path / "other-rerun")
     import torch
 
@@ -524,7 +525,7 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     sub_other.write_text(json.dumps(other))
     assert main(["leaderboard", "verify", str(sub_other), "--no-record"]) == 2
     err = capsys.readouterr().err
-    assert "cannot verify" in err and "'not-a-pvr' is not installed here" in err
+    assert "cannot verify" in err and "'not-a-pvr' is not a registered PVR nor one of an installed plugin" in err
 
 
 def test_a_lock_file_planted_as_a_symlink_is_never_written_through(tmp_path):
