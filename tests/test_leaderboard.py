@@ -234,7 +234,7 @@ def test_report_of_several_folders_prints_paired_pvr_differences(tmp_path, capsy
     section = out.split("## Paired PVR differences", 1)[1]
     # By hand: lite2 succeeds everywhere, the floor on even episode seeds: +50 points in each condition.
     assert "| smoke v1 | efficientnet-lite2 | random-efficientnet-lite2 | global+te | clean | +50.0 [" in section
-    assert "| random-efficientnet-lite2 | efficientnet-lite2 |" in section  # minus the default, too
+    assert "| random-efficientnet-lite2 | efficientnet-lite2 |" not in section  # the mirror of default minus floor
 
     # Another suite version is named and never compared; two folders of one PVR are refused.
     other = smoke_submission(lambda m, c, e: True, pvr="mobilenet-v2")

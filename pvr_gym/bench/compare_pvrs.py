@@ -81,6 +81,8 @@ def pvr_differences(
         if references is not None:
             return [r for r in references if r != pvr]
         default = DEFAULT_REFERENCE if DEFAULT_REFERENCE in names else None
+        if default is not None and floor_for(default, names) == pvr:
+            default = None  # the default's own floor minus the default: the mirror of a row already there
         return [r for r in (floor_for(pvr, names), default) if r is not None and r != pvr]
 
     # Reference-major order (each floor, then the default), as the board lists them.
