@@ -39,11 +39,15 @@ def _check(q: float, d: float) -> None:
         )
 
 
+def z_squared(alpha: float = 0.05, power: float = 0.8) -> float:
+    """``(z_{1-alpha/2} + z_power)^2``, the formula's constant (7.85 at the usual 5% and 80%)."""
+    return float((norm.ppf(1 - alpha / 2) + norm.ppf(power)) ** 2)
+
+
 def pairs_needed(q: float, d: float, alpha: float = 0.05, power: float = 0.8) -> int:
     """Paired episodes for a two-sided test at ``alpha`` to exclude 0 with probability ``power``."""
     _check(q, d)
-    z = norm.ppf(1 - alpha / 2) + norm.ppf(power)
-    return math.ceil(z * z * (q - d * d) / (d * d))
+    return math.ceil(z_squared(alpha, power) * (q - d * d) / (d * d))
 
 
 def power_at(n: int, q: float, d: float, alpha: float = 0.05) -> float:

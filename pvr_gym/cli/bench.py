@@ -104,7 +104,7 @@ def _power(args: argparse.Namespace) -> None:
         q = args.q
     d = args.d / 100
     n = power.pairs_needed(q, d, alpha=args.alpha, power=args.power)
-    z2 = (power.norm.ppf(1 - args.alpha / 2) + power.norm.ppf(args.power)) ** 2
+    z2 = power.z_squared(args.alpha, args.power)
     print(
         f"n = (z_{{1-alpha/2}} + z_power)^2 (q - d^2) / d^2 = {z2:.2f} x ({q:.3f} - {d * d:.4f}) / {d * d:.4f} "
         f"= {n} paired episodes for {100 * args.power:g}% power to resolve d = {args.d:g} points at alpha = {args.alpha:g}"
