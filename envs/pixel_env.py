@@ -176,6 +176,12 @@ class MetaWorldPixelEnv(gym.Env):
         if self.parked and self._last is not None:
             return self._last[0], dict(self._last[1])
         super().reset(seed=seed)
+        state = self._start(seed)
+        self._last = (self._observe(state), self._info(state))
+        return self._last
+
+    def _start(self, seed: int | None) -> np.ndarray:
+        """Seed and reset the simulation (and the scene's perturbation); the start state."""
         if seed is not None:
             if not 0 <= int(seed) <= _SEED_MAX:
                 raise ValueError(f"seed must be in [0, {_SEED_MAX}], got {seed!r}")
@@ -189,8 +195,36 @@ class MetaWorldPixelEnv(gym.Env):
         self._t = 0
         if self.perturbations:
             self._perturbation_info = self.perturbations.apply(self, episode_seed)
-        self._last = (self._observe(state), self._info(state))
-        return self._last
+        return state
+
+    def replay(self, seed: int, actions: np.ndarray) -> dict[str, np.ndarray]:
+        """Step ``actions`` from ``reset(seed=seed)``'s start without rendering: the physics of the
+        episode (what ``step`` returns besides the frame), at simulation speed.
+
+        Returns ``states`` ``[T+1, 39]``, ``rewards`` ``[T]``, ``success`` ``[T]``, ``terminated`` ``[T]``
+        and ``truncated`` ``[T]``, as ``step`` reports them (frames do not feed back into physics).
+        Afterwards the env needs a ``reset()``.
+        """
+        states = [self._start(int(seed))]
+        rewards, success, terminated, truncated = [], [], [], []
+        for action in np.asarray(actions, dtype=np.float32):
+            if self._t >= self.horizon:
+                raise ValueError(f"{len(actions)} actions run past the horizon ({self.horizon})")
+            state, reward, _, _, mw_info = self._mw.step(action)
+            self._t += 1
+            states.append(state)
+            rewards.append(float(reward))
+            success.append(float(mw_info.get("success", 0.0)) > 0)
+            terminated.append(self.terminate_on_success and success[-1])
+            truncated.append(self._t >= self.horizon)
+        self._episode_seed = None  # a replay is not an episode to continue
+        return {
+            "states": np.stack(states),
+            "rewards": np.array(rewards, np.float64),
+            "success": np.array(success, bool),
+            "terminated": np.array(terminated, bool),
+            "truncated": np.array(truncated, bool),
+        }
 
     def step(self, action):
         if self.parked and self._last is not None:

@@ -55,6 +55,39 @@ def _features_extract(args: argparse.Namespace) -> None:
     )
 
 
+def _demos_export(args: argparse.Namespace) -> None:
+    import time
+
+    from ..data.minari_export import export_minari
+
+    if args.format != "minari":
+        raise ValueError(f"--format {args.format!r}: the only export format is 'minari'")
+    start = time.perf_counter()
+    demos = demo_set(args)
+    if args.pvr is None and args.temporal not in (None, "none"):
+        raise ValueError(f"--temporal {args.temporal} needs --pvr (pixel observations have no temporal input)")
+    temporal = args.temporal or ("te" if args.pvr else "none")
+    dataset_id = args.dataset_id or (
+        f"pvr-gym/{demos.config['task']}-{args.pvr or 'pixels'}{'-' + temporal if temporal != 'none' else ''}-v0"
+    )
+    ds = export_minari(
+        demos,
+        dataset_id,
+        pvr=args.pvr,
+        temporal=temporal,
+        progress=say,
+        author=args.author,
+        author_email=args.author_email,
+        code_permalink=args.code_permalink,
+    )
+    print(
+        f"{dataset_id}: {ds.total_episodes} episodes, {ds.total_steps} steps, observations "
+        f"{sorted(ds.observation_space.spaces)}, env {ds.spec.env_spec.id}, in {time.perf_counter() - start:.1f} s\n"
+        f"load it with: minari.load_dataset({dataset_id!r})  (datasets folder: $MINARI_DATASETS_PATH, "
+        "default ~/.minari/datasets)"
+    )
+
+
 def register(sub) -> None:
     """Add this group's commands to the ``pvr-gym`` subparsers."""
     demos = sub.add_parser("demos", help="scripted-expert demonstrations")
@@ -68,6 +101,23 @@ def register(sub) -> None:
         help="render processes (default: one per CPU core, at most 4)",
     )
     dc.set_defaults(func=_demos_collect)
+    dx = demos_sub.add_parser(
+        "export", help="write a demo set as a Minari dataset (pixels, or a PVR env's features with TE)"
+    )
+    add_demo_args(dx)
+    dx.add_argument("--format", default="minari", help="minari (the only one)")
+    dx.add_argument("--dataset-id", default=None, help="default pvr-gym/<Task>-<pvr or pixels>[-<temporal>]-v0")
+    dx.add_argument("--pvr", default=None, help="observations are this PVR's env features (default: frames + proprio)")
+    dx.add_argument(
+        "--temporal",
+        default=None,
+        choices=("none", "te", "flare", "stack"),
+        help="with --pvr: the temporal input (default te)",
+    )
+    dx.add_argument("--author", default=None)
+    dx.add_argument("--author-email", default=None)
+    dx.add_argument("--code-permalink", default=None, help="a link to the versioned code that made the data")
+    dx.set_defaults(func=_demos_export)
 
     feats = sub.add_parser("features", help="the feature cache")
     feats_sub = feats.add_subparsers(dest="features_command", required=True)
