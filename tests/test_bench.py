@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -504,6 +505,29 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     rows = [line for line in (board / "README.md").read_text().splitlines() if "| smoke v" in line][:2]
     assert rows[0].startswith("| 1 |") and "identical: 2 job(s)" in rows[0] and "seed 3" in rows[0]
     assert rows[1].startswith("| - |") and "refuted: 2 job(s)" in rows[1]
+
+    # A hand-written "identical" record for the forged submission, with the right draw and counts: every
+    # static check passes, and the board would show it verified. CI's recheck reruns the record's draw and
+    # refuses it. (The reruns reuse `work`, a real rerun of these episodes, so nothing is retrained here.)
+    from pvr_gym.bench.verify import recheck
+    from pvr_gym.board_files import sha256_of
+
+    hand = dataclasses.replace(v, submission=paths[1].name, submission_sha256=sha256_of(paths[1]))
+    record(hand, root=board)
+    leaderboard.build(root=board)
+    assert (
+        "identical: 2 job(s)" in [ln for ln in (board / "README.md").read_text().splitlines() if "| smoke v" in ln][0]
+    )
+    checks = tmp_path / "recheck"
+    for p in paths:
+        shutil.copytree(work, checks / f"{p.stem}-seed3")
+    by_file = {r.submission: r for r in recheck(root=board, workdir=checks)}
+    assert by_file[paths[0].name].agrees and by_file[paths[0].name].rerun == "identical"
+    bad = by_file[paths[1].name]
+    assert not bad.agrees and (bad.claimed, bad.rerun) == ("identical", "refuted"), bad.format()
+    assert str(victim["episode_seed"]) in bad.format()
+    assert main(["leaderboard", "build", "--check", "--recheck", "--board", str(board), "--workdir", str(checks)]) == 1
+    assert "CONTRADICTS THE RECORD" in capsys.readouterr().out
 
     other = json.loads(json.dumps(genuine))
     other["pvr"]["weights_sha256"] = "c" * 64

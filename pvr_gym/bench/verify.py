@@ -44,7 +44,16 @@ from typing import Any
 from ..board_files import sha256_of, verifications_of
 from .verification_record import draw
 
-__all__ = ["Verification", "VerificationRefused", "draw", "record", "verifications_of", "verify"]
+__all__ = [
+    "Recheck",
+    "Verification",
+    "VerificationRefused",
+    "draw",
+    "recheck",
+    "record",
+    "verifications_of",
+    "verify",
+]
 
 EXIT_CODES = {"identical": 0, "refuted": 1, "within tolerance": 3}  # 2: cannot verify (see VerificationRefused)
 
@@ -255,3 +264,94 @@ def record(v: Verification, root: Path | None = None) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(history, indent=1) + "\n")
     return path
+
+
+@dataclasses.dataclass
+class Recheck:
+    """One recorded verification rerun from its own seed: does this machine get what the record says?"""
+
+    record_file: str
+    submission: str
+    claimed: str
+    rerun: str | None  # None: this machine cannot rerun it (``reason`` says why)
+    agrees: bool
+    reason: str
+    seconds: float
+
+    def format(self) -> str:
+        if self.rerun is None:
+            return f"{self.record_file}: NOT RECHECKED ({self.reason})"
+        head = ("agrees exactly" if not self.reason else "agrees") if self.agrees else "CONTRADICTS THE RECORD"
+        return f"{self.record_file}: {head}: recorded {self.claimed}, rerun {self.rerun} ({self.seconds:.0f} s){self.reason}"
+
+
+def _outcome(verdict: str, identical: int, episodes: int, differing: list[dict[str, Any]]) -> tuple:
+    keys = sorted(
+        (d.get("task"), d.get("method"), d.get("seed"), d.get("condition"), d.get("episode_seed")) for d in differing
+    )
+    return verdict, identical, episodes, keys
+
+
+def recheck(
+    root: Path | None = None,
+    workdir: str | Path | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> list[Recheck]:
+    """Rerun the latest recorded verification of every submission on the board, from the record's own
+    seed (so the same draw), and compare the rerun's outcome with the record's.
+
+    A verification record is otherwise only checked for being *possible* (schema, draw, counts:
+    :func:`~pvr_gym.bench.verification_record.record_problems`): a hand-written "identical" with the
+    right draw would pass. ``.ci/run`` calls this (``pvr-gym leaderboard build --check --recheck``), so a
+    record lands only if a fresh machine's rerun of its draw agrees with it: the submission stands
+    (identical or within tolerance) in both or is refuted in both. Episode-level differences between
+    the record and the rerun are reported; they are expected across machine kinds, not on one. The latest record is the one the board shows; older ones are history
+    (a refuted try before a fix agrees with nothing rerun today). Each rerun is a fresh results folder
+    under ``workdir`` (default ``$PVR_GYM_HOME/recheck``), keyed by the submission and seed, so an
+    interrupted recheck resumes; demos and features are the home's caches.
+
+    A record this machine cannot rerun (a GPU submission on a CPU machine, weights not here) comes back
+    with ``rerun=None`` and its reason.
+    """
+    from ..board_files import ROOT, submissions_dir, verifications_file
+    from ..encoders.weights import pvr_gym_home
+
+    root = root or ROOT
+    base = Path(workdir) if workdir else pvr_gym_home() / "recheck"
+    say = progress or (lambda _m: None)
+    out = []
+    for sub in sorted(submissions_dir(root).glob("*.json")):
+        history = verifications_of(sub, root)
+        if not history:
+            continue
+        v = history[-1]
+        where = str(verifications_file(sub.stem, root))
+        claimed = _outcome(v["verdict"], v["identical"], v["episodes"], v["differing"])
+        per_job = max(len(j["episode_seeds"]) for j in v["jobs"])
+        say(f"recheck {sub.name}: the record's seed {v['seed']}, {len(v['jobs'])} job(s) x {per_job} episode(s)")
+        start = time.perf_counter()
+        try:
+            r = verify(
+                sub,
+                jobs=len(v["jobs"]),
+                episodes=per_job,
+                seed=v["seed"],
+                workdir=base / f"{sub.stem}-seed{v['seed']}",
+                progress=say,
+            )
+        except VerificationRefused as exc:
+            out.append(Recheck(where, sub.name, v["verdict"], None, False, str(exc), time.perf_counter() - start))
+            continue
+        got = _outcome(r.verdict, r.identical, r.episodes, r.differing)
+        reason = ""
+        if got != claimed:
+            reason = (
+                f": the record says {v['identical']}/{v['episodes']} identical, differing {claimed[3]}; "
+                f"the rerun gives {r.identical}/{r.episodes}, differing {got[3]}"
+            )
+        # Across CPUs and GL drivers a few borderline episodes flip (that is what "within tolerance" is
+        # for), so a rerun elsewhere need not match episode for episode; it must reach the same side:
+        # the submission stands (identical / within tolerance) or it is refuted.
+        agrees = (r.verdict == "refuted") == (v["verdict"] == "refuted")
+        out.append(Recheck(where, sub.name, v["verdict"], r.verdict, agrees, reason, time.perf_counter() - start))
+    return out

@@ -56,11 +56,41 @@ def _lb_verify(args: argparse.Namespace) -> int:
     return EXIT_CODES[v.verdict]
 
 
-def _lb_build(args: argparse.Namespace) -> None:
+def _recheck(args: argparse.Namespace) -> int:
+    """Rerun every submission's latest verification from its seed; 1 if any contradicts its record or
+    cannot be rerun here."""
+    from ..bench.verify import recheck
+
+    results = recheck(root=_board(args), workdir=args.workdir, progress=say)
+    for r in results:
+        print(r.format())
+    bad = [r for r in results if not r.agrees]
+    print(f"recheck: {len(results) - len(bad)} of {len(results)} verification record(s) reproduced by a rerun here")
+    if bad:
+        print(
+            "pvr-gym: a verification record the rerun contradicts (or that this machine cannot rerun) cannot "
+            "land: rerun `pvr-gym leaderboard verify` and commit what it writes",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def _lb_recheck(args: argparse.Namespace) -> int:
+    return _recheck(args)
+
+
+def _lb_build(args: argparse.Namespace) -> int:
     from ..leaderboard import build
 
+    if args.recheck:
+        if not args.check:
+            raise ValueError("--recheck goes with --check (it checks the records; it writes nothing)")
+        if _recheck(args):
+            return 1
     for path in build(root=_board(args), check=args.check):
         print(f"{'up to date' if args.check else 'wrote'}: {path}")
+    return 0
 
 
 BOARD_HELP = "board folder (default: the checkout's leaderboard/): submissions/, verifications/, the built pages"
@@ -100,4 +130,20 @@ def register(sub) -> None:
     b = lb_sub.add_parser("build", help="write leaderboard/README.md and index.html")
     b.add_argument("--check", action="store_true", help="only check that the built board is up to date")
     b.add_argument("--board", default=None, help=BOARD_HELP)
+    b.add_argument(
+        "--recheck",
+        action="store_true",
+        help="with --check: first rerun every submission's latest verification from its recorded seed and "
+        "fail if a rerun contradicts its record (what CI runs; ~2-4 min per record on 2 cores)",
+    )
+    b.add_argument(
+        "--workdir", default=None, help="with --recheck: where the reruns go (default $PVR_GYM_HOME/recheck)"
+    )
     b.set_defaults(func=_lb_build)
+    rc = lb_sub.add_parser(
+        "recheck",
+        help="rerun every submission's latest verification from its recorded seed and compare with the record",
+    )
+    rc.add_argument("--board", default=None, help=BOARD_HELP)
+    rc.add_argument("--workdir", default=None, help="where the reruns go (default $PVR_GYM_HOME/recheck)")
+    rc.set_defaults(func=_lb_recheck)
