@@ -3,7 +3,8 @@
 
 Each perturbation has a parameter space, a sampler ``sample(rng, split, level) -> params`` (plain,
 JSON-able values reported in ``info["perturbation"]``), and ``apply(env, params)``, which changes
-only what is rendered -- never the physics. The pixel env applies them at reset: per episode (the
+only what is rendered -- never the physics (image-level ones, ``corruption``, change the rendered
+frame instead: ``frame(image, params, step)``). The pixel env applies them at reset: per episode (the
 default; values are drawn from the episode seed, so ``reset(seed=info["episode_seed"])`` replays the
 same scene) or fixed per env. Perturbations compose: ``"texture+light"``.
 
@@ -19,6 +20,7 @@ trained with: textures use even seeds for ``train`` and odd seeds for ``eval``; 
 | ``floor``, ``wall`` | floor and table-wall textures | as ``texture`` |
 | ``color`` | colours of the task objects | saturation of the new colours |
 | ``distractors`` | 1-5 visual-only objects on the table, away from the task objects and goal | how many |
+| ``corruption`` | a camera fault on the rendered frame (noise, blur, JPEG, exposure, fog: ImageNet-C) | ImageNet-C's severities |
 
 Example:
     >>> env = MetaWorldPixelEnv("BinPicking", perturbation="texture+light", split="eval", level="hard")
@@ -106,6 +108,10 @@ class Perturbation:
 
     def apply(self, env, params: dict[str, Any]) -> None:
         raise NotImplementedError
+
+    def frame(self, image: np.ndarray, params: dict[str, Any], step: int) -> np.ndarray:
+        """The rendered frame as the camera delivers it (image-level perturbations; scene ones: as is)."""
+        return image
 
 
 class TextureSwap(Perturbation):
@@ -436,6 +442,51 @@ class Distractors(Perturbation):
                 model.geom_rbound[g] = 3 * size
 
 
+class Corruption(Perturbation):
+    """A camera fault (:mod:`pvr_gym.envs.corruptions`: ImageNet-C's formulas) on each rendered frame,
+    after the scene is drawn and before the encoder sees it; nothing in the scene or physics changes.
+
+    Per episode it draws a kind from its split's kinds (``eval``: the eight common camera faults;
+    ``train``: ImageNet-C's held-out speckle noise, Gaussian blur and saturation, so no eval kind is
+    ever trained on) or uses the one named (``perturbation="corruption:motion_blur"``). Severities
+    1-5 are pvr-gym's (:data:`~pvr_gym.envs.corruptions.ALPHA_SEVERITY`, calibrated on dev starts);
+    easy / medium / hard are ImageNet-C's own severities 1 / 3 / 5.
+    Noise is drawn anew for every frame (from the episode's draw and the step: replayable); the fog
+    pattern and the shake direction stay for the episode.
+    """
+
+    name = "corruption"
+
+    def __init__(self, kind: str | None = None):
+        from .corruptions import KINDS
+
+        if kind is not None and kind not in KINDS:
+            raise ValueError(f"unknown corruption kind {kind!r}; valid: {', '.join(KINDS)}")
+        self.kind = kind
+
+    def sample(self, rng, split, level):
+        from .corruptions import ALPHA_SEVERITY, EVAL_KINDS, TRAIN_KINDS
+
+        _check(split, level)
+        kinds = (self.kind,) if self.kind else (EVAL_KINDS if split == "eval" else TRAIN_KINDS)
+        kind = kinds[int(rng.integers(len(kinds)))]
+        if level in LEVELS:  # the named points: ImageNet-C's severities 1 / 3 / 5, unblended
+            imagenet_c, alpha = (1, 3, 5)[LEVELS.index(level)], 1.0
+        else:
+            imagenet_c, alpha = 5, ALPHA_SEVERITY[kind][SEVERITIES.index(level)]
+        return {"kind": kind, "imagenet_c_severity": imagenet_c, "alpha": alpha, "seed": int(rng.integers(2**31))}
+
+    def apply(self, env, params):
+        pass  # image-level: see frame()
+
+    def frame(self, image, params, step):
+        from .corruptions import EPISODE_STATIC, blend, corrupt
+
+        key = params["seed"] if params["kind"] in EPISODE_STATIC else [params["seed"], int(step)]
+        out = corrupt(image, params["kind"], params["imagenet_c_severity"], np.random.RandomState(key))
+        return blend(image, out, params["alpha"])
+
+
 PERTURBATIONS: dict[str, type[Perturbation] | functools.partial] = {
     "texture": functools.partial(TextureSwap, "texture", "T_table"),
     "light": Lighting,
@@ -444,6 +495,7 @@ PERTURBATIONS: dict[str, type[Perturbation] | functools.partial] = {
     "wall": functools.partial(TextureSwap, "wall", "T_wallmetal"),
     "color": ObjectColor,
     "distractors": Distractors,
+    "corruption": Corruption,
 }
 ID_SUFFIXES = {
     "Texture": "texture",
@@ -453,6 +505,7 @@ ID_SUFFIXES = {
     "Wall": "wall",
     "Color": "color",
     "Distractors": "distractors",
+    "Corruption": "corruption",
 }
 
 
@@ -461,14 +514,23 @@ def parse_perturbation(spec: str | None) -> list[str]:
     if spec in (None, "", "none"):
         return []
     names = list(PERTURBATIONS) if spec == "all" else [s.strip() for s in spec.split("+")]
-    bad = [n for n in names if n not in PERTURBATIONS]
+    bad = [
+        n for n in names if n.split(":", 1)[0] not in PERTURBATIONS or (":" in n and not n.startswith("corruption:"))
+    ]
     if bad:
         raise ValueError(
-            f"unknown perturbation {bad[0]!r}; valid: {', '.join(PERTURBATIONS)} (combine with '+', or 'all')"
+            f"unknown perturbation {bad[0]!r}; valid: {', '.join(PERTURBATIONS)} (combine with '+', or 'all'; "
+            "'corruption:<kind>' fixes the corruption's kind)"
         )
-    if len(set(names)) != len(names):
+    if len({n.split(":", 1)[0] for n in names}) != len(names):
         raise ValueError(f"perturbation {spec!r} names one twice")
     return names
+
+
+def _make(name: str) -> Perturbation:
+    """The perturbation of a parsed name (``corruption:<kind>`` fixes the corruption's kind)."""
+    base, _, kind = name.partition(":")
+    return Corruption(kind) if base == "corruption" and kind else PERTURBATIONS[base]()
 
 
 class PerturbationSet:
@@ -482,7 +544,8 @@ class PerturbationSet:
         if mode not in MODES:
             raise ValueError(f"unknown perturbation mode {mode!r}; valid: {', '.join(MODES)}")
         self.split, self.level, self.mode, self.seed = split, level, mode, int(seed)
-        self.items = [PERTURBATIONS[n]() for n in self.names]
+        self.items = [_make(n) for n in self.names]
+        self._values: dict[str, Any] | None = None
         self._fixed: dict[str, Any] | None = None
         self._bound = False
 
@@ -496,6 +559,14 @@ class PerturbationSet:
             rng = np.random.default_rng((seed, 0x5EED, sum(map(ord, p.name))))
             values[p.name] = p.sample(rng, self.split, self.level)
         return values
+
+    def frame(self, image: np.ndarray, step: int) -> np.ndarray:
+        """The frame after the image-level perturbations of this episode (``step`` since reset)."""
+        if self._values is None:
+            return image
+        for p in self.items:
+            image = p.frame(image, self._values[p.name], step)
+        return image
 
     def bind(self, env) -> None:
         """Once per env, at construction: remember defaults, add structural changes (distractors).
@@ -523,4 +594,5 @@ class PerturbationSet:
             mujoco.mj_camlight(mw.model, mw.data)
             if self.mode == "fixed":
                 self._fixed = values
+        self._values = values
         return {"names": self.names, "split": self.split, "level": self.level, "mode": self.mode, "values": values}

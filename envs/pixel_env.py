@@ -157,6 +157,8 @@ class MetaWorldPixelEnv(gym.Env):
 
     def _observe(self, state: np.ndarray) -> dict[str, np.ndarray]:
         self._frame = self.renderer.render(self._mw.data)
+        if self.perturbations:
+            self._frame = self.perturbations.frame(self._frame, self._t)
         return {"image": self._frame, "proprio": state[:4].astype(np.float32)}
 
     def _info(self, state: np.ndarray, extra: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -4,7 +4,7 @@
 other MetaWorld v3 task, e.g. ``SweepInto``). The optional temporal suffix picks the temporal
 input: ``TE`` (the paper's temporal encoding), ``FLARE`` (latent-flow baseline) or ``Stack``
 (feature stacking). The optional perturbation suffix (``Texture``, ``Light``, ``Camera``, ``Floor``,
-``Wall``, ``Color``) renders held-out (eval-split) variations of that kind, new each episode; any
+``Wall``, ``Color``, ``Distractors``, ``Corruption``) renders held-out (eval-split) variations of that kind, new each episode; any
 combination is available through ``perturbation="texture+light"`` (and ``split``, ``level``).
 
 Example:
