@@ -135,15 +135,18 @@ def write_table_and_plot(cells: list[dict], out: Path) -> None:
     factors = sorted({c["factor"] for c in cells if c["factor"] != "clean"})
     fig, axes = plt.subplots(1, max(1, len(factors)), figsize=(4.5 * max(1, len(factors)), 3.4), squeeze=False)
     for ax, factor in zip(axes[0], factors, strict=False):
-        for method in sorted({c["method"] for c in cells}):
-            clean = [c for c in cells if c["method"] == method and c["factor"] == "clean"]
-            rows = [c for c in cells if c["method"] == method and c["factor"] == factor and c["level"].isdigit()]
+        curves = sorted({(c["method"], c["task"]) for c in cells})
+        for method, task in curves:  # one line per policy: two tasks' cells must not join into one zigzag
+            mine = [c for c in cells if (c["method"], c["task"]) == (method, task)]
+            clean = [c for c in mine if c["factor"] == "clean"]
+            rows = [c for c in mine if c["factor"] == factor and c["level"].isdigit()]
             rows.sort(key=lambda c: int(c["level"]))
             xs = [0] * bool(clean) + [int(c["level"]) for c in rows]
             ys = [clean[0]["successes"] / clean[0]["episodes"]] * bool(clean) + [
                 c["successes"] / c["episodes"] for c in rows
             ]
-            ax.plot(xs, ys, marker="o", label=method)
+            label = method if len({t for _, t in curves}) == 1 else f"{method}, {task}"
+            ax.plot(xs, ys, marker="o", label=label)
         ax.set_title(f"{factor} (0 = clean)")
         ax.set_xlabel("severity")
         ax.set_ylabel("success on dev starts")
