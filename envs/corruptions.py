@@ -87,6 +87,7 @@ def gaussian_blur(x, severity, rng):
 def _disk(radius: float, alias_blur: float) -> np.ndarray:
     import cv2
 
+    span: np.ndarray
     if radius <= 8:
         span, ksize = np.arange(-8, 8 + 1), (3, 3)
     else:
@@ -301,4 +302,4 @@ def corrupt(image: np.ndarray, kind: str, severity: int, rng: np.random.RandomSt
     image = np.asarray(image)
     if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
         raise ValueError(f"expected a uint8 [H, W, 3] frame, got {image.dtype} {image.shape}")
-    return np.uint8(CORRUPTIONS[kind](image, severity, rng))  # truncation, as imagecorruptions' corrupt()
+    return np.asarray(CORRUPTIONS[kind](image, severity, rng)).astype(np.uint8)  # truncates, as imagecorruptions

@@ -59,7 +59,9 @@ def test_every_kind_is_imagecorruptions_bit_for_bit_on_the_same_seed(imagecorrup
 def test_severity_orders_the_damage(frame):
     # Mean absolute change grows with severity for the kinds whose severities scale one knob.
     for kind in ("gaussian_noise", "shot_noise", "defocus_blur", "jpeg_compression", "brightness", "contrast"):
-        change = [np.abs(corrupt(frame, kind, s, np.random.RandomState(0)).astype(int) - frame).mean() for s in (1, 3, 5)]
+        change = [
+            np.abs(corrupt(frame, kind, s, np.random.RandomState(0)).astype(int) - frame).mean() for s in (1, 3, 5)
+        ]
         assert change[0] < change[1] < change[2], (kind, change)
 
 

@@ -9,7 +9,7 @@ from conftest import FAST
 
 def test_ids_for_the_ten_tasks_and_all_variants():
     ids = pvr_gym.list_envs(paper_only=True)
-    assert len(ids) == 40 * 8
+    assert len(ids) == 40 * 9  # 10 tasks x 4 temporal inputs x (clean + 8 perturbations)
     for task in ("BinPicking", "PegInsertSide", "ButtonPressWall", "BoxClose"):
         for suffix in ("", "-TE", "-FLARE", "-Stack"):
             assert f"PVR-{task}{suffix}-v0" in ids
