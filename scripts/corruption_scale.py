@@ -2,6 +2,7 @@
 global feature, and the blend per level that reaches each target shift.
 
     python scripts/corruption_scale.py --out docs/corruption-scale.json
+    python scripts/corruption_scale.py --cost          # ms per frame of each kind against a render, same run
 
 For each corruption kind, ImageNet-C's severity 5 is blended over the first frames of 8 dev starts
 (``DEV_SEED_BASE + i``) of each task at a ladder of alphas; the shift is the median distance of the
@@ -35,7 +36,11 @@ def main() -> None:
     ap.add_argument("--pvr", default="efficientnet-lite2")
     ap.add_argument("--starts", type=int, default=8)
     ap.add_argument("--out", default="corruption-scale.json")
+    ap.add_argument("--cost", action="store_true", help="only time each kind per frame against a render")
     args = ap.parse_args()
+    if args.cost:
+        print_cost(args.tasks[0])
+        return
     enc = encoders.load(args.pvr)
     shifts: dict[str, list[list[float]]] = {k: [] for k in KINDS}
     for task in args.tasks:
@@ -73,6 +78,34 @@ def main() -> None:
         )
         + "\n"
     )
+
+
+def print_cost(task: str, frames: int = 20) -> None:
+    """Mean ms per 224-px frame of each kind at severity 3 (the env's level-3 blend included), beside the
+    render of the same frames in the same run: the cost a corruption adds to a step."""
+    import time
+
+    from pvr_gym.envs import MetaWorldPixelEnv
+    from pvr_gym.envs.corruptions import KINDS
+
+    env = MetaWorldPixelEnv(task, render_profile="fast")
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    images = [env.step(np.zeros(4, np.float32))[0]["image"] for _ in range(frames)]
+    step_ms = (time.perf_counter() - t0) / frames * 1000
+    env.close()
+    print(f"| kind | ms per frame | vs a fast-profile step ({step_ms:.1f} ms: simulate + render) |")
+    print("|---|---:|---:|")
+    for kind in KINDS:
+        env = MetaWorldPixelEnv(task, render_profile="fast", perturbation=f"corruption:{kind}", level="3")
+        env.reset(seed=0)
+        p = env.perturbations
+        t0 = time.perf_counter()
+        for step, image in enumerate(images):
+            p.frame(image, step)
+        ms = (time.perf_counter() - t0) / frames * 1000
+        env.close()
+        print(f"| {kind} | {ms:.1f} | {ms / step_ms:.0%} |")
 
 
 if __name__ == "__main__":
