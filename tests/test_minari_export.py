@@ -8,12 +8,21 @@ from pvr_gym.data import collect_demos
 minari = pytest.importorskip("minari", reason="pip install 'pvr-gym[minari]'")
 pytest.importorskip("imitation", reason="install with scripts/setup.sh")
 
-DEMO = dict(task="DrawerOpen", render_profile="fast", image_size=64)
-
 
 @pytest.fixture(scope="module")
 def demos(tmp_path_factory):
-    return collect_demos(n=2, root=tmp_path_factory.mktemp("demos"), **DEMO)
+    """Two of the quick suite's demos: its task, camera, image size and render profile (it keeps 25)."""
+    from pvr_gym.bench import get_suite
+
+    quick = get_suite("quick")
+    return collect_demos(
+        quick.tasks[0],
+        n=2,
+        camera=quick.camera,
+        image_size=quick.image_size,
+        render_profile=quick.render_profile,
+        root=tmp_path_factory.mktemp("demos"),
+    )
 
 
 @pytest.fixture
@@ -25,9 +34,9 @@ def datasets(tmp_path, monkeypatch):
 def test_feature_dataset_is_what_the_recovered_env_observes_and_rewards(demos, datasets):
     from pvr_gym.data.minari_export import export_minari
 
-    export_minari(demos, "pvr-gym/DrawerOpen-TE-test-v0", pvr="efficientnet-lite2", temporal="te")
-    ds = minari.load_dataset("pvr-gym/DrawerOpen-TE-test-v0")
-    assert ds.total_episodes == 2 and ds.spec.env_spec.id == "PVR-DrawerOpen-TE-v0"
+    export_minari(demos, "pvr-gym/quick-TE-test-v0", pvr="efficientnet-lite2", temporal="te")
+    ds = minari.load_dataset("pvr-gym/quick-TE-test-v0")
+    assert ds.total_episodes == 2 and ds.spec.env_spec.id == f"PVR-{demos.config['task']}-TE-v0"
     env = ds.recover_environment()
     assert ds.observation_space == env.observation_space
     assert sorted(ds.observation_space.spaces) == ["proprio", "pvr", "te"]
@@ -67,10 +76,12 @@ def test_pixel_dataset_from_the_cli_trains_imitation_bc(demos, datasets, capsys)
     from pvr_gym.cli import main
 
     root = str(demos.folder.parents[2])
-    args = ["demos", "export", "--task", "DrawerOpen", "--n", "2", "--size", "64", "--render-profile", "fast"]
-    assert main([*args, "--root", root, "--dataset-id", "pvr-gym/DrawerOpen-pixels-test-v0"]) in (0, None)
+    c = demos.config
+    args = ["demos", "export", "--task", c["task"], "--n", "2", "--size", str(c["image_size"])]
+    args += ["--camera", c["camera"], "--render-profile", c["render_profile"]]
+    assert main([*args, "--root", root, "--dataset-id", "pvr-gym/quick-pixels-test-v0"]) in (0, None)
     assert "2 episodes" in capsys.readouterr().out
-    ds = minari.load_dataset("pvr-gym/DrawerOpen-pixels-test-v0")
+    ds = minari.load_dataset("pvr-gym/quick-pixels-test-v0")
     ep = next(ds.iterate_episodes())
     frames = demos.episode(0, ("frames",))["frames"]
     np.testing.assert_array_equal(ep.observations["image"], frames)  # lossless: no JPEG
@@ -109,4 +120,4 @@ def test_demos_from_other_physics_are_refused(demos, datasets, monkeypatch):
     # As if this install's physics differed from the one that recorded the demos (a wrong start here).
     monkeypatch.setattr(MetaWorldPixelEnv, "replay", lambda self, seed, actions: replay(self, seed + 1, actions))
     with pytest.raises(ValueError, match=r"episode 0 \(seed \d+\) of .* does not replay"):
-        export_minari(demos, "pvr-gym/DrawerOpen-refused-v0")
+        export_minari(demos, "pvr-gym/quick-refused-v0")
