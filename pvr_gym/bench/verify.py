@@ -302,10 +302,11 @@ def recheck(
 
     A verification record is otherwise only checked for being *possible* (schema, draw, counts:
     :func:`~pvr_gym.bench.verification_record.record_problems`): a hand-written "identical" with the
-    right draw would pass. ``.ci/run`` calls this (``pvr-gym leaderboard build --check --recheck``), so a
-    record lands only if a fresh machine's rerun of its draw agrees with it: the submission stands
-    (identical or within tolerance) in both or is refuted in both. Episode-level differences between
-    the record and the rerun are reported; they are expected across machine kinds, not on one. The latest record is the one the board shows; older ones are history
+    right draw would pass. A record passes the recheck only if a rerun of its draw agrees with it: the
+    submission stands (identical or within tolerance) in both or is refuted in both. Episode-level
+    differences are reported. Records reproduce exactly only on the machine kind that made them, and a
+    4-episode sample has no room for tolerance, so ``.ci/run`` does not call this yet (README). The
+    latest record is the one the board shows; older ones are history
     (a refuted try before a fix agrees with nothing rerun today). Each rerun is a fresh results folder
     under ``workdir`` (default ``$PVR_GYM_HOME/recheck``), keyed by the submission and seed, so an
     interrupted recheck resumes; demos and features are the home's caches.

@@ -76,10 +76,6 @@ def _recheck(args: argparse.Namespace) -> int:
     return 0
 
 
-def _lb_recheck(args: argparse.Namespace) -> int:
-    return _recheck(args)
-
-
 def _lb_build(args: argparse.Namespace) -> int:
     from ..leaderboard import build
 
@@ -134,7 +130,7 @@ def register(sub) -> None:
         "--recheck",
         action="store_true",
         help="with --check: first rerun every submission's latest verification from its recorded seed and "
-        "fail if a rerun contradicts its record (what CI runs; ~2-4 min per record on 2 cores)",
+        "fail if a rerun contradicts its record (~2-4 min per record on 2 cores; compare on the records' machine kind)",
     )
     b.add_argument(
         "--workdir", default=None, help="with --recheck: where the reruns go (default $PVR_GYM_HOME/recheck)"
@@ -146,4 +142,4 @@ def register(sub) -> None:
     )
     rc.add_argument("--board", default=None, help=BOARD_HELP)
     rc.add_argument("--workdir", default=None, help="where the reruns go (default $PVR_GYM_HOME/recheck)")
-    rc.set_defaults(func=_lb_recheck)
+    rc.set_defaults(func=_recheck)

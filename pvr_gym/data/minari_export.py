@@ -70,31 +70,26 @@ def env_spec_for(
     return dataclasses.replace(spec, kwargs=kwargs)
 
 
-def _observation_space_and_episodes(demos: DemoSet, spec, pvr: str | None, say) -> tuple[gym.spaces.Dict, Callable]:
-    """The observation space and a function ``i -> observations of episode i`` (dict of ``[T+1, ...]``)."""
+def _observation_space_and_episodes(
+    demos: DemoSet, spec, pvr: str | None, pixel_space: gym.spaces.Dict, say
+) -> tuple[gym.spaces.Dict, Callable]:
+    """The observation space and a function ``i -> observations of episode i`` (dict of ``[T+1, ...]``);
+    ``pixel_space`` is the demos' pixel env's observation space."""
     if pvr is None:
-        from ..envs.pixel_env import MetaWorldPixelEnv
-
-        env = MetaWorldPixelEnv(**spec.kwargs, render_mode=None)
-        space = env.observation_space
-        env.close()
 
         def pixels(i: int) -> dict[str, np.ndarray]:
             ep = demos.episode(i, ("frames", "proprio"))
             return {"image": ep["frames"], "proprio": np.asarray(ep["proprio"], np.float32)}
 
-        return space, pixels
+        return pixel_space, pixels
     from .. import encoders
-    from ..envs.pixel_env import MetaWorldPixelEnv
     from ..observation import ObservationBuilder
     from .features import extract_features
 
     cfg = PVREnvConfig.from_kwargs(**spec.kwargs)
     enc = encoders.load(cfg.pvr, device=cfg.device, dtype=cfg.dtype, runtime=cfg.runtime)
     cache = extract_features(demos, enc, tokens=cfg.tokens, progress=say)
-    pixel_env = MetaWorldPixelEnv(**_pixel_kwargs(demos), render_mode=None)
-    builder = ObservationBuilder.for_encoder(cfg, enc, base_spaces=pixel_env.observation_space.spaces)
-    pixel_env.close()
+    builder = ObservationBuilder.for_encoder(cfg, enc, base_spaces=pixel_space.spaces)
 
     def observations(i: int) -> dict[str, np.ndarray]:
         rows = cache.episode_slice(i)
@@ -120,8 +115,8 @@ def export_minari(
     ``~/.minari/datasets``) and return it (a ``minari.MinariDataset``). See the module docstring.
 
     ``author``, ``author_email`` and ``code_permalink`` go into the dataset's metadata (Minari warns
-    when the last two are missing). ``options`` are further :class:`~pvr_gym.config.PVREnvConfig` fields of the features env
-    (``tokens=True``, ``te_frequencies``, ...). An existing dataset of that id is not overwritten
+    when the last two are missing). ``options`` are further :class:`~pvr_gym.config.PVREnvConfig` fields
+    of the features env (``tokens=True``, ``te_frequencies``, ...). An existing dataset of that id is not overwritten
     (Minari refuses; delete it with ``minari delete <id>``).
     """
     try:
@@ -135,8 +130,8 @@ def export_minari(
 
     say = progress or (lambda _m: None)
     spec = env_spec_for(demos, pvr, temporal, **options)
-    space, observations = _observation_space_and_episodes(demos, spec, pvr, say)
-    physics = MetaWorldPixelEnv(**_pixel_kwargs(demos), render_mode=None)
+    physics = MetaWorldPixelEnv(**_pixel_kwargs(demos), render_mode=None)  # replays; its space is the pixels'
+    space, observations = _observation_space_and_episodes(demos, spec, pvr, physics.observation_space, say)
     buffers = []
     for i in range(len(demos)):
         ep = demos.episode(i, ("actions", "states", "seed"))
