@@ -50,8 +50,12 @@ def sha256_of(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def verifications_dir(root: Path | None = None) -> Path:
+    return (root or ROOT) / "verifications"
+
+
 def verifications_file(submission_stem: str, root: Path | None = None) -> Path:
-    return (root or ROOT) / "verifications" / f"{submission_stem}.json"
+    return verifications_dir(root) / f"{submission_stem}.json"
 
 
 def verifications_of(submission: Path, root: Path) -> list[dict[str, Any]]:

@@ -283,10 +283,12 @@ def _verified(row: dict[str, Any]) -> str:
     v = row["verification"]
     if not v:
         return "not verified"
+    from .bench.machine import describe
+
     m = v["machine"]
     return (
         f"{v['verdict']}: {len(v['jobs'])} job(s), {v['episodes']} episodes, {v['date'][:10]}, "
-        f"{m.get('cpus', '?')}-CPU {m.get('device', '?')}/{m.get('runtime', '?')}, seed {v['seed']}"
+        f"{m.get('cpus', '?')}-core {describe(m, short=True)}, seed {v['seed']}"
     )
 
 

@@ -210,6 +210,22 @@ MUTANTS = [
         "a hand-picked verification sample shows as verified on the board",
     ),
     Mutant(
+        "verify-tolerant-on-own-kind",
+        "pvr_gym/bench/verify.py",
+        "    if same_kind(submitted_on, here) and not version_differences:",
+        "    if False:",
+        ("tests/test_machine_kind.py::test_judge_is_exact_on_the_submissions_kind_and_sized_elsewhere",),
+        "a rerun on the submission's own machine kind that differs is called within tolerance",
+    ),
+    Mutant(
+        "kind-ignores-isa",
+        "pvr_gym/bench/machine.py",
+        'KIND_FIELDS = ("arch", "cpu_model", "isa", "cpus",',
+        'KIND_FIELDS = ("arch", "cpu_model", "cpus",',
+        ("tests/test_machine_kind.py::test_machine_kind_records_the_cpu_and_ignores_the_kernel_build",),
+        "an AVX2 and an AVX-512 host count as one kind, so a cross-kind flip refutes an honest submission",
+    ),
+    Mutant(
         "submission-provenance-unchecked",
         "pvr_gym/leaderboard.py",
         "    problems = _protocol_problems(data) + _provenance_problems(data)",

@@ -523,6 +523,8 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
         shutil.copytree(work, checks / f"{p.stem}-seed3")
     by_file = {r.submission: r for r in recheck(root=board, workdir=checks)}
     assert by_file[paths[0].name].agrees and by_file[paths[0].name].rerun == "identical"
+    # Made here, rerun here: held to the record exactly.
+    assert by_file[paths[0].name].rule.startswith("exact"), by_file[paths[0].name].rule
     bad = by_file[paths[1].name]
     assert not bad.agrees and (bad.claimed, bad.rerun) == ("identical", "refuted"), bad.format()
     assert str(victim["episode_seed"]) in bad.format()

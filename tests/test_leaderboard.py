@@ -335,3 +335,26 @@ def test_pvr_names_that_are_not_names_are_refused(tmp_path, name):
     d["pvr"]["name"] = name
     problems = leaderboard.validate(_write(tmp_path, d))
     assert any("is not a PVR name" in p or "schema" in p for p in problems), problems
+
+
+def test_ci_base_names_a_landed_ancestor_of_this_checkout():
+    """`.ci/run` reruns the verification records changed since leaderboard/ci-base: a typo there, or a
+    commit that is not in this history, must fail here rather than make CI recheck nothing."""
+    import shutil
+    import subprocess
+
+    from pvr_gym.board_files import ROOT
+
+    lines = [ln for ln in (ROOT / "ci-base").read_text().splitlines() if ln and not ln.startswith("#")]
+    assert len(lines) == 1 and len(lines[0]) == 40, lines
+    if shutil.which("git") is None or not (ROOT.parent / ".git").exists():
+        pytest.skip("not a git checkout")
+    if (
+        subprocess.run(
+            ["git", "-C", str(ROOT), "rev-parse", "--is-shallow-repository"], capture_output=True, text=True
+        ).stdout.strip()
+        == "true"
+    ):
+        pytest.skip("shallow clone: the base may be outside it")
+    ok = subprocess.run(["git", "-C", str(ROOT), "merge-base", "--is-ancestor", lines[0], "HEAD"])
+    assert ok.returncode == 0, f"leaderboard/ci-base {lines[0]} is not an ancestor of HEAD"

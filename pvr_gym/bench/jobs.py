@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import platform
 import time
 import warnings
 from collections.abc import Callable, Collection
@@ -24,24 +23,12 @@ from typing import Any
 from ..atomic import atomic_write_text
 from ..defaults import DEFAULT_PVR
 from .lock import writer_lock
+from .machine import machine_info
 from .progress import SuiteProgress
 from .suites import Condition, Method, Suite
 
 RESULTS_SCHEMA = "pvr-gym/results"
 RESULTS_SCHEMA_VERSION = 1
-
-
-def machine_info(device: str, dtype: str | None = None, runtime: str | None = None) -> dict[str, Any]:
-    import torch
-
-    info = {"platform": platform.platform(), "cpus": os.cpu_count(), "device": device, "torch": torch.__version__}
-    if dtype is not None:
-        info["dtype"] = dtype
-    if runtime is not None:
-        info["runtime"] = runtime
-    if device.startswith("cuda") and torch.cuda.is_available():
-        info["gpu"] = torch.cuda.get_device_name(0)
-    return info
 
 
 RECORD_KEYS = ("task", "method", "seed", "condition", "episode_seed", "success")

@@ -89,6 +89,21 @@ def record_problems(v: Any, submission: dict[str, Any]) -> list[str]:
         ]
     if (v["verdict"] == "identical") != (v["identical"] == v["episodes"]):
         return [f"verdict {v['verdict']!r} contradicts {v['identical']}/{v['episodes']} identical episodes"]
+    if v["verdict"] == "within tolerance":
+        from .machine import allowed_flips
+
+        flips = sum(
+            isinstance(d, dict)
+            and isinstance(d.get("submitted"), dict)
+            and isinstance(d.get("rerun"), dict)
+            and bool(d["submitted"].get("success")) != bool(d["rerun"].get("success"))
+            for d in v["differing"]
+        )
+        if flips > allowed_flips(v["episodes"]):
+            return [
+                f"verdict 'within tolerance' with {flips} success flips of {v['episodes']} episodes: the tolerance "
+                f"allows {allowed_flips(v['episodes'])}"
+            ]
     conditions = {r["condition"] for r in submission["records"]}
     drawn = sum(len(j["episode_seeds"]) for j in jobs) * len(conditions)
     if v["episodes"] != drawn:

@@ -10,9 +10,11 @@ by episode:
 
 * ``identical``: every drawn episode has the submitted success and step count (expected on the same
   software and machine kind: the benchmark is deterministic);
-* ``within tolerance``: outcomes differ, within :mod:`~pvr_gym.bench.reference`'s tolerance (expected
-  across GL drivers and CPUs, where a few borderline episodes flip);
-* ``refuted``: beyond that; the episodes whose outcome differs are named.
+* ``within tolerance``: outcomes differ on another machine kind or other package versions, with at most
+  :func:`~pvr_gym.bench.machine.allowed_flips` success flips among the drawn episodes (across CPUs and
+  GL drivers a few borderline episodes flip; step counts alone are not counted);
+* ``refuted``: beyond that, or any difference on the submission's own machine kind and versions; the
+  episodes whose outcome differs are named. :func:`judge` decides, and the record says which rule.
 
 An episode's outcome must not depend on the schedule (which episodes share its steps), or a sample
 rerun alone would differ from the submitted run for no fault of the submitter: see
@@ -42,13 +44,17 @@ from pathlib import Path
 from typing import Any
 
 from ..board_files import sha256_of, verifications_of
+from .machine import CROSS_KIND_FLIP_RATE, FALSE_REFUTATION_RATE, allowed_flips, describe, same_kind
 from .verification_record import draw
 
 __all__ = [
+    "GitError",
     "Recheck",
     "Verification",
     "VerificationRefused",
+    "changed_records",
     "draw",
+    "judge",
     "recheck",
     "record",
     "verifications_of",
@@ -77,6 +83,7 @@ class Verification:
     versions: dict[str, str]
     version_differences: dict[str, list]
     seconds: float
+    rule: str = ""  # how the verdict was reached: exact (same machine kind) or the cross-kind allowance
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -88,6 +95,8 @@ class Verification:
             "drawn: "
             + "; ".join(f"{j['task']} {j['method']} s{j['seed']} episodes {j['episode_seeds']}" for j in self.jobs),
         ]
+        if self.rule:
+            lines.append(f"rule: {self.rule}")
         if self.version_differences:
             lines.append(
                 "package versions differ from the submission's (so outcomes may too): "
@@ -110,6 +119,39 @@ def replays_a_subset(runtime: str) -> bool:
     a job of a ``torch``-runtime submission is rerun whole, in the submission's schedule.
     """
     return runtime == "onnx"
+
+
+def judge(
+    identical: int,
+    episodes: int,
+    differing: list[dict[str, Any]],
+    submitted_on: dict[str, Any],
+    here: dict[str, Any],
+    version_differences: dict[str, list],
+) -> tuple[str, str]:
+    """The verdict on a rerun of ``episodes`` drawn episodes, and the rule that gave it.
+
+    On the submission's own machine kind with its package versions the benchmark is deterministic, so
+    any difference refutes. Elsewhere success may flip on a few borderline episodes (step counts more
+    often): the submission stands if at most :func:`~pvr_gym.bench.machine.allowed_flips` of the drawn
+    episodes flip success; steps alone are not counted.
+    """
+    if identical == episodes:
+        return "identical", "every drawn episode identical"
+    if same_kind(submitted_on, here) and not version_differences:
+        return "refuted", (
+            f"same machine kind ({describe(here)}) and package versions as the submission: the benchmark is "
+            "deterministic there, so every drawn episode must be identical"
+        )
+    flips = sum(bool(d["submitted"]["success"]) != bool(d["rerun"]["success"]) for d in differing)
+    allowed = allowed_flips(episodes)
+    why = "another machine kind" if not same_kind(submitted_on, here) else "other package versions"
+    rule = (
+        f"{why} than the submission's ({describe(submitted_on)} -> {describe(here)}): at most {allowed} of "
+        f"{episodes} success flips (P <= {FALSE_REFUTATION_RATE:.0%} for an honest run at the measured "
+        f"cross-kind flip rate {CROSS_KIND_FLIP_RATE:.1%}); {flips} flipped"
+    )
+    return ("within tolerance" if flips <= allowed else "refuted"), rule
 
 
 def _check_provenance(data: dict[str, Any]):
@@ -165,7 +207,8 @@ def verify(
     from ..data.demos import package_versions
     from ..encoders.weights import pvr_gym_home
     from ..leaderboard import validate
-    from .jobs import Job, _record_key, all_records, machine_info, run_job
+    from .jobs import Job, _record_key, all_records, run_job
+    from .machine import machine_info
     from .reference import compare
 
     path = Path(path)
@@ -236,20 +279,23 @@ def verify(
     version_differences = {
         k: [v, local.get(k)] for k, v in sorted(data.get("versions", {}).items()) if local.get(k) != v
     }
+    here = machine_info(device, enc.dtype_name, enc.runtime)
+    verdict, rule = judge(report.identical, report.episodes, differing, machine, here, version_differences)
     return Verification(
         submission=path.name,
         submission_sha256=digest,
-        verdict="refuted" if report.verdict == "different" else report.verdict,
+        verdict=verdict,
         seed=seed,
         jobs=sample,
         episodes=report.episodes,
         identical=report.identical,
         differing=differing,
         date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
-        machine=machine_info(device, enc.dtype_name, enc.runtime),
+        machine=here,
         versions=local,
         version_differences=version_differences,
         seconds=time.perf_counter() - start,
+        rule=rule,
     )
 
 
@@ -277,12 +323,17 @@ class Recheck:
     agrees: bool
     reason: str
     seconds: float
+    rule: str = ""  # "exact" (the record's machine kind and versions) or "same side" (another kind)
 
     def format(self) -> str:
         if self.rerun is None:
             return f"{self.record_file}: NOT RECHECKED ({self.reason})"
         head = ("agrees exactly" if not self.reason else "agrees") if self.agrees else "CONTRADICTS THE RECORD"
-        return f"{self.record_file}: {head}: recorded {self.claimed}, rerun {self.rerun} ({self.seconds:.0f} s){self.reason}"
+        rule = f" [{self.rule}]" if self.rule else ""
+        return (
+            f"{self.record_file}: {head}{rule}: recorded {self.claimed}, rerun {self.rerun} ({self.seconds:.0f} s)"
+            f"{self.reason}"
+        )
 
 
 def _outcome(verdict: str, identical: int, episodes: int, differing: list[dict[str, Any]]) -> tuple:
@@ -292,24 +343,63 @@ def _outcome(verdict: str, identical: int, episodes: int, differing: list[dict[s
     return verdict, identical, episodes, keys
 
 
+class GitError(RuntimeError):
+    """``--since`` needs git and a commit it knows."""
+
+
+def changed_records(since: str, root: Path | None = None) -> set[str]:
+    """Names of the verification files that differ from commit ``since`` (added, changed, or new and not
+    yet committed): the records a change brings, which CI reruns.
+
+    >>> changed_records("HEAD")  # doctest: +SKIP
+    set()
+    """
+    import subprocess
+
+    from ..board_files import ROOT, verifications_dir
+
+    folder = verifications_dir(root or ROOT)
+
+    def git(*args: str) -> str:
+        try:
+            return subprocess.run(
+                ["git", "-C", str(folder.parent), *args], check=True, capture_output=True, text=True
+            ).stdout
+        except FileNotFoundError:
+            raise GitError("--since needs git, and git is not installed") from None
+        except subprocess.CalledProcessError as exc:
+            raise GitError(f"git {' '.join(args)} failed: {exc.stderr.strip() or exc}") from None
+
+    git("rev-parse", "--verify", "--quiet", f"{since}^{{commit}}")
+    tracked = git("diff", "--name-only", "--relative", since, "--", folder.name).split()
+    new = git("ls-files", "--others", "--exclude-standard", "--", folder.name).split()
+    return {Path(p).name for p in tracked + new if p.endswith(".json")}
+
+
 def recheck(
     root: Path | None = None,
     workdir: str | Path | None = None,
     progress: Callable[[str], None] | None = None,
+    since: str | None = None,
 ) -> list[Recheck]:
-    """Rerun the latest recorded verification of every submission on the board, from the record's own
-    seed (so the same draw), and compare the rerun's outcome with the record's.
+    """Rerun the latest recorded verification of every submission on the board (with ``since``, a git
+    commit: only of those whose verification file changed since it), from the record's own seed (so the
+    same draw), and compare the rerun's outcome with the record's.
 
     A verification record is otherwise only checked for being *possible* (schema, draw, counts:
     :func:`~pvr_gym.bench.verification_record.record_problems`): a hand-written "identical" with the
-    right draw would pass. A record passes the recheck only if a rerun of its draw agrees with it: the
-    submission stands (identical or within tolerance) in both or is refuted in both. Episode-level
-    differences are reported. Records reproduce exactly only on the machine kind that made them, and a
-    4-episode sample has no room for tolerance, so ``.ci/run`` does not call this yet (README). The
-    latest record is the one the board shows; older ones are history
-    (a refuted try before a fix agrees with nothing rerun today). Each rerun is a fresh results folder
-    under ``workdir`` (default ``$PVR_GYM_HOME/recheck``), keyed by the submission and seed, so an
-    interrupted recheck resumes; demos and features are the home's caches.
+    right draw would pass. How the rerun must match depends on where it runs
+    (:mod:`~pvr_gym.bench.machine`):
+
+    * on the record's machine kind, with its package versions: **exactly** (same verdict, same
+      identical count, the same differing episodes), since the benchmark is deterministic there;
+    * elsewhere: on the **same side**: the submission stands (identical / within tolerance) in both, or
+      is refuted in both. Episode-level differences are reported.
+
+    The latest record is the one the board shows; older ones are history (a refuted try before a fix
+    agrees with nothing rerun today). Each rerun is a fresh results folder under ``workdir`` (default
+    ``$PVR_GYM_HOME/recheck``), keyed by the submission and seed, so an interrupted recheck resumes;
+    demos and features are the home's caches.
 
     A record this machine cannot rerun (a GPU submission on a CPU machine, weights not here) comes back
     with ``rerun=None`` and its reason.
@@ -320,10 +410,11 @@ def recheck(
     root = root or ROOT
     base = Path(workdir) if workdir else pvr_gym_home() / "recheck"
     say = progress or (lambda _m: None)
+    wanted = changed_records(since, root) if since else None
     out = []
     for sub in sorted(submissions_dir(root).glob("*.json")):
         history = verifications_of(sub, root)
-        if not history:
+        if not history or (wanted is not None and verifications_file(sub.stem, root).name not in wanted):
             continue
         v = history[-1]
         where = str(verifications_file(sub.stem, root))
@@ -350,9 +441,13 @@ def recheck(
                 f": the record says {v['identical']}/{v['episodes']} identical, differing {claimed[3]}; "
                 f"the rerun gives {r.identical}/{r.episodes}, differing {got[3]}"
             )
-        # Across CPUs and GL drivers a few borderline episodes flip (that is what "within tolerance" is
-        # for), so a rerun elsewhere need not match episode for episode; it must reach the same side:
-        # the submission stands (identical / within tolerance) or it is refuted.
-        agrees = (r.verdict == "refuted") == (v["verdict"] == "refuted")
-        out.append(Recheck(where, sub.name, v["verdict"], r.verdict, agrees, reason, time.perf_counter() - start))
+        exact = same_kind(v["machine"], r.machine) and v.get("versions") == r.versions
+        if exact:
+            agrees, rule = got == claimed, f"exact: the record's machine kind and versions ({describe(r.machine)})"
+        else:
+            # Across CPUs and GL drivers a few borderline episodes flip (that is what "within tolerance" is
+            # for), so a rerun elsewhere need not match episode for episode; it must reach the same side.
+            agrees = (r.verdict == "refuted") == (v["verdict"] == "refuted")
+            rule = f"same side: recorded on {describe(v['machine'])}, rerun on {describe(r.machine)}"
+        out.append(Recheck(where, sub.name, v["verdict"], r.verdict, agrees, reason, time.perf_counter() - start, rule))
     return out

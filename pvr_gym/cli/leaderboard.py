@@ -59,9 +59,15 @@ def _lb_verify(args: argparse.Namespace) -> int:
 def _recheck(args: argparse.Namespace) -> int:
     """Rerun every submission's latest verification from its seed; 1 if any contradicts its record or
     cannot be rerun here."""
-    from ..bench.verify import recheck
+    from ..bench.verify import GitError, recheck
 
-    results = recheck(root=_board(args), workdir=args.workdir, progress=say)
+    try:
+        results = recheck(root=_board(args), workdir=args.workdir, progress=say, since=args.since)
+    except GitError as exc:
+        print(f"pvr-gym: --since {args.since}: {exc}", file=sys.stderr)
+        return 1
+    if args.since and not results:
+        print(f"recheck: no verification record changed since {args.since}; nothing to rerun")
     for r in results:
         print(r.format())
     bad = [r for r in results if not r.agrees]
@@ -89,6 +95,10 @@ def _lb_build(args: argparse.Namespace) -> int:
     return 0
 
 
+SINCE_HELP = (
+    "only the records whose verification file differs from git COMMIT (added, changed or uncommitted): "
+    "what a change brings; CI passes the last landed commit"
+)
 BOARD_HELP = "board folder (default: the checkout's leaderboard/): submissions/, verifications/, the built pages"
 
 
@@ -130,11 +140,13 @@ def register(sub) -> None:
         "--recheck",
         action="store_true",
         help="with --check: first rerun every submission's latest verification from its recorded seed and "
-        "fail if a rerun contradicts its record (~2-4 min per record on 2 cores; compare on the records' machine kind)",
+        "fail if a rerun contradicts its record (exactly on the record's machine kind, on the same side elsewhere; "
+        "a few minutes per record on 2 cores)",
     )
     b.add_argument(
         "--workdir", default=None, help="with --recheck: where the reruns go (default $PVR_GYM_HOME/recheck)"
     )
+    b.add_argument("--since", default=None, metavar="COMMIT", help=SINCE_HELP)
     b.set_defaults(func=_lb_build)
     rc = lb_sub.add_parser(
         "recheck",
@@ -142,4 +154,5 @@ def register(sub) -> None:
     )
     rc.add_argument("--board", default=None, help=BOARD_HELP)
     rc.add_argument("--workdir", default=None, help="where the reruns go (default $PVR_GYM_HOME/recheck)")
+    rc.add_argument("--since", default=None, metavar="COMMIT", help=SINCE_HELP)
     rc.set_defaults(func=_recheck)
