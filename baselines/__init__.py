@@ -1,6 +1,6 @@
 """pvr_gym.baselines: policy heads (SB3 feature extractors), BC through imitation, the causal transformer.
 
-Example:
+Examples:
     >>> from pvr_gym.baselines import AFAExtractor, SpatialSoftmaxExtractor, TokenLearnerExtractor, train_bc
     >>> model = PPO("MultiInputPolicy", env, policy_kwargs=dict(features_extractor_class=AFAExtractor))
 """

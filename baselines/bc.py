@@ -8,7 +8,7 @@ Defaults (documented, all configurable): MLP 512-256-128 with ReLU after the hea
 batch 256, 2000 batches, the paper's L2 (MSE) action loss on the policy's mean action (``loss="nll"``
 gives imitation's default likelihood loss).
 
-Example:
+Examples:
     >>> policy, stats = train_bc(demos, cache, TrainConfig(head="afa", temporal="te", seed=0))
     >>> save_policy("runs/afa-te-0", policy, config)
 """

@@ -5,7 +5,7 @@ Written with stable-baselines3's logger (the formats SB3 and ``imitation`` users
 and TensorBoard event files, so ``tensorboard --logdir results/quick-efficientnet-lite2/policies`` shows
 every policy of a results folder.
 
-Example:
+Examples:
     >>> write_curves("runs/p", [0.5, 0.4, 0.3], [(1, 0.6), (3, 0.45)])  # doctest: +SKIP
     >>> read_curves("runs/p")["val"]  # doctest: +SKIP
     [(1, 0.6), (3, 0.45)]

@@ -4,7 +4,7 @@ A fitted policy folder holds the policy (``policy.pt`` / ``model.pt``), ``policy
 env and stats; written last, so its presence marks a complete folder) and the training curves
 (:mod:`~pvr_gym.baselines.curves`: ``progress.csv`` and TensorBoard events).
 
-Example:
+Examples:
     >>> policy, stats = fit_bc(demos, cache, TrainConfig(temporal="te"), "runs/bc", env_cfg)  # doctest: +SKIP
     >>> model, stats = fit_transformer(sources, CTConfig(), "runs/ct", {"tasks": ["BinPicking"]})  # doctest: +SKIP
 """

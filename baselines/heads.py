@@ -14,7 +14,7 @@ Each reads what the observation has -- ``pvr`` (global feature), ``tokens`` (loc
 
 The PVR stays frozen (its features arrive in the observation); only these heads train.
 
-Example:
+Examples:
     >>> from stable_baselines3 import PPO
     >>> PPO("MultiInputPolicy", env, policy_kwargs=dict(features_extractor_class=AFAExtractor))
 """

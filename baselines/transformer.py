@@ -13,7 +13,7 @@ context; ``execute_steps=1`` is receding-horizon control.
 Each source may carry its task's horizon (``(demos, cache, horizon)``), so the ``progress`` input of
 tasks with different horizons is built as each task's env builds it; TE does not depend on it.
 
-Example:
+Examples:
     >>> model, stats = train_transformer([(demos_a, cache_a), (demos_b, cache_b)], CTConfig(temporal="te"))
     >>> save_transformer("runs/ct", model, stats); model, meta = load_transformer("runs/ct")
     >>> agent = ChunkingAgent(model); records, secs = evaluate(agent, model.cfg.env_config(task="BinPicking"), seeds)

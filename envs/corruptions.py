@@ -22,7 +22,7 @@ Randomness comes from the ``numpy.random.RandomState`` passed in, drawn in the o
 | ``fog`` | eval | haze |
 | ``speckle_noise``, ``gaussian_blur``, ``saturate`` | train | ImageNet-C's held-out corruptions |
 
-Example:
+Examples:
     >>> out = corrupt(frame, "motion_blur", severity=3, rng=np.random.RandomState(0))   # ImageNet-C's severity 3
     >>> out.shape == frame.shape and out.dtype == np.uint8
     True

@@ -22,7 +22,7 @@ trained with: textures use even seeds for ``train`` and odd seeds for ``eval``; 
 | ``distractors`` | 1-5 visual-only objects on the table, away from the task objects and goal | how many |
 | ``corruption`` | a camera fault on the rendered frame (noise, blur, JPEG, exposure, fog: ImageNet-C) | ImageNet-C's severities |
 
-Example:
+Examples:
     >>> env = MetaWorldPixelEnv("BinPicking", perturbation="texture+light", split="eval", level="hard")
     >>> obs, info = env.reset(seed=0)
     >>> sorted(info["perturbation"]["values"])
@@ -67,7 +67,7 @@ def _at(split: str, level: str, named: tuple, severities: tuple):
 
 
 # Texture severities: (families, alpha of the blend over the original table). Chosen on dev starts
-# (scripts/severity_sweep.py, README "Severities"): realistic materials are the mild end, the vivid
+# (scripts/severity_sweep.py, docs/perturbations.md "Severities, measured"): realistic materials are the mild end, the vivid
 # patterns (the paper's "vibrant" tabletops) the severe end.
 TEXTURE_SEVERITY = (
     (("wood", "laminate"), 0.05),
@@ -79,7 +79,7 @@ TEXTURE_SEVERITY = (
 TEXTURE_NAMED = tuple((TEXTURE_FAMILIES, a) for a in (0.5, 0.8, 1.0))
 # Light severities: how far every light field moves from the scene's own values towards a draw of the
 # widest range (``mix``). The named points draw absolute values instead, none of which is the default:
-# even ``easy`` moves the default policy's feature as far as severity 5 does (README "Severities").
+# even ``easy`` moves the default policy's feature as far as severity 5 does (docs/perturbations.md).
 LIGHT_MIX_SEVERITY = (0.1, 0.2, 0.35, 0.6, 1.0)
 
 

@@ -15,7 +15,7 @@ frames) in any process; ``reset()`` continues a seeded sequence of fresh starts.
 ignores reset seeds and draws from 50 presampled starts; here each episode's random reset vector is
 drawn from a generator seeded with that episode's seed.
 
-Example:
+Examples:
     >>> env = MetaWorldPixelEnv("bin-picking", camera="corner4", render_profile="fast")
     >>> obs, info = env.reset(seed=0)
     >>> obs["image"].shape, obs["proprio"].shape

@@ -108,7 +108,7 @@ class SafeRenderer:
     Every GL call happens with this renderer's context current, and ``close`` frees the MuJoCo
     render context before the GL context it lives in, so closing one env never corrupts another.
 
-    Example:
+    Examples:
         >>> r = SafeRenderer(model, 224, 224, "corner4", RENDER_PROFILES["fast"], upright=True)
         >>> frame = r.render(data)   # uint8 (224, 224, 3)
     """

@@ -1,6 +1,6 @@
 """The task table: the paper's 10 MetaWorld v3 tasks, and name lookup for every other v3 task.
 
-Example:
+Examples:
     >>> from pvr_gym.envs.tasks import get_task
     >>> get_task("BinPicking").env_name
     'bin-picking-v3'

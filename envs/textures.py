@@ -4,7 +4,7 @@ realistic materials (wood, laminate, marble, fabric, brushed metal).
 Every texture is a pure function of ``(family, seed, size)``: the same arguments give the same
 pixels on any machine (numpy's PCG64 and OpenCV drawing only).
 
-Example:
+Examples:
     >>> img = make_texture("bricks", seed=3, size=512)
     >>> img.shape, img.dtype
     ((512, 512, 3), dtype('uint8'))

@@ -3,7 +3,7 @@
 ``import pvr_gym`` registers the ``PVR-*`` Gymnasium ids (cheaply: MetaWorld, MuJoCo and torch
 are imported only when an env or encoder is built).
 
-Example:
+Examples:
     >>> import gymnasium as gym, pvr_gym
     >>> env = gym.make("PVR-BinPicking-TE-v0")                 # offline default PVR, CPU
     >>> vec = gym.make_vec("PVR-BinPicking-TE-v0", num_envs=4)  # batched encoding

@@ -4,7 +4,7 @@ Every write pvr-gym makes that a kill could tear (manifests, demo episodes, feat
 pins, results metadata and summaries, leaderboard files) goes through here: write beside the target
 under a name unique to this process, then ``os.replace`` it into place.
 
-Example:
+Examples:
     >>> atomic_write_text(Path("results/meta.json"), json.dumps(meta))
     >>> with atomic_path(Path("demos/ep0001.npz")) as tmp:
     ...     np.savez_compressed(tmp, **episode)

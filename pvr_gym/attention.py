@@ -4,7 +4,7 @@ Rolls a saved ``afa`` policy out in one episode (the same start with and without
 records each head's attention over the PVR's token grid at a few steps, and draws a strip: one row per
 (condition, head), one column per step, the attention upsampled onto the frame in grey as a translucent tint.
 
-Example:
+Examples:
     >>> strip = attention_maps("results/.../policies/BinPicking/afa+te/seed0", "BinPicking", episode_seed=0,
     ...                        perturbation="texture")
     >>> plot_strip(strip, "attention.png")

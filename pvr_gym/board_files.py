@@ -5,7 +5,7 @@ reference check (:mod:`pvr_gym.bench`) all read the same places without importin
 The wheel ships the schema, the paper's numbers and the committed submissions (the references of
 ``pvr-gym bench --check``) as ``pvr_gym.leaderboard_data``.
 
-Example:
+Examples:
     >>> submissions_dir().name
     'submissions'
 """

@@ -1,6 +1,6 @@
 """Package-wide defaults, each written once: the offline default PVR and the default render profile.
 
-Example:
+Examples:
     >>> from pvr_gym.defaults import DEFAULT_PVR, DEFAULT_RENDER_PROFILE
     >>> DEFAULT_PVR, DEFAULT_RENDER_PROFILE
     ('efficientnet-lite2', 'benchmark')

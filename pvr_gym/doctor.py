@@ -4,7 +4,7 @@ Each check gives a status (``ok``, ``warn``, ``FAIL``), what it found, and a one
 problem. ``FAIL`` means the main job (``pvr-gym bench`` on the offline default PVR) cannot run; the
 command then exits non-zero.
 
-Example:
+Examples:
     >>> checks = run_checks()
     >>> print(format_checks(checks))
 """
@@ -61,7 +61,7 @@ def _gl_checks(render_profiles: tuple[str, ...], size: int, frames: int) -> list
                     FAIL,
                     f"{type(exc).__name__}: {exc}"[:300],
                     "install headless GL (sudo apt-get install -y libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 "
-                    "libosmesa6) or set MUJOCO_GL=egl / osmesa; see README 'Install'",
+                    "libosmesa6) or set MUJOCO_GL=egl / osmesa; see docs/install.md",
                 )
             )
             continue

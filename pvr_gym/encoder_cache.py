@@ -3,7 +3,7 @@
 Below both :mod:`pvr_gym.factory` and :mod:`pvr_gym.observation` (which each need it), so neither
 imports the other for it.
 
-Example:
+Examples:
     >>> enc = encoder_for(PVREnvConfig(task="BinPicking"))  # doctest: +SKIP
     >>> enc is encoder_for(PVREnvConfig(task="DrawerOpen"))  # doctest: +SKIP
     True

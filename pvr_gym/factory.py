@@ -1,6 +1,6 @@
 """Building PVR environments: the entry points behind ``gym.make`` and ``gym.make_vec``.
 
-Example:
+Examples:
     >>> import gymnasium as gym, pvr_gym
     >>> env = gym.make("PVR-BinPicking-TE-v0", tokens=True, render_profile="fast")
     >>> obs, info = env.reset(seed=0)

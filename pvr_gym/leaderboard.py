@@ -7,7 +7,7 @@ hash); the protocol (every task x method x seed x condition x episode seed exact
 unexpected, duplicate and contradictory records are each reported); and the aggregates, recomputed
 from the records and compared with the claimed ones.
 
-Example:
+Examples:
     >>> problems = validate("results/quick-efficientnet-lite2/summary.json")
     >>> problems        # [] when the submission is valid
 """

@@ -9,7 +9,7 @@ Keys, in order: the pixel env's own keys except ``image`` (``proprio``), ``pvr``
 ``history`` when ``temporal`` is ``flare`` / ``stack``), ``tokens`` (if ``tokens=True``), ``te`` (if
 ``temporal="te"``), ``progress`` (if ``progress=True``).
 
-Example:
+Examples:
     >>> builder = ObservationBuilder(PVREnvConfig(temporal="te"), global_dim=1280)
     >>> stream = builder.stream(num_envs=2)
     >>> stream.reset({"pvr": z0, "proprio": p0})
@@ -171,7 +171,7 @@ class PVRObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     stack and ``gym.make(env.spec)`` rebuilds it. The encoder is the process-wide cached one for
     ``config`` unless given.
 
-    Example:
+    Examples:
         >>> env = PVRObservation(MetaWorldPixelEnv("BinPicking"), {"task": "BinPicking", "temporal": "te"})
         >>> obs, info = env.reset(seed=0); sorted(obs)
         ['proprio', 'pvr', 'te']

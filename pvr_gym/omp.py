@@ -6,7 +6,7 @@ Runtime's encoder sessions (after the preprocessing) or the render workers (afte
 spinning threads then take a core from them. Sleeping instead (``OMP_WAIT_POLICY=PASSIVE``) changes
 no result (work is split among threads the same way; only idle threads behave differently) and
 measured here: the quick suite's evaluation 96 -> 80 s, the encoder alone at batch 4 on ONNX Runtime
-79.6 -> 97.5 img/s, BC training unchanged (README, "Encoder runtime").
+79.6 -> 97.5 img/s, BC training unchanged (docs/performance.md, "Encoder runtime").
 
 The setting is read once, when the OpenMP library loads (on ``import torch``), so it must be made
 before: ``import pvr_gym`` does it first thing. A value the user set is kept (``OMP_WAIT_POLICY=ACTIVE``

@@ -11,7 +11,7 @@ its next action (a closed loop), so the observations are the single env's for th
 Where rendering and encoding share the CPU the overlap buys nothing (both compete for the same cores),
 so :func:`should_overlap` turns it on only for an encoder that is not on the CPU (or a simulated one).
 
-Example:
+Examples:
     >>> from pvr_gym.baselines import evaluate
     >>> records, secs = evaluate(policy, cfg, seeds=range(20), num_envs=8)  # overlaps on cuda by itself
 """

@@ -16,7 +16,7 @@ cannot tell which stage it is in. The probe measures that on held-out demo episo
 
 Features are standardised per dimension on the training episodes first, so PVRs of any scale compare.
 
-Example:
+Examples:
     >>> scores = probe_scores([f0, f1, f2, f3], [a0, a1, a2, a3], held_out=1)
     >>> scores["nn_phase_error"], scores["phase_r2"]
 """

@@ -7,7 +7,7 @@ difference, the hierarchical bootstrap over the shared episodes). All documents 
 version, so that every PVR's success is on the same episodes. Rank correlations over a handful of
 PVRs are descriptive only; :func:`format_table` says how many PVRs they rest on.
 
-Example:
+Examples:
     >>> rows = join(probe_result, [json.load(open(p)) for p in submissions])
     >>> print(format_table(rows, probe_result["task"]))
     >>> plot(rows, "probe/probe_vs_success.png", probe_result["task"])

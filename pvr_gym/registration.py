@@ -7,7 +7,7 @@ input: ``TE`` (the paper's temporal encoding), ``FLARE`` (latent-flow baseline) 
 ``Wall``, ``Color``, ``Distractors``, ``Corruption``) renders held-out (eval-split) variations of that kind, new each episode; any
 combination is available through ``perturbation="texture+light"`` (and ``split``, ``level``).
 
-Example:
+Examples:
     >>> import pvr_gym
     >>> "PVR-BinPicking-TE-v0" in pvr_gym.list_envs()
     True

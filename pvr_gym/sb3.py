@@ -4,7 +4,7 @@ SB3 expects same-step autoreset with the last observation in ``infos[i]["termina
 and ``infos[i]["TimeLimit.truncated"]``; this adapter runs :class:`~pvr_gym.vector.PVRVectorEnv`
 in ``SameStep`` mode and translates.
 
-Example:
+Examples:
     >>> from stable_baselines3 import PPO
     >>> venv = pvr_gym.make_sb3_vec_env("PVR-BinPicking-TE-v0", num_envs=4, seed=0)
     >>> PPO("MultiInputPolicy", venv, n_steps=64).learn(256)

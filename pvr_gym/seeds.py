@@ -5,7 +5,7 @@ dev starts for recipes, TE parameters and severities (never reported); ``[1,000,
 experts' demonstrations. So no evaluation ever starts where a demo did, and nothing tuned on dev starts
 is scored on them.
 
-Example:
+Examples:
     >>> test_seeds(1, 3), dev_seeds(0, 2)
     ([10000, 10001, 10002], [500000, 500001])
 """

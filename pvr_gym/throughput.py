@@ -9,7 +9,7 @@ Where rendering and encoding share the CPU the ceiling is 1 / (1/R + 1/E); where
 the CPU (a GPU, or ``simulate_encoder_ms``) it is min(R, E), which only the overlapped pipeline can
 approach. The target is >= 80% of the ceiling.
 
-Example:
+Examples:
     >>> rows = measure(task="BinPicking", pvr="efficientnet-lite2", num_envs=4, seconds=3)
     >>> print(format_table(rows))
 """

@@ -9,7 +9,7 @@ the encoder lives once in the main process, and the observation equals the singl
 Seeds follow Gymnasium: ``reset(seed=s)`` gives sub-env i the seed ``s + i``; autoresets continue
 each sub-env's seeded sequence of starts.
 
-Example:
+Examples:
     >>> vec = gym.make_vec("PVR-BinPicking-TE-v0", num_envs=4)
     >>> obs, info = vec.reset(seed=0)
     >>> obs["pvr"].shape, obs["te"].shape

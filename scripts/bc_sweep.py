@@ -1,4 +1,4 @@
-"""Measure BC recipes on dev starts: the sweep behind the README's recipe table.
+"""Measure BC recipes on dev starts: the sweep behind the recipe table in docs/learning.md.
 
 For each task: collect (or reuse) scripted demos, extract features through the cache, train each
 (recipe, method) with seed 0, and evaluate on the suite's *dev* episode seeds (never the reported

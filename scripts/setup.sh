@@ -13,7 +13,7 @@ cd "$(dirname "$0")/.."
 
 VENV=${PVR_GYM_VENV:-.venv}
 PYTHON=${PYTHON:-python3}
-# torch 2.14.1 + torchvision 0.29.1 install together (and timm imports torchvision); see README.
+# torch 2.14.1 + torchvision 0.29.1 install together (and timm imports torchvision); see docs/install.md.
 TORCH_SPEC=${TORCH_SPEC:-"torch==2.14.1 torchvision==0.29.1"}
 PIP_QUIET=(-q --disable-pip-version-check)
 

@@ -17,7 +17,7 @@ from pvr_gym.cli import main
 def test_pairs_needed_matches_the_formula_by_hand():
     # (1.959964 + 0.841621)^2 = 7.848879; q = 0.3, d = 0.15: 7.848879 * (0.3 - 0.0225) / 0.0225 = 96.80 -> 97
     assert power.pairs_needed(0.3, 0.15) == 97
-    # The standard suite's sizing in the README: q = 0.275, d = 0.07 -> 433
+    # The standard suite's sizing in docs/benchmark.md: q = 0.275, d = 0.07 -> 433
     assert power.pairs_needed(0.275, 0.07) == 433
     # 90% power: (1.959964 + 1.281552)^2 = 10.5074; q = 0.4, d = 0.1: 10.5074 * 0.39 / 0.01 = 409.79 -> 410
     assert power.pairs_needed(0.4, 0.1, power=0.9) == 410

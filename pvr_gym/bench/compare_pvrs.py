@@ -5,7 +5,7 @@ methods (seeds, then episodes, stratified by task; one resampling shared by both
 References on the board: the random-weight floor (a PVR named ``random-*``) and the default PVR.
 Submissions of different suite versions (hashes) are never compared.
 
-Example:
+Examples:
     >>> pairs = pairs_by_suite([lite2_summary, random_summary, lite0_summary])  # submissions or summaries
     >>> print("\n".join(format_pairs(pairs)))
     >>> diffs = pvr_differences([("lite2", lite2_records), ("random-lite2", random_records)], method="global+te")

@@ -1,7 +1,7 @@
 """A forest plot of paired PVR differences as plain SVG (no plotting library: the same rows always give
 the same bytes, so ``leaderboard build --check`` can compare it).
 
-Example:
+Examples:
     >>> svg = forest_svg(pairs_by_suite(submissions))    # rows: PVR minus reference, per condition
     >>> Path("leaderboard/forest.svg").write_text(svg)
 """

@@ -6,7 +6,7 @@ naming the holder. The operating system drops a ``flock`` when its process ends,
 (SIGKILL included), so a lock never outlives its run and a resume after a crash is never blocked.
 Readers (``report``, ``bench --check``, ``leaderboard verify``) take no lock.
 
-Example:
+Examples:
     >>> with writer_lock(Path("results/quick-efficientnet-lite2/results.jsonl")):
     ...     pass  # append records
 """

@@ -11,7 +11,7 @@ thread count can change a reduction's order), plus device, GPU, dtype and runtim
 can have different CPUs, and a kernel update does not change a matrix product). Records written before
 pvr-gym recorded the CPU (2026-12-18) have no kind: they are compared as another kind.
 
-Example:
+Examples:
     >>> m = machine_info("cpu", "fp32", "onnx")
     >>> same_kind(m, m)
     True
@@ -129,9 +129,10 @@ def describe(machine: dict[str, Any], short: bool = False) -> str:
 
 # Across machine kinds an episode's success flips with about this probability. Measured 2026-12-18 on
 # the only pair of kinds seen so far (records of platform fc-v2771, CPU not recorded, rerun on an AVX-512
-# + AMX Xeon, fc-v2836): the main job 3 of 48 paired episodes, the quick and robustness verification
-# draws 1 of 8 and 2 of 10. Pooled 6 of 66.
-CROSS_KIND_FLIP_RATE = 6 / 66
+# + AMX Xeon, fc-v2836): the main job 3 of 48 paired episodes; verification draws of the quick and
+# robustness submissions 1 of 8 and 2 of 10 (the recheck of their first records), 0 of 8 and 4 of 20
+# (their re-verification, seeds 20261222 and 20261223). Pooled 10 of 94.
+CROSS_KIND_FLIP_RATE = 10 / 94
 FALSE_REFUTATION_RATE = 0.01
 
 
@@ -140,8 +141,9 @@ def allowed_flips(episodes: int, rate: float = CROSS_KIND_FLIP_RATE, alpha: floa
     count as within tolerance: the smallest ``k`` with P(Binomial(episodes, rate) > k) <= ``alpha``, so an
     honest submission is refuted on another kind with probability at most ``alpha``.
 
-    >>> [allowed_flips(n) for n in (4, 8, 12, 48)]
-    [2, 3, 4, 10]
+    Examples:
+        >>> [allowed_flips(n) for n in (4, 8, 12, 48)]
+        [2, 3, 4, 11]
     """
     if episodes < 0:
         raise ValueError(f"episodes must be >= 0, got {episodes}")

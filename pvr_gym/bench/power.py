@@ -11,7 +11,7 @@ probability ``power`` when
 (7.85 (q - d^2) / d^2 at the usual 5% and 80%). The formula counts episodes only: a suite's bootstrap
 also resamples training seeds, which widens its intervals, so a suite is sized with margin above it.
 
-Example:
+Examples:
     >>> pairs_needed(q=0.275, d=0.07)      # the standard suite's TE effect
     433
     >>> round(power_at(450, q=0.275, d=0.07), 2)

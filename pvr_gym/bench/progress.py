@@ -6,7 +6,7 @@ remaining work (demo sets to prepare, policies to train, episodes to evaluate) p
 per unit measured so far in this run, or at typical figures before the first unit (episodes blend the
 two until a few batches of them have ended, since parallel episodes end in bursts).
 
-Example:
+Examples:
     >>> tracker = SuiteProgress(suite, out, print)
     >>> run_suite(suite, out, tracker=tracker)
 """

@@ -7,7 +7,7 @@ compact letter display of multiple-comparison tables: PVRs that share a letter a
 intervals are per pair, not corrected for the number of pairs (15 for 6 PVRs): a board of many PVRs
 will show a spurious resolved pair now and then, which is why verdicts quote their intervals.
 
-Example:
+Examples:
     >>> ranking = rank_pvrs([("lite2", lite2_records), ("lite0", lite0_records), ("random", floor_records)])
     >>> [(r["pvr"], r["letters"]) for r in ranking["rows"]]
     [('lite2', 'a'), ('lite0', 'a'), ('random', 'b')]

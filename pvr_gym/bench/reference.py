@@ -9,7 +9,7 @@ The reference is a leaderboard submission of the same suite (same protocol hash)
   across GL drivers or CPUs: renders differ by a few pixel values, a few borderline episodes flip);
 * ``different``: outside that, i.e. this install does not reproduce the reference.
 
-Example:
+Examples:
     >>> report = compare(run_records, reference_records); report.verdict
     'identical'
 """

@@ -156,7 +156,7 @@ def compare_folders(folders: list[str | Path]) -> str:
     each PVR minus the random floor and minus the default, on the shared episodes. Folders of another
     suite version than the others are named and not compared.
 
-    Example:
+    Examples:
         >>> print(compare_folders(["results/quick-efficientnet-lite2", "results/quick-random-efficientnet-lite2"]))
     """
     return compare_summaries([_summary(f) for f in folders], folders)

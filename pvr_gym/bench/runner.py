@@ -8,7 +8,7 @@ Results folder::
     <out>/timings.json       wall seconds per stage
     <out>/summary.json       statistics computed from results.jsonl (the file the leaderboard ingests)
 
-Example:
+Examples:
     >>> summary = run_suite(get_suite("smoke"), out="results/smoke")
 """
 

@@ -8,7 +8,7 @@ only episode noise remains, and the intervals say so by being wide). The same re
 are used for every method and condition, so differences are paired: every method was evaluated on
 the same episode seeds. IQM and probability of improvement follow rliable (Agarwal et al. 2021).
 
-Example:
+Examples:
     >>> table = ScoreTable.from_records(records)
     >>> table.aggregate("afa+te", "texture")["iqm"]          # (estimate, low, high)
 """

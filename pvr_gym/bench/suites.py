@@ -5,7 +5,7 @@ episodes (and their seeds), horizon, camera, resolution, render profile, methods
 conditions and the training budget. Its ``hash`` goes into every results file; a results folder made
 with another hash is refused, never mixed.
 
-Example:
+Examples:
     >>> suite = get_suite("quick"); suite.hash[:12]
 """
 
@@ -154,7 +154,7 @@ def severity(factor: str, level: str) -> Condition:
     return Condition(f"{factor}-{level}", factor, "eval", level)
 
 
-RANK_TEXTURE, RANK_LIGHT = "3", "2"  # measured on dev starts per task (README "The rank suite")
+RANK_TEXTURE, RANK_LIGHT = "3", "2"  # measured on dev starts per task (docs/benchmark.md, "The rank suite")
 
 SUITES: dict[str, Suite] = {
     "smoke": Suite(
@@ -234,14 +234,14 @@ SUITES: dict[str, Suite] = {
         runtime="onnx",
         description=(
             "the paper's robustness comparison, AFA + TE vs global + TE, at two calibrated severities of texture and of "
-            "light (README 'Severities, measured'): 3 mid-range tasks x 2 seeds x 4 perturbed conditions x 10 = 240 "
+            "light (docs/perturbations.md, 'Severities, measured'): 3 mid-range tasks x 2 seeds x 4 perturbed conditions x 10 = 240 "
             "paired perturbed episodes per method (80% power for a 10-point paired difference); ~2 h on 2 CPU cores "
             "(resumable)"
         ),
     ),
     "rank": Suite(
         name="rank",
-        # v1: tasks and severities chosen on dev starts (README "The rank suite"): the three tasks of five
+        # v1: tasks and severities chosen on dev starts (docs/benchmark.md, "The rank suite"): the three tasks of five
         # mid-range ones where the offline PVRs differ most and the random floor is off every pretrained
         # PVR; texture 3 and light 2, the severities that grade (below clean, off the floor) on all three.
         version=1,

@@ -4,7 +4,7 @@ verification must pass (:func:`record_problems`) before the board shows it.
 A leaf of the verifier (numpy only), so the board can check records without importing the verifier,
 which imports the board to validate what it verifies.
 
-Example:
+Examples:
     >>> jobs = draw(submission["records"], jobs=1, episodes=4, seed=20261218)
     >>> record_problems(recorded, submission)      # [] for what `pvr-gym leaderboard verify` wrote
 """

@@ -26,7 +26,7 @@ that ran beyond what the package versions say, or anything about the episodes no
 k of n episodes catches a submission with a share f of altered episodes with probability about
 1 - (1 - f)^k).
 
-Example:
+Examples:
     >>> v = verify("leaderboard/submissions/efficientnet-lite2-quick-....json", jobs=1, episodes=4, seed=7)
     >>> v.verdict
     'identical'

@@ -118,7 +118,7 @@ def register(sub) -> None:
     from ..bench import SUITES
 
     bench = sub.add_parser("bench", help="run a benchmark suite (resumable) and print results with CIs")
-    bench.add_argument("--suite", default="quick", help=f"one of {', '.join(SUITES)} (see README: Benchmark suites)")
+    bench.add_argument("--suite", default="quick", help=f"one of {', '.join(SUITES)} (see docs/benchmark.md)")
     bench.add_argument("--pvr", default=DEFAULT_PVR)
     bench.add_argument("--device", default="cpu", help="encoder device: cpu, cuda, cuda:1, ...")
     bench.add_argument(

@@ -12,7 +12,7 @@ Demo episodes use reset seeds ``DEMO_SEED_BASE + i``; evaluation uses seeds belo
 episodes are dropped, counted and replaced. Re-running continues where it stopped: finished episodes
 are verified by hash and kept, a missing or corrupt file is collected again, nothing is duplicated.
 
-Example:
+Examples:
     >>> demos = collect_demos("BinPicking", n=25)           # or `pvr-gym demos collect --task BinPicking --n 25`
     >>> len(demos), demos.episode(0)["frames"].shape
     (25, (110, 224, 224, 3))

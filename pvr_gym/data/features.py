@@ -9,7 +9,7 @@ Video PVRs (``encoder.frames = T > 1``) get one feature per step too: the clip o
 episode's frames ``t-T+1 .. t`` with the first frame repeated before the start (:func:`step_clips`),
 exactly the window the envs' frame history feeds the encoder.
 
-Example:
+Examples:
     >>> cache = extract_features(demos, encoders.load("efficientnet-lite2"), tokens=True)
     >>> cache.global_.shape, cache.tokens.shape          # [frames, 1280], [frames, 49, 1280]
 """

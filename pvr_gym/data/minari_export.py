@@ -16,7 +16,7 @@ MuJoCo would otherwise get rewards of other physics). Each episode keeps its res
 episode metadata: ``dataset.storage.get_episode_metadata([i])``), and the dataset records the env spec, so ``dataset.recover_environment()``
 rebuilds the env the data came from (camera, size, render profile, PVR and temporal input).
 
-Example:
+Examples:
     >>> ds = export_minari(demos, "pvr-gym/BinPicking-TE-v0", pvr="efficientnet-lite2", temporal="te")
     >>> ds = minari.load_dataset("pvr-gym/BinPicking-TE-v0")     # elsewhere; MINARI_DATASETS_PATH
     >>> env = ds.recover_environment()

@@ -1,9 +1,9 @@
 """The PVR zoo: a registry of frozen pre-trained visual representations behind one interface.
 
-Example:
+Examples:
     >>> from pvr_gym import encoders
-    >>> [s.name for s in encoders.list()]
-    ['efficientnet-lite0', 'efficientnet-lite2', 'random-efficientnet-lite2']
+    >>> [s.name for s in encoders.list()][:3]
+    ['clip-vitb16', 'densecl-rn50', 'dino-vitb16']
     >>> enc = encoders.load("efficientnet-lite2", device="cpu", dtype="fp32")
     >>> out = enc(images_uint8)   # out.global_ [B, 1280], out.tokens [B, 49, 1280]
 """

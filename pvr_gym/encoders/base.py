@@ -3,7 +3,7 @@
 Every PVR in the zoo is a :class:`PVREncoder`: it owns its preprocessing (resize, crop, value
 range, mean/std), device and dtype, is frozen, and runs under ``torch.inference_mode``.
 
-Example:
+Examples:
     >>> from pvr_gym import encoders
     >>> enc = encoders.load("efficientnet-lite2")
     >>> out = enc(images_uint8)          # numpy or torch, (B, H, W, 3) uint8

@@ -35,7 +35,7 @@ _EXPAND_6 = {"0": "0.0", "1": "0.1", "3": "1.0", "4": "1.1", "6": "2", "7": "3"}
 def convert_state_dict(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """Rename upstream ``MobileNetV2_bottle`` keys onto torchvision's ``mobilenet_v2().features``.
 
-    Example:
+    Examples:
         >>> convert_state_dict({"features.2.conv.3.weight": w})
         {'features.2.conv.1.0.weight': w}
     """

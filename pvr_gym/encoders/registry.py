@@ -6,7 +6,7 @@ weights file into a :class:`~pvr_gym.encoders.base.Backbone`. Third-party packag
 the ``pvr_gym.encoders`` entry-point group: each entry point names a callable that registers its
 specs with :func:`register_pvr` (or returns a spec or a list of specs).
 
-Example:
+Examples:
     >>> from pvr_gym.encoders import PVRSpec, register_pvr
     >>> register_pvr(PVRSpec(name="my-pvr", family="cnn", architecture="resnet18", ..., build=my_build))
 """

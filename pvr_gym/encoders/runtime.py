@@ -10,7 +10,7 @@ and leaves the encoder on PyTorch: nothing is lost but speed.
 
 Preprocessing (resize, normalisation) stays in PyTorch either way; only the backbone changes.
 
-Example:
+Examples:
     >>> enc = encoders.load("efficientnet-lite2", runtime="onnx")
     >>> enc.runtime
     'onnx'
@@ -31,7 +31,7 @@ from ..atomic import atomic_path, atomic_write_text
 from .weights import sha256_file
 
 RUNTIMES = ("auto", "torch", "onnx")
-# What "auto" picks on a CPU in fp32, by PVR family (measured: `pvr-gym throughput`, README): CNN
+# What "auto" picks on a CPU in fp32, by PVR family (measured: `pvr-gym throughput`, docs/performance.md): CNN
 # backbones run ~2x faster in ONNX Runtime; ViT-B/16 is GEMM-bound and gains nothing at batch >= 4.
 CPU_RUNTIME_BY_FAMILY = {"cnn": "onnx", "vit": "torch", "video": "torch"}
 ONNX_OPSET = 17
@@ -135,7 +135,7 @@ class OnnxBackbone:
     ``threads`` slices, each run by its own single-threaded session at the same time (ONNX Runtime
     releases the GIL); smaller batches go to one session with ``threads`` intra-op threads. On this
     project's 2-core CPU a second intra-op thread buys only ~1.25x, two sessions side by side ~1.2x more
-    than that (README, "Encoder runtime"). A row's output is bitwise the same either way: ONNX Runtime's
+    than that (docs/performance.md, "Encoder runtime"). A row's output is bitwise the same either way: ONNX Runtime's
     rows depend neither on their batch nor on the thread count (``tests/test_runtime.py``).
     """
 
@@ -170,7 +170,7 @@ class OnnxBackbone:
         options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         options.log_severity_level = 3
         # Idle pool threads busy-wait for the next call by default; beside render workers on the same
-        # cores that steals their CPU (measured: README, "Encoder runtime").
+        # cores that steals their CPU (measured: docs/performance.md, "Encoder runtime").
         options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
         return ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
 

@@ -35,7 +35,7 @@ class PVRFeatures(gym.Wrapper):
     ``tokens=True``), everything else the env had (``proprio``), and ``image`` if ``keep_image``.
     A video PVR sees the last ``encoder.frames`` frames (the first frame repeated after a reset).
 
-    Example:
+    Examples:
         >>> env = PVRFeatures(MetaWorldPixelEnv("bin-picking"), encoders.load("efficientnet-lite2"), tokens=True)
         >>> obs, _ = env.reset(seed=0); obs["pvr"].shape, obs["tokens"].shape
         ((1280,), (49, 1280))

@@ -17,7 +17,7 @@ class FeatureFusion(gym.Wrapper):
     ``fusion="flare"``: latent differences plus the newest feature (FLARE); ``fusion="stack"``:
     plain concatenation. Either way ``pvr`` becomes ``history * D`` wide.
 
-    Example:
+    Examples:
         >>> env = FeatureFusion(PVRFeatures(pixel_env, enc), history=3, fusion="flare")
         >>> obs, _ = env.reset(seed=0); obs["pvr"].shape
         (3840,)

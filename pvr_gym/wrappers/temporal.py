@@ -13,13 +13,13 @@ The k-th pair has angular frequency ``pi * (2/s)^k``. Consequences worth knowing
 ``mode="normalized"`` is the NeRF-style reading ``sin(2^k * pi * t / s)`` with ``s`` a horizon-like
 scale (frequencies rise with k). Values are interleaved per k: ``[sin_0, cos_0, sin_1, cos_1, ...]``.
 
-Defaults, chosen on dev starts (see the README): ``mode="normalized"``, ``T = 4``, ``s = 175``: periods
+Defaults, chosen on dev starts (docs/environments.md, "Temporal encoding: the defaults and why"): ``mode="normalized"``, ``T = 4``, ``s = 175``: periods
 350, 175, 87.5 and 43.75 steps, slow channels only, unique for every step below 350. The printed
 formula with ``T = 8, s = 4`` (periods 2, 4, ..., 256, a binary counter whose fastest channels are the
 parity of t) cost 20-25 points of success against this setting on both tasks measured; it stays
 available as ``te_mode="paper", te_frequencies=8, te_scale=4``.
 
-Example:
+Examples:
     >>> np.round(temporal_encoding(1, num_frequencies=2, scale=4.0, mode="paper"), 6)   # angles pi and pi/2
     array([ 0., -1.,  1.,  0.], dtype=float32)
 """
@@ -92,7 +92,7 @@ class TemporalEncoding(gym.ObservationWrapper):
 
     t counts steps since the last reset (0 at reset).
 
-    Example:
+    Examples:
         >>> env = TemporalEncoding(PVRFeatures(MetaWorldPixelEnv("bin-picking"), enc), num_frequencies=8, scale=4)
         >>> obs, _ = env.reset(seed=0); obs["te"].shape
         (16,)
