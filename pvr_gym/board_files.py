@@ -12,10 +12,12 @@ Examples:
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
+
+from .bench.markdown import md_cell  # noqa: F401  (the board escapes with it)
+from .files import sha256_stream
 
 ROOT = Path(__file__).resolve().parents[1] / "leaderboard"  # a checkout: the board and its submissions
 PACKAGED = Path(__file__).resolve().parent / "leaderboard_data"  # an installed wheel's copy
@@ -35,19 +37,8 @@ def submissions_dir(root: Path | None = None) -> Path:
     return local if local.is_dir() else PACKAGED / "submissions"
 
 
-def md_cell(text: Any) -> str:
-    """A value as one Markdown table cell: no line break, no pipe, no raw HTML.
-
-    >>> md_cell("evil\\n| 1 | <b>x</b>")
-    'evil &#124; 1 &#124; &lt;b&gt;x&lt;/b&gt;'
-    """
-    import html
-
-    return html.escape(" ".join(str(text).split())).replace("|", "&#124;")
-
-
 def sha256_of(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    return sha256_stream(path)
 
 
 def verifications_dir(root: Path | None = None) -> Path:
@@ -72,3 +63,16 @@ def verifications_of(submission: Path, root: Path) -> list[dict[str, Any]]:
         raise ValueError(f"{path}: a verification file must be a JSON list of records (objects)")
     digest = sha256_of(submission)
     return [v for v in history if v.get("submission_sha256") == digest]
+
+
+def find_reference(suite_name: str, suite_hash: str, pvr: str, root: Path | None = None) -> Path:
+    """The committed submission for this suite version and PVR; raises naming what was looked for."""
+    folder = submissions_dir(root)
+    for path in sorted(folder.glob("*.json")):
+        data = json.loads(path.read_text())
+        if data["suite"]["name"] == suite_name and data["suite"]["hash"] == suite_hash and data["pvr"]["name"] == pvr:
+            return path
+    raise FileNotFoundError(
+        f"no reference submission for suite {suite_name!r} ({suite_hash[:12]}) and PVR {pvr!r} in {folder}; "
+        "pass one with --reference FILE"
+    )

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..board_files import md_cell as _md
 from ..defaults import DEFAULT_PVR
+from .markdown import md_cell as _md
 from .stats import ScoreTable
 
 DEFAULT_REFERENCE = DEFAULT_PVR  # the offline default PVR

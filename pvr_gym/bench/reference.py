@@ -17,8 +17,6 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
-import json
-from pathlib import Path
 from typing import Any
 
 from .jobs import _record_key as _key
@@ -84,18 +82,3 @@ def compare(run: list[dict[str, Any]], reference: list[dict[str, Any]]) -> Compa
     else:
         verdict = "different"
     return Comparison(verdict, len(shared), identical, agreement, cells, missing)
-
-
-def find_reference(suite_name: str, suite_hash: str, pvr: str, root: Path | None = None) -> Path:
-    """The committed submission for this suite version and PVR; raises naming what was looked for."""
-    from ..board_files import submissions_dir
-
-    folder = submissions_dir(root)
-    for path in sorted(folder.glob("*.json")):
-        data = json.loads(path.read_text())
-        if data["suite"]["name"] == suite_name and data["suite"]["hash"] == suite_hash and data["pvr"]["name"] == pvr:
-            return path
-    raise FileNotFoundError(
-        f"no reference submission for suite {suite_name!r} ({suite_hash[:12]}) and PVR {pvr!r} in {folder}; "
-        "pass one with --reference FILE"
-    )

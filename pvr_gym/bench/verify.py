@@ -205,7 +205,7 @@ def verify(
     interrupted verification resumes, and a second one of the same submission reuses what is done.
     """
     from ..data.demos import package_versions
-    from ..encoders.weights import pvr_gym_home
+    from ..files import pvr_gym_home
     from ..leaderboard import validate
     from .jobs import Job, _record_key, all_records, run_job
     from .machine import machine_info
@@ -405,7 +405,7 @@ def recheck(
     with ``rerun=None`` and its reason.
     """
     from ..board_files import ROOT, submissions_dir, verifications_file
-    from ..encoders.weights import pvr_gym_home
+    from ..files import pvr_gym_home
 
     root = root or ROOT
     base = Path(workdir) if workdir else pvr_gym_home() / "recheck"

@@ -58,7 +58,7 @@ def package_versions() -> dict[str, str]:
 def _sha256(path: Path) -> str:
     # The weights' hasher, memoised by path, size and mtime: every benchmark job verifies its demo set,
     # and re-reading every episode file each time would dominate short jobs.
-    from ..encoders.weights import sha256_file
+    from ..files import sha256_file
 
     return sha256_file(path)
 
@@ -68,7 +68,7 @@ def _atomic_write_json(path: Path, data: dict) -> None:
 
 
 def default_root() -> Path:
-    from ..encoders.weights import pvr_gym_home
+    from ..files import pvr_gym_home
 
     return pvr_gym_home() / "demos"
 

@@ -45,7 +45,7 @@ def cache_key(demos: DemoSet, encoder, tokens: bool) -> str:
 
 
 def _file_sha256(path: Path) -> str:
-    from ..encoders.weights import sha256_file
+    from ..files import sha256_file
 
     return sha256_file(path)
 
@@ -80,7 +80,7 @@ class FeatureCache:
 
 
 def default_cache_root() -> Path:
-    from ..encoders.weights import pvr_gym_home
+    from ..files import pvr_gym_home
 
     return pvr_gym_home() / "features"
 

@@ -30,6 +30,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from ..atomic import atomic_copy, atomic_write_text
+from ..files import pvr_gym_home, sha256_file, sha256_stream  # noqa: F401  (re-exported: the old home of both)
 
 
 class WeightsNotFoundError(FileNotFoundError):
@@ -98,11 +99,6 @@ class WeightsSource:
         return "trust on first use"
 
 
-def pvr_gym_home() -> Path:
-    """``$PVR_GYM_HOME`` or ``~/.cache/pvr_gym``."""
-    return Path(os.environ.get("PVR_GYM_HOME", Path.home() / ".cache" / "pvr_gym")).expanduser()
-
-
 def cache_path(pvr: str, filename: str) -> Path:
     """Where pvr-gym keeps a PVR's weights file."""
     return pvr_gym_home() / "weights" / pvr / filename
@@ -129,35 +125,6 @@ def candidate_paths(pvr: str, source: WeightsSource) -> list[Path]:
         except ImportError:
             pass
     return paths
-
-
-def sha256_file(path: str | Path, chunk: int = 1 << 20) -> str:
-    """Hex sha256 of a file, memoised in a sidecar (big checkpoints).
-
-    The memo is keyed by device, inode, size, mtime **and ctime**: rewriting a file's contents and
-    restoring its size and mtime (``os.utime``) still moves its ctime, which no unprivileged call can
-    set back, so a swapped file is always hashed again."""
-    path = Path(path)
-    st = path.stat()
-    key = f"{path.resolve()}:{st.st_dev}:{st.st_ino}:{st.st_size}:{st.st_mtime_ns}:{st.st_ctime_ns}"
-    memo_file = pvr_gym_home() / "sha256-memo.json"
-    try:
-        memo = json.loads(memo_file.read_text())
-    except (OSError, ValueError):
-        memo = {}
-    if key in memo:
-        return memo[key]
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk):
-            h.update(block)
-    digest = h.hexdigest()
-    memo[key] = digest
-    try:
-        atomic_write_text(memo_file, json.dumps(memo))
-    except OSError:
-        pass  # read-only home: hashing again next time is fine
-    return digest
 
 
 @contextlib.contextmanager
