@@ -27,8 +27,8 @@ import numpy as np
 import torch
 
 from pvr_gym.atomic import atomic_write_text
-from pvr_gym.config import TEMPORAL_MODES, PVREnvConfig
-from pvr_gym.observation import ObservationBuilder
+from pvr_gym.env.config import TEMPORAL_MODES, PVREnvConfig
+from pvr_gym.env.observation import ObservationBuilder
 
 from .heads import get_head, needs_tokens
 
@@ -89,7 +89,7 @@ class TrainConfig:
 
 
 def observation_builder(cfg: TrainConfig, global_dim: int, token_shape: tuple[int, int] | None = None):
-    """The :class:`~pvr_gym.observation.ObservationBuilder` the evaluation env uses for ``cfg``."""
+    """The :class:`~pvr_gym.env.observation.ObservationBuilder` the evaluation env uses for ``cfg``."""
     env_cfg = cfg.env_config()
     if not needs_tokens(cfg.head):
         token_shape = None

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from pvr_gym.config import PVREnvConfig
+from pvr_gym.env.config import PVREnvConfig
 
 from .bc import TrainConfig, save_policy, train_bc
 from .curves import VAL_EVERY, write_curves

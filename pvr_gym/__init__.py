@@ -9,7 +9,7 @@ Examples:
     >>> vec = gym.make_vec("PVR-BinPicking-TE-v0", num_envs=4)  # batched encoding
 """
 
-from .omp import prefer_passive_omp_wait
+from .perf.omp import prefer_passive_omp_wait
 
 prefer_passive_omp_wait()  # before anything imports torch: its idle OpenMP threads would spin
 
@@ -17,7 +17,10 @@ from .envs.rendering import select_gl_backend  # noqa: E402
 
 select_gl_backend()  # before anything imports mujoco's GL module
 
-from .registration import env_id, list_envs, parse_env_id, register_envs  # noqa: E402
+from . import _moved  # noqa: E402
+from .env.registration import env_id, list_envs, parse_env_id, register_envs  # noqa: E402
+
+_moved.install()  # old import paths (pvr_gym.config, pvr_gym.leaderboard, ...) keep working, with a warning
 
 __version__ = "0.1.0"
 
@@ -25,8 +28,8 @@ register_envs()
 
 
 def make_sb3_vec_env(env_id_: str, num_envs: int = 1, seed: int | None = None, **kwargs):
-    """A stable-baselines3 ``VecEnv`` over the batched pipeline (see :class:`pvr_gym.vector.PVRSB3VecEnv`)."""
-    from .sb3 import make_sb3_vec_env as _make
+    """A stable-baselines3 ``VecEnv`` over the batched pipeline (see :class:`pvr_gym.env.vector.PVRSB3VecEnv`)."""
+    from .env.sb3 import make_sb3_vec_env as _make
 
     return _make(env_id_, num_envs=num_envs, seed=seed, **kwargs)
 

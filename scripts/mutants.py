@@ -40,7 +40,7 @@ class Mutant:
 MUTANTS = [
     Mutant(
         "omp-spin-wait",
-        "pvr_gym/omp.py",
+        "pvr_gym/perf/omp.py",
         'os.environ.setdefault("OMP_WAIT_POLICY", WAIT_POLICY)',
         'os.environ.get("OMP_WAIT_POLICY", WAIT_POLICY)',
         ("tests/test_omp.py",),
@@ -64,7 +64,7 @@ MUTANTS = [
     ),
     Mutant(
         "partial-reset-unmasked",
-        "pvr_gym/vector.py",
+        "pvr_gym/env/vector.py",
         "self.pipeline.reset(feats, mask)",
         "self.pipeline.reset(feats, None)",
         (f"{CORE}::test_te_after_staggered_partial_resets_is_the_formula_of_each_rows_own_step",),
@@ -72,7 +72,7 @@ MUTANTS = [
     ),
     Mutant(
         "stream-reset-ignores-mask",
-        "pvr_gym/observation.py",
+        "pvr_gym/env/observation.py",
         "self.t[mask] = 0",
         "self.t[:] = 0",
         (f"{CORE}::test_te_after_staggered_partial_resets_is_the_formula_of_each_rows_own_step",),
@@ -80,7 +80,7 @@ MUTANTS = [
     ),
     Mutant(
         "te-clock-reset-every-step",
-        "pvr_gym/observation.py",
+        "pvr_gym/env/observation.py",
         "self.t[mask] += 1",
         "self.t[mask] = 1",
         (f"{CORE}::test_te_after_staggered_partial_resets_is_the_formula_of_each_rows_own_step",),
@@ -147,7 +147,7 @@ MUTANTS = [
     ),
     Mutant(
         "validation-skips-drops-and-differences",
-        "pvr_gym/leaderboard.py",
+        "pvr_gym/board/leaderboard.py",
         '("tasks", "seeds", "episodes_per_run", "aggregates", "drops", "differences")',
         '("tasks", "seeds", "episodes_per_run", "aggregates")',
         (f"{CORE}::test_tampered_drops_differences_and_factors_are_refused",),
@@ -155,7 +155,7 @@ MUTANTS = [
     ),
     Mutant(
         "validation-skips-factors",
-        "pvr_gym/leaderboard.py",
+        "pvr_gym/board/leaderboard.py",
         '_compare(data["factors"], recomputed["factors"], "$.factors", problems)',
         "pass",
         (f"{CORE}::test_tampered_drops_differences_and_factors_are_refused",),
@@ -163,7 +163,7 @@ MUTANTS = [
     ),
     Mutant(
         "board-te-gain-sign",
-        "pvr_gym/leaderboard.py",
+        "pvr_gym/board/leaderboard.py",
         'table.difference((te, "clean"), ("global", "clean"))',
         'table.difference(("global", "clean"), (te, "clean"))',
         (f"{CORE}::test_summary_and_board_columns_equal_values_computed_by_hand",),
@@ -203,7 +203,7 @@ MUTANTS = [
     ),
     Mutant(
         "verification-draw-unchecked",
-        "pvr_gym/bench/verification_record.py",
+        "pvr_gym/board/verification_record.py",
         "    if jobs != expected:",
         "    if False:",
         ("tests/test_leaderboard.py::test_a_hand_written_verification_record_fails_the_build",),
@@ -211,7 +211,7 @@ MUTANTS = [
     ),
     Mutant(
         "verify-tolerant-on-own-kind",
-        "pvr_gym/bench/verify.py",
+        "pvr_gym/board/verify.py",
         "    if same_kind(submitted_on, here) and not version_differences:",
         "    if False:",
         ("tests/test_machine_kind.py::test_judge_is_exact_on_the_submissions_kind_and_sized_elsewhere",),
@@ -227,7 +227,7 @@ MUTANTS = [
     ),
     Mutant(
         "submission-provenance-unchecked",
-        "pvr_gym/leaderboard.py",
+        "pvr_gym/board/leaderboard.py",
         "    problems = _protocol_problems(data) + _provenance_problems(data)",
         "    problems = _protocol_problems(data)",
         ("tests/test_leaderboard.py::test_relabelled_or_unregistered_submissions_are_refused",),

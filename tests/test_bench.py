@@ -442,9 +442,9 @@ def test_a_second_writer_is_refused_and_a_killed_ones_lock_does_not_block(tmp_pa
 def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_refuses_other_weights(
     smoke_run, tmp_path, capsys
 ):
-    from pvr_gym import leaderboard
     from pvr_gym.bench import summarize
-    from pvr_gym.bench.verify import VerificationRefused, draw, record, verify
+    from pvr_gym.board import leaderboard
+    from pvr_gym.board.verify import VerificationRefused, draw, record, verify
     from pvr_gym.cli import main
 
     out, _, _ = smoke_run
@@ -509,8 +509,8 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     # A hand-written "identical" record for the forged submission, with the right draw and counts: every
     # static check passes, and the board would show it verified. CI's recheck reruns the record's draw and
     # refuses it. (The reruns reuse `work`, a real rerun of these episodes, so nothing is retrained here.)
-    from pvr_gym.bench.verify import recheck
-    from pvr_gym.board_files import sha256_of
+    from pvr_gym.board.files import sha256_of
+    from pvr_gym.board.verify import recheck
 
     hand = dataclasses.replace(v, submission=paths[1].name, submission_sha256=sha256_of(paths[1]))
     record(hand, root=board)

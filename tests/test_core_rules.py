@@ -173,8 +173,8 @@ def _hand_submission() -> dict:
 
 
 def test_summary_and_board_columns_equal_values_computed_by_hand(tmp_path):
-    from pvr_gym import leaderboard
     from pvr_gym.bench import get_suite, summarize
+    from pvr_gym.board import leaderboard
 
     suite = get_suite("smoke")
     records = _hand_submission()["records"]
@@ -214,7 +214,7 @@ def test_tampered_drops_differences_and_factors_are_refused(tmp_path, tamper, wh
     import json
     import re
 
-    from pvr_gym import leaderboard
+    from pvr_gym.board import leaderboard
 
     data = _hand_submission()
     path = tmp_path / "sub.json"

@@ -23,12 +23,14 @@ def imagecorruptions():
     if patched:
         np.float_ = np.float64
     sys.modules.setdefault("scipy.ndimage.interpolation", scipy.ndimage)
+    stubbed = False
     try:
         import pkg_resources  # noqa: F401
     except ImportError:
         stub = types.ModuleType("pkg_resources")
         stub.resource_filename = lambda *a: ""
         sys.modules["pkg_resources"] = stub
+        stubbed = True
     ic = pytest.importorskip("imagecorruptions", reason="installed by scripts/setup.sh (--no-deps)")
     import imagecorruptions.corruptions as icc
     import skimage.filters
@@ -37,6 +39,8 @@ def imagecorruptions():
     yield ic
     if patched:
         del np.float_
+    if stubbed:  # a stub left behind breaks pytest's own `monkeypatch.syspath_prepend` in later tests
+        sys.modules.pop("pkg_resources", None)
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from pvr_gym import doctor
 from pvr_gym.cli import main
+from pvr_gym.perf import doctor
 
 
 def test_doctor_reports_this_cpu_machine_and_exits_zero(tmp_path, capsys):

@@ -51,9 +51,9 @@ def test_vector_env_with_a_cuda_encoder_equals_the_single_env():
 
 def test_evaluation_overlaps_on_cuda_and_keeps_the_seed_order():
     from pvr_gym.baselines import evaluate
-    from pvr_gym.config import PVREnvConfig
-    from pvr_gym.factory import encoder_for
-    from pvr_gym.overlap import should_overlap
+    from pvr_gym.env.config import PVREnvConfig
+    from pvr_gym.env.factory import encoder_for
+    from pvr_gym.env.overlap import should_overlap
 
     cfg = PVREnvConfig.from_kwargs(**OPTS, device="cuda")
     assert should_overlap(encoder_for(cfg), 4)
@@ -67,7 +67,7 @@ def test_evaluation_overlaps_on_cuda_and_keeps_the_seed_order():
 
 
 def test_doctor_sees_the_gpu():
-    from pvr_gym.doctor import run_checks
+    from pvr_gym.perf.doctor import run_checks
 
     checks = {c.name: c for c in run_checks(render_profiles=("fast",), frames=5, verify_weights=False)}
     assert "cuda:0" in checks and "GiB" in checks["cuda:0"].found

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from pvr_gym import leaderboard
 from pvr_gym.bench import summarize
+from pvr_gym.board import leaderboard
 
 from conftest import smoke_submission
 
@@ -265,8 +265,8 @@ def test_relabelled_or_unregistered_submissions_are_refused(tmp_path, pvr, sha, 
 
 def _verified_board(tmp_path, board):
     """A board with one submission and a verification record as `leaderboard verify` would write it."""
-    from pvr_gym.bench.verification_record import draw
-    from pvr_gym.board_files import sha256_of
+    from pvr_gym.board.files import sha256_of
+    from pvr_gym.board.verification_record import draw
 
     path = leaderboard.submit(_write(tmp_path, _submission()), root=board)
     data = json.loads(path.read_text())
@@ -343,7 +343,7 @@ def test_ci_base_names_a_landed_ancestor_of_this_checkout():
     import shutil
     import subprocess
 
-    from pvr_gym.board_files import ROOT
+    from pvr_gym.board.files import ROOT
 
     lines = [ln for ln in (ROOT / "ci-base").read_text().splitlines() if ln and not ln.startswith("#")]
     assert len(lines) == 1 and len(lines[0]) == 40, lines

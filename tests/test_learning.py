@@ -408,7 +408,7 @@ def test_causal_transformer_learns_and_executes_chunks():
 def test_causal_transformer_builds_each_tasks_progress_with_its_own_horizon():
     """Multitask training: a 125-step task's progress input is t / 125, as its env gives it, not t / 175."""
     from pvr_gym.baselines.transformer import _Windows
-    from pvr_gym.observation import ObservationBuilder
+    from pvr_gym.env.observation import ObservationBuilder
 
     short, long_ = _fake_data(n_eps=2, T=20, seed=1), _fake_data(n_eps=2, T=20, seed=2)
     cfg = CTConfig(temporal="none", progress=True, val_fraction=0.0, context=4, chunk=3)
@@ -505,7 +505,7 @@ def test_train_cli_fits_bc_saves_it_with_curves_and_evaluates_in_the_demos_scene
 
 
 def test_attention_strip_of_an_afa_policy_clean_and_perturbed(demos, encoder, cache_root, tmp_path, capsys):
-    from pvr_gym.attention import attention_maps
+    from pvr_gym.analysis.attention import attention_maps
     from pvr_gym.cli import main
 
     cache = extract_features(demos, encoder, tokens=True, root=cache_root)
@@ -555,7 +555,7 @@ def test_attention_strip_of_an_afa_policy_clean_and_perturbed(demos, encoder, ca
 
 
 def test_attention_overlay_keeps_the_scene_visible_where_the_policy_does_not_look():
-    from pvr_gym.attention import attention_overlay
+    from pvr_gym.analysis.attention import attention_overlay
 
     rng = np.random.default_rng(0)
     frame = rng.integers(0, 256, (8, 8, 3), dtype=np.uint8)
@@ -626,7 +626,7 @@ def test_policy_files_never_run_code(tmp_path):
 
 def test_scene_mismatch_names_each_field():
     from pvr_gym.baselines.bc import scene_mismatch
-    from pvr_gym.config import PVREnvConfig
+    from pvr_gym.env.config import PVREnvConfig
 
     trained = PVREnvConfig(render_profile="fast", camera="corner4", image_size=224)
     meta = {"env": trained.to_dict()}

@@ -19,8 +19,8 @@ from pvr_gym.bench.machine import (
     machine_kind,
     same_kind,
 )
-from pvr_gym.bench.verification_record import record_problems
-from pvr_gym.bench.verify import GitError, changed_records, judge
+from pvr_gym.board.verification_record import record_problems
+from pvr_gym.board.verify import GitError, changed_records, judge
 
 HERE = machine_info("cpu", "fp32", "onnx")
 OLD = {"platform": "Linux-6.18.44-fc-v2771-x86_64-with-glibc2.36", "cpus": 2, "device": "cpu", "runtime": "onnx"}
@@ -76,7 +76,7 @@ def test_judge_is_exact_on_the_submissions_kind_and_sized_elsewhere():
 
 def test_a_within_tolerance_record_with_more_flips_than_allowed_is_refused():
     records = [{"task": "T", "method": "m", "seed": 0, "condition": "clean", "episode_seed": e} for e in range(4)]
-    from pvr_gym.bench.verification_record import draw
+    from pvr_gym.board.verification_record import draw
 
     jobs = draw(records, 1, 4, seed=1)
     flips = [_flip(True, False, episode=e) for e in jobs[0]["episode_seeds"]]

@@ -53,7 +53,7 @@ def test_a_policy_the_user_set_is_kept():
 
 
 def test_doctor_warns_when_torch_came_first(monkeypatch):
-    from pvr_gym import doctor, omp
+    from pvr_gym.perf import doctor, omp
 
     monkeypatch.setattr(omp, "torch_was_loaded_first", True)
     assert doctor._omp_check().status == doctor.WARN

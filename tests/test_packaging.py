@@ -55,7 +55,7 @@ def test_wheel_ships_what_the_cli_reads_and_py_typed(installed_wheel):
         "pvr_gym/leaderboard_data/schema.json",
         "pvr_gym/leaderboard_data/paper_reported.json",
     } <= names
-    assert {"pvr_gym/envs/pixel_env.py", "pvr_gym/baselines/bc.py", "pvr_gym/observation.py"} <= names
+    assert {"pvr_gym/envs/pixel_env.py", "pvr_gym/baselines/bc.py", "pvr_gym/env/observation.py"} <= names
     assert not any(n.startswith(("envs/", "baselines/", "leaderboard/", "tests/")) for n in names)
 
 

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from pvr_gym.probe import format_table, pca_2d, plot_pca, probe_scores
+from pvr_gym.analysis.probe import format_table, pca_2d, plot_pca, probe_scores
 
 
 def _episodes(kind: str, n: int = 8, seed: int = 0):
@@ -84,7 +84,7 @@ def test_probe_command_on_real_demos_and_random_weights(tmp_path, capsys):
 
 
 def test_probe_beside_success_joins_by_pvr_with_hand_checked_numbers(tmp_path):
-    from pvr_gym import probe_success
+    from pvr_gym.analysis import probe_success
 
     from conftest import smoke_submission
 

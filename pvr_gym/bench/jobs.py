@@ -184,11 +184,12 @@ def load_suite_encoder(suite: Suite, pvr: str, device: str, dtype: str | None = 
     """The encoder a suite's jobs use: its dtype and runtime unless overridden (``runtime`` falls back to
     ``torch`` on a GPU or in bf16/fp16, where ONNX Runtime does not run)."""
     from .. import encoders
+    from ..encoders.runtime import onnx_unsupported
 
     dtype = dtype or suite.dtype
     runtime = runtime or suite.runtime
-    if runtime == "onnx" and (not device.startswith("cpu") or dtype != "fp32"):
-        runtime = "torch"
+    if runtime == "onnx" and onnx_unsupported(device, dtype):
+        runtime = "torch"  # a suite's preference, not a request: where ONNX Runtime cannot run, PyTorch does
     return encoders.load(pvr, device=device, dtype=dtype, runtime=runtime)
 
 

@@ -56,7 +56,7 @@ def cpu_info() -> dict[str, Any]:
     """This CPU: architecture, model name, the numerics-relevant ISA flags, and PyTorch's dispatch level."""
     import torch
 
-    model, flags = "", set()
+    model, flags = "", set[str]()
     cpuinfo = Path("/proc/cpuinfo")
     if cpuinfo.exists():
         for line in cpuinfo.read_text(errors="replace").splitlines():

@@ -12,7 +12,7 @@ from ._common import IMAGE_SIZE, bounded, csv, say
 
 
 def _probe(args: argparse.Namespace) -> None:
-    from ..probe import format_table, run_probe
+    from pvr_gym.analysis.probe import format_table, run_probe
 
     pvrs = csv(args.pvr)
     result = run_probe(
@@ -31,7 +31,7 @@ def _probe(args: argparse.Namespace) -> None:
     print(format_table(result["scores"]))
     print(f"wrote {Path(args.out) / 'probe.json'} and {Path(args.out) / 'pca.png'}")
     if args.success:
-        from .. import probe_success
+        from pvr_gym.analysis import probe_success
 
         rows = probe_success.join(result, [json.loads(Path(p).read_text()) for p in args.success])
         print("\n" + probe_success.format_table(rows, result["task"]))
@@ -39,7 +39,7 @@ def _probe(args: argparse.Namespace) -> None:
 
 
 def _attention(args: argparse.Namespace) -> None:
-    from ..attention import attention_maps, plot_strip
+    from pvr_gym.analysis.attention import attention_maps, plot_strip
 
     options = {"image_size": args.image_size} if args.image_size else {}
     rollouts = attention_maps(args.policy, args.task, args.episode_seed, args.perturbation, args.frames, **options)
@@ -51,7 +51,7 @@ def _attention(args: argparse.Namespace) -> None:
 
 
 def _doctor(args: argparse.Namespace) -> int:
-    from ..doctor import exit_code, format_checks, run_checks
+    from pvr_gym.perf.doctor import exit_code, format_checks, run_checks
 
     checks = run_checks(
         render_profiles=tuple(p.strip() for p in args.render_profiles.split(",") if p.strip()),

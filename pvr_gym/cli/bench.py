@@ -44,8 +44,9 @@ def _bench(args: argparse.Namespace) -> None:
         print(f"wrote {path}")
     print(f"wrote {out / 'summary.json'}")
     if args.check:
+        from pvr_gym.board.files import find_reference
+
         from ..bench.reference import compare
-        from ..board_files import find_reference
 
         ref_path = Path(args.reference) if args.reference else find_reference(suite.name, suite.hash, args.pvr)
         report = compare(summary["records"], json.loads(ref_path.read_text())["records"])

@@ -39,7 +39,7 @@ def _add_throughput_args(p: argparse.ArgumentParser) -> None:
 
 
 def _throughput(args: argparse.Namespace) -> None:
-    from ..throughput import format_table, measure
+    from pvr_gym.perf.throughput import format_table, measure
 
     print(
         f"throughput: task={args.task} pvr={args.pvr} envs={args.num_envs} profile={args.render_profile} "
@@ -63,8 +63,9 @@ def _throughput(args: argparse.Namespace) -> None:
 
 
 def _demo(args: argparse.Namespace) -> None:
+    from pvr_gym.env.registration import list_envs
+
     from ..demo import expert_rollouts, format_reports
-    from ..registration import list_envs
 
     if args.env_id not in list_envs():
         import difflib
@@ -97,8 +98,9 @@ def _envs(args: argparse.Namespace) -> None:
 
 
 def _gallery(args: argparse.Namespace) -> None:
+    from pvr_gym.analysis.gallery import make_gallery, resolve_tasks
+
     from ..envs.perturbations import parse_perturbation
-    from ..gallery import make_gallery, resolve_tasks
 
     tasks = resolve_tasks(args.task)
     names = parse_perturbation(args.perturbation)

@@ -10,7 +10,7 @@ from ._common import bounded, say
 
 
 def _lb_validate(args: argparse.Namespace) -> None:
-    from ..leaderboard import SubmissionError, validate
+    from pvr_gym.board.leaderboard import SubmissionError, validate
 
     bad = 0
     for path in args.files:
@@ -35,13 +35,13 @@ def _board(args: argparse.Namespace) -> Path | None:
 
 
 def _lb_submit(args: argparse.Namespace) -> None:
-    from ..leaderboard import submit
+    from pvr_gym.board.leaderboard import submit
 
     print(f"submitted: {submit(args.file, root=_board(args))}; now run `pvr-gym leaderboard build`")
 
 
 def _lb_verify(args: argparse.Namespace) -> int:
-    from ..bench.verify import EXIT_CODES, VerificationRefused, record, verify
+    from pvr_gym.board.verify import EXIT_CODES, VerificationRefused, record, verify
 
     try:
         v = verify(
@@ -59,7 +59,7 @@ def _lb_verify(args: argparse.Namespace) -> int:
 def _recheck(args: argparse.Namespace) -> int:
     """Rerun every submission's latest verification from its seed; 1 if any contradicts its record or
     cannot be rerun here."""
-    from ..bench.verify import GitError, recheck
+    from pvr_gym.board.verify import GitError, recheck
 
     try:
         results = recheck(root=_board(args), workdir=args.workdir, progress=say, since=args.since)
@@ -83,7 +83,7 @@ def _recheck(args: argparse.Namespace) -> int:
 
 
 def _lb_build(args: argparse.Namespace) -> int:
-    from ..leaderboard import build
+    from pvr_gym.board.leaderboard import build
 
     if args.recheck:
         if not args.check:

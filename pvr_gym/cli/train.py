@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import TEMPORAL_MODES, PVREnvConfig
+from pvr_gym.env.config import TEMPORAL_MODES, PVREnvConfig
+
 from ._common import NUM_ENVS, add_demo_args, add_encoder_args, bounded, demo_set, say
 
 

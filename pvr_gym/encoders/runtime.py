@@ -51,20 +51,28 @@ class OnnxCacheWarning(UserWarning):
     """A cached ONNX graph no longer matches its PyTorch backbone (changed after export): it is re-exported."""
 
 
+def onnx_unsupported(device: str | torch.device, dtype: str, frames: int = 1) -> str | None:
+    """Why ONNX Runtime cannot run an encoder here, or ``None`` when it can: the one rule, used by an
+    explicit request (an error), by ``auto`` and by a suite's preference (both fall back to PyTorch)."""
+    if torch.device(device).type != "cpu":
+        return f"runtime 'onnx' runs on the CPU only, not device {str(device)!r}; use runtime='torch'"
+    if dtype != "fp32":
+        return f"runtime 'onnx' runs fp32 only, not dtype {dtype!r}; use runtime='torch' for {dtype}"
+    if frames > 1:
+        return "runtime 'onnx' supports image PVRs only; video PVRs run on runtime='torch'"
+    return None
+
+
 def resolve_runtime(requested: str, family: str, device: str | torch.device, dtype: str, frames: int = 1) -> str:
     """The runtime an encoder will try: ``torch`` or ``onnx`` (``auto``: by family on CPU fp32)."""
     if requested not in RUNTIMES:
         raise ValueError(f"unknown runtime {requested!r}; valid: {', '.join(RUNTIMES)}")
-    device_type = torch.device(device).type
+    why_not = onnx_unsupported(device, dtype, frames)
     if requested == "onnx":
-        if device_type != "cpu":
-            raise ValueError(f"runtime 'onnx' runs on the CPU only, not device {str(device)!r}; use runtime='torch'")
-        if dtype != "fp32":
-            raise ValueError(f"runtime 'onnx' runs fp32 only, not dtype {dtype!r}; use runtime='torch' for {dtype}")
-        if frames > 1:
-            raise ValueError("runtime 'onnx' supports image PVRs only; video PVRs run on runtime='torch'")
+        if why_not:
+            raise ValueError(why_not)
         return "onnx"
-    if requested == "torch" or device_type != "cpu" or dtype != "fp32" or frames > 1:
+    if requested == "torch" or why_not:
         return "torch"
     return CPU_RUNTIME_BY_FAMILY.get(family, "torch")
 

@@ -84,7 +84,7 @@ def probe_scores(
     if not 1 <= held_out < n:
         raise ValueError(f"held_out must be in 1..{n - 1}, got {held_out}")
     if te is None:
-        from .wrappers.temporal import temporal_encoding
+        from pvr_gym.wrappers.temporal import temporal_encoding
 
         te = temporal_encoding
     train_idx, test_idx = range(n - held_out), range(n - held_out, n)
@@ -199,9 +199,9 @@ def run_probe(
     import json
     import time
 
-    from . import encoders
-    from .atomic import atomic_write_text
-    from .data import collect_demos, extract_features
+    from pvr_gym import encoders
+    from pvr_gym.atomic import atomic_write_text
+    from pvr_gym.data import collect_demos, extract_features
 
     say = progress or (lambda _m: None)
     for name in pvrs:

@@ -1,7 +1,7 @@
 """The probe next to success: does a PVR's temporal entanglement on expert demos predict how well a
 policy on it does, and how much TE helps? (``pvr-gym probe ... --success SUBMISSION ...``)
 
-Each PVR's probe scores (:mod:`pvr_gym.probe`) are joined with its success on the probed task from a
+Each PVR's probe scores (:mod:`pvr_gym.analysis.probe`) are joined with its success on the probed task from a
 submission or results summary: ``global`` clean, ``global+te`` clean and the TE gain (their paired
 difference, the hierarchical bootstrap over the shared episodes). All documents must be of one suite
 version, so that every PVR's success is on the same episodes. Rank correlations over a handful of
@@ -30,7 +30,7 @@ PROBE_AXES = (
 def join(probe_result: dict[str, Any], documents: list[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
     """One row per probed PVR that has a document: its probe scores, ``success`` (global clean),
     ``success_te`` (global+te clean) and ``te_gain`` (paired difference), each ``(est, low, high)``."""
-    from .bench.stats import ScoreTable
+    from pvr_gym.bench.stats import ScoreTable
 
     task = probe_result["task"]
     hashes = {d["suite"]["hash"] for d in documents}
@@ -80,7 +80,7 @@ def spearman(x: list[float], y: list[float]) -> float | None:
 
 def format_table(rows: list[dict[str, Any]], task: str) -> str:
     """Markdown: probe scores beside success and TE gain, then the rank correlations and their n."""
-    from .bench.report import _fmt
+    from pvr_gym.bench.report import _fmt
 
     lines = [
         f"| PVR | NN phase error | phase R^2 | k-NN action MSE | + TE | {task} global | global+te | TE gain |",

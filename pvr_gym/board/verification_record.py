@@ -90,7 +90,7 @@ def record_problems(v: Any, submission: dict[str, Any]) -> list[str]:
     if (v["verdict"] == "identical") != (v["identical"] == v["episodes"]):
         return [f"verdict {v['verdict']!r} contradicts {v['identical']}/{v['episodes']} identical episodes"]
     if v["verdict"] == "within tolerance":
-        from .machine import allowed_flips
+        from pvr_gym.bench.machine import allowed_flips
 
         flips = sum(
             isinstance(d, dict)

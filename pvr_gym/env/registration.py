@@ -21,9 +21,9 @@ import re
 
 import gymnasium as gym
 
-from .envs.perturbations import ID_SUFFIXES
-from .envs.rendering import DEFAULT_RENDER_PROFILE
-from .envs.tasks import PAPER_TASKS, all_tasks
+from pvr_gym.envs.perturbations import ID_SUFFIXES
+from pvr_gym.envs.rendering import DEFAULT_RENDER_PROFILE
+from pvr_gym.envs.tasks import PAPER_TASKS, all_tasks
 
 TEMPORAL_SUFFIXES = {"": "none", "TE": "te", "FLARE": "flare", "Stack": "stack"}
 _ID_RE = re.compile(
@@ -73,8 +73,8 @@ def register_envs() -> None:
                     kwargs.update(perturbation=perturbation, split="eval")
                 gym.register(
                     id=id_,
-                    entry_point="pvr_gym.factory:make_pvr_env",
-                    vector_entry_point="pvr_gym.vector:make_pvr_vector_env",
+                    entry_point="pvr_gym.env.factory:make_pvr_env",
+                    vector_entry_point="pvr_gym.env.vector:make_pvr_vector_env",
                     kwargs=kwargs,
                 )
                 _REGISTERED.append(id_)

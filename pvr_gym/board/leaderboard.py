@@ -24,8 +24,8 @@ from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
-from .atomic import atomic_copy, atomic_write_text
-from .board_files import ROOT, data_file, md_cell, verifications_file, verifications_of
+from pvr_gym.atomic import atomic_copy, atomic_write_text
+from pvr_gym.board.files import ROOT, data_file, md_cell, verifications_file, verifications_of
 
 MAX_BYTES = 64 * 1024 * 1024
 PVR_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,99}")
@@ -76,7 +76,7 @@ def _schema_problems(data: Any) -> list[str]:
 
 
 def _protocol_problems(data: dict) -> list[str]:
-    from .bench import get_suite
+    from pvr_gym.bench import get_suite
 
     name, version, digest = (data["suite"][k] for k in ("name", "version", "hash"))
     try:
@@ -127,8 +127,8 @@ def _provenance_problems(data: dict) -> list[str]:
     """The PVR must be one this install knows (built in, or from an installed plugin), and the weights
     the submission names must be the ones that PVR loads: the registry's sha256, else the prefix upstream
     publishes, else this machine's pin; a random-weight PVR names none, a pretrained one must."""
-    from .encoders import get_spec
-    from .encoders.weights import read_pin
+    from pvr_gym.encoders import get_spec
+    from pvr_gym.encoders.weights import read_pin
 
     name, sha = data["pvr"]["name"], data["pvr"].get("weights_sha256")
     if not PVR_NAME.fullmatch(name):
@@ -182,7 +182,7 @@ def _compare(claimed: Any, actual: Any, path: str, out: list[str]) -> None:
 
 def validate(path: str | Path) -> list[str]:
     """Every reason to refuse the submission at ``path`` (empty: valid)."""
-    from .bench.stats import summarize
+    from pvr_gym.bench.stats import summarize
 
     data, problems = _load(Path(path))
     if problems:
@@ -220,7 +220,7 @@ def submit(path: str | Path, root: Path | None = None) -> Path:
 
 def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
     """One ranked row per submission: clean / perturbed success, drop, TE and AFA gains, with CIs."""
-    from .bench.stats import ScoreTable
+    from pvr_gym.bench.stats import ScoreTable
 
     rows = []
     for path, data in submissions:
@@ -260,7 +260,7 @@ def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
 def _latest_verification(path: Path, data: dict[str, Any]) -> dict[str, Any] | None:
     """The latest verification record of the submission at ``path``; a record that cannot be what
     ``pvr-gym leaderboard verify`` wrote (schema, draw, counts) refuses the build with its reason."""
-    from .bench.verification_record import record_problems
+    from pvr_gym.board.verification_record import record_problems
 
     try:
         history = verifications_of(path, path.parent.parent)
@@ -283,7 +283,7 @@ def _verified(row: dict[str, Any]) -> str:
     v = row["verification"]
     if not v:
         return "not verified"
-    from .bench.machine import describe
+    from pvr_gym.bench.machine import describe
 
     m = v["machine"]
     return (
@@ -295,7 +295,7 @@ def _verified(row: dict[str, Any]) -> str:
 def _factor_rows(table, te: str, afa: str | None) -> list[dict[str, Any]]:
     """Per perturbation factor (severities pooled): the TE method's success and retained share, and
     AFA's success and gain over it (paired), recomputed from the records."""
-    from .bench.stats import factor_summary
+    from pvr_gym.bench.stats import factor_summary
 
     out = []
     for factor, f in factor_summary(table).items():
@@ -445,7 +445,7 @@ def render_markdown(
         "",
     ]
     if pairs:
-        from .bench.compare_pvrs import format_pairs
+        from pvr_gym.bench.compare_pvrs import format_pairs
 
         lines += format_pairs(pairs)
     else:
@@ -576,7 +576,7 @@ def load_submissions(root: Path | None = None) -> list[tuple[Path, dict]]:
 def pvr_pairs(submissions: list[tuple[Path, dict]], refuted: Collection[str] = frozenset()) -> list[dict[str, Any]]:
     """Paired PVR differences per suite version (same suite hash); submissions whose file name is in
     ``refuted`` are left out."""
-    from .bench.compare_pvrs import pairs_by_suite
+    from pvr_gym.bench.compare_pvrs import pairs_by_suite
 
     return pairs_by_suite([data for path, data in submissions if path.name not in refuted])
 
@@ -587,8 +587,8 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
     paper = json.loads(data_file("paper_reported.json").read_text())
     submissions = load_submissions(root)
     rows = _rows(submissions)
-    from .bench.forest import forest_svg
-    from .bench.ranking import rankings_by_suite
+    from pvr_gym.bench.forest import forest_svg
+    from pvr_gym.bench.ranking import rankings_by_suite
 
     refuted = {r["file"] for r in rows if _refuted(r)}
     pairs = pvr_pairs(submissions, refuted=refuted)

@@ -11,12 +11,17 @@ from typing import Any
 
 import numpy as np
 
-from .defaults import DEFAULT_PVR
-from .envs.rendering import DEFAULT_RENDER_PROFILE, RENDER_PROFILES
-from .envs.tasks import get_task
-from .wrappers.flare import DEFAULT_HISTORY
-from .wrappers.history import FeatureHistory
-from .wrappers.temporal import DEFAULT_TE_FREQUENCIES, DEFAULT_TE_MODE, DEFAULT_TE_SCALE, check_te_params
+from pvr_gym.defaults import DEFAULT_PVR
+from pvr_gym.envs.rendering import DEFAULT_RENDER_PROFILE, RENDER_PROFILES
+from pvr_gym.envs.tasks import get_task
+from pvr_gym.wrappers.flare import DEFAULT_HISTORY
+from pvr_gym.wrappers.history import FeatureHistory
+from pvr_gym.wrappers.temporal import (
+    DEFAULT_TE_FREQUENCIES,
+    DEFAULT_TE_MODE,
+    DEFAULT_TE_SCALE,
+    check_te_params,
+)
 
 TEMPORAL_MODES = ("none", "te", "flare", "stack")
 RENDER_MODES = ("rgb_array", None)
@@ -118,8 +123,8 @@ class PVREnvConfig:
                 raise TypeError(f"option {field.name!r} must be {want}, got {value!r} ({type(value).__name__})")
 
     def validate(self) -> None:
-        from . import encoders
-        from .envs.pixel_env import CAMERAS
+        from pvr_gym import encoders
+        from pvr_gym.envs.pixel_env import CAMERAS
 
         self._check_types()
         get_task(self.task)
@@ -150,7 +155,7 @@ class PVREnvConfig:
                 raise ValueError(f"history {self.history!r} is out of range: valid 2 .. {MAX_HISTORY} steps")
             FeatureHistory(1, self.history, 1, self.temporal)  # validates history
         _check_device(self.device)
-        from .envs.perturbations import PerturbationSet
+        from pvr_gym.envs.perturbations import PerturbationSet
 
         PerturbationSet(self.perturbation, self.split, self.level, self.perturbation_mode, self.perturbation_seed)
 

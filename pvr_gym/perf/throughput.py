@@ -4,7 +4,7 @@ Rows: physics only; one pixel env (render); the render workers alone (R, frames/
 sub-env in its own process); the encoder alone (E, batched img/s); the naive loop (one env,
 one encoder call per step, as most research code does); and the batched vector pipeline.
 the batched vector pipeline (render every sub-env, then encode); and the overlapped pipeline (two
-groups of sub-envs alternate, one renders while the other is encoded: :mod:`pvr_gym.overlap`).
+groups of sub-envs alternate, one renders while the other is encoded: :mod:`pvr_gym.env.overlap`).
 Where rendering and encoding share the CPU the ceiling is 1 / (1/R + 1/E); where the encoder runs off
 the CPU (a GPU, or ``simulate_encoder_ms``) it is min(R, E), which only the overlapped pipeline can
 approach. The target is >= 80% of the ceiling.
@@ -23,8 +23,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .config import PVREnvConfig
-from .defaults import DEFAULT_PVR, DEFAULT_RENDER_PROFILE
+from pvr_gym.defaults import DEFAULT_PVR, DEFAULT_RENDER_PROFILE
+from pvr_gym.env.config import PVREnvConfig
 
 
 @dataclasses.dataclass
@@ -54,7 +54,7 @@ def _rate(step: Callable[[], int], seconds: float, warmup: int = 2) -> float:
 
 
 def _physics_rate(cfg: PVREnvConfig, seconds: float) -> float:
-    from .envs.pixel_env import MetaWorldPixelEnv
+    from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
 
     env = MetaWorldPixelEnv(**cfg.pixel_kwargs())
     env.reset(seed=0)
@@ -113,7 +113,7 @@ def measure(
 ) -> list[Row]:
     """Measure every row of the throughput table in this process, one after another.
 
-    ``simulate_encoder_ms`` replaces the encoder by a :class:`~pvr_gym.overlap.SimulatedEncoder` that
+    ``simulate_encoder_ms`` replaces the encoder by a :class:`~pvr_gym.env.overlap.SimulatedEncoder` that
     sleeps that many ms per batch of ``num_envs`` frames (no CPU, like an accelerator), so the
     overlapped pipeline can be measured on a CPU machine. ``rows_wanted`` picks the rows.
     ``runtime`` (``auto``, ``torch``, ``onnx``) is the encoder's backbone runtime; None measures the
@@ -121,10 +121,10 @@ def measure(
     """
     from gymnasium.vector import AsyncVectorEnv
 
-    from .envs.pixel_env import MetaWorldPixelEnv
-    from .factory import encoder_for, wrap_features
-    from .overlap import SimulatedEncoder, closed_loop_rate, group_sizes
-    from .vector import PVRVectorEnv, default_context
+    from pvr_gym.env.factory import encoder_for, wrap_features
+    from pvr_gym.env.overlap import SimulatedEncoder, closed_loop_rate, group_sizes
+    from pvr_gym.env.vector import PVRVectorEnv, default_context
+    from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
 
     rows_wanted = ROWS if rows_wanted is None else tuple(rows_wanted)
     unknown = set(rows_wanted) - set(ROWS)
@@ -214,8 +214,8 @@ def measure(
 def _encoder_rows(cfg, real, frames, num_envs: int, seconds: float, both: bool, rows: list[Row], say) -> float:
     """The encoder-alone row(s): the pipeline's runtime, and with ``both`` the other runtime beside it
     (PyTorch eager vs ONNX Runtime, same frames, same batch, one run). Returns the pipeline encoder's img/s."""
-    from . import encoders
-    from .factory import encoder_for
+    from pvr_gym import encoders
+    from pvr_gym.env.factory import encoder_for
 
     spec = encoders.get_spec(cfg.pvr)
     onnx_applies = encoders.resolve_runtime("auto", "cnn", cfg.device, cfg.dtype, spec.frames) == "onnx"
@@ -248,7 +248,7 @@ ROWS = ("physics", "pixel", "render", "encoder", "naive", "batched", "overlapped
 
 
 def _rendered_frames(cfg: PVREnvConfig, n: int) -> np.ndarray:
-    from .envs.pixel_env import MetaWorldPixelEnv
+    from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
 
     env = MetaWorldPixelEnv(**cfg.pixel_kwargs())
     frames = np.stack([env.reset(seed=i)[0]["image"] for i in range(n)])

@@ -1,6 +1,6 @@
 """The one place a PVR observation is assembled: from features, the step since reset and the history.
 
-:class:`ObservationBuilder` is derived from a :class:`~pvr_gym.config.PVREnvConfig` and owns the
+:class:`ObservationBuilder` is derived from a :class:`~pvr_gym.env.config.PVREnvConfig` and owns the
 observation space. The single env (:class:`~pvr_gym.wrappers.PVRObservation`), the batched vector env,
 BC's training data and the causal transformer all build their observations through it, so a policy
 trained on cached features sees exactly what the env gives it at evaluation time.
@@ -26,9 +26,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .config import PVREnvConfig
-from .wrappers.history import FeatureHistory
-from .wrappers.temporal import progress, progress_space, te_space, temporal_encoding
+from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.wrappers.history import FeatureHistory
+from pvr_gym.wrappers.temporal import progress, progress_space, te_space, temporal_encoding
 
 UNBOUNDED_PROPRIO = {"proprio": spaces.Box(-np.inf, np.inf, (4,), np.float32)}
 
@@ -178,7 +178,7 @@ class PVRObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """
 
     def __init__(self, env: gym.Env, config: Mapping[str, Any] | PVREnvConfig, encoder=None):
-        from .encoder_cache import encoder_for
+        from pvr_gym.env.encoder_cache import encoder_for
 
         cfg = config if isinstance(config, PVREnvConfig) else PVREnvConfig.from_kwargs(**config)
         gym.utils.RecordConstructorArgs.__init__(self, config=cfg.to_dict())
@@ -197,7 +197,7 @@ class PVRObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         )
 
     def _features(self, obs: dict[str, np.ndarray], new_episode: bool) -> dict[str, np.ndarray]:
-        from .wrappers.features import encode_images
+        from pvr_gym.wrappers.features import encode_images
 
         images = obs["image"][None]
         if self._frames is not None:

@@ -1,6 +1,6 @@
 """One shared frozen encoder per process and setting: what the env, the vector env and the evaluator use.
 
-Below both :mod:`pvr_gym.factory` and :mod:`pvr_gym.observation` (which each need it), so neither
+Below both :mod:`pvr_gym.env.factory` and :mod:`pvr_gym.env.observation` (which each need it), so neither
 imports the other for it.
 
 Examples:
@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import functools
 
-from .config import PVREnvConfig
+from pvr_gym.env.config import PVREnvConfig
 
 
 @functools.lru_cache(maxsize=4)
 def _cached_encoder(name, device, dtype, weights, allow_custom, runtime="auto", allow_unsafe_pickle=False):
-    from . import encoders
+    from pvr_gym import encoders
 
     return encoders.load(
         name,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .defaults import DEFAULT_RENDER_PROFILE
+from pvr_gym.defaults import DEFAULT_RENDER_PROFILE
 
 
 def _label(img: np.ndarray, text: str) -> np.ndarray:
@@ -21,7 +21,7 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
 
 
 def resolve_tasks(spec: str) -> list[str]:
-    from .envs.tasks import PAPER_TASKS, get_task
+    from pvr_gym.envs.tasks import PAPER_TASKS, get_task
 
     if spec == "all":
         return [t.display_name for t in PAPER_TASKS]
@@ -44,7 +44,7 @@ def make_gallery(
     Row r uses reset seed ``seed + r``, so rows show different starts and perturbation values."""
     import cv2
 
-    from .envs.pixel_env import MetaWorldPixelEnv
+    from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
 
     rows, costs = [], {}
     for row, task in enumerate(tasks):

@@ -43,9 +43,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from ..board_files import sha256_of, verifications_of
-from .machine import CROSS_KIND_FLIP_RATE, FALSE_REFUTATION_RATE, allowed_flips, describe, same_kind
-from .verification_record import draw
+from pvr_gym.bench.machine import (
+    CROSS_KIND_FLIP_RATE,
+    FALSE_REFUTATION_RATE,
+    allowed_flips,
+    describe,
+    same_kind,
+)
+from pvr_gym.board.files import sha256_of, verifications_of
+from pvr_gym.board.verification_record import draw
 
 __all__ = [
     "GitError",
@@ -159,10 +165,10 @@ def _check_provenance(data: dict[str, Any]):
     what is missing."""
     import torch
 
-    from .. import encoders
-    from ..encoders.weights import WeightsNotFoundError
-    from .jobs import load_suite_encoder
-    from .suites import get_suite
+    from pvr_gym import encoders
+    from pvr_gym.bench.jobs import load_suite_encoder
+    from pvr_gym.bench.suites import get_suite
+    from pvr_gym.encoders.weights import WeightsNotFoundError
 
     suite = get_suite(data["suite"]["name"])
     pvr = data["pvr"]["name"]
@@ -204,12 +210,12 @@ def verify(
     ``workdir`` holds the rerun's results folder (default: under ``PVR_GYM_HOME/verify``): an
     interrupted verification resumes, and a second one of the same submission reuses what is done.
     """
-    from ..data.demos import package_versions
-    from ..files import pvr_gym_home
-    from ..leaderboard import validate
-    from .jobs import Job, _record_key, all_records, run_job
-    from .machine import machine_info
-    from .reference import compare
+    from pvr_gym.bench.jobs import Job, _record_key, all_records, run_job
+    from pvr_gym.bench.machine import machine_info
+    from pvr_gym.bench.reference import compare
+    from pvr_gym.board.leaderboard import validate
+    from pvr_gym.data.demos import package_versions
+    from pvr_gym.files import pvr_gym_home
 
     path = Path(path)
     problems = validate(path)
@@ -301,8 +307,8 @@ def verify(
 
 def record(v: Verification, root: Path | None = None) -> Path:
     """Add ``v`` to ``<leaderboard>/verifications/<submission stem>.json`` (a list, oldest first)."""
-    from ..atomic import atomic_write_text
-    from ..board_files import verifications_file
+    from pvr_gym.atomic import atomic_write_text
+    from pvr_gym.board.files import verifications_file
 
     path = verifications_file(Path(v.submission).stem, root)
     history = json.loads(path.read_text()) if path.exists() else []
@@ -356,7 +362,7 @@ def changed_records(since: str, root: Path | None = None) -> set[str]:
     """
     import subprocess
 
-    from ..board_files import ROOT, verifications_dir
+    from pvr_gym.board.files import ROOT, verifications_dir
 
     folder = verifications_dir(root or ROOT)
 
@@ -387,7 +393,7 @@ def recheck(
     same draw), and compare the rerun's outcome with the record's.
 
     A verification record is otherwise only checked for being *possible* (schema, draw, counts:
-    :func:`~pvr_gym.bench.verification_record.record_problems`): a hand-written "identical" with the
+    :func:`~pvr_gym.board.verification_record.record_problems`): a hand-written "identical" with the
     right draw would pass. How the rerun must match depends on where it runs
     (:mod:`~pvr_gym.bench.machine`):
 
@@ -404,8 +410,8 @@ def recheck(
     A record this machine cannot rerun (a GPU submission on a CPU machine, weights not here) comes back
     with ``rerun=None`` and its reason.
     """
-    from ..board_files import ROOT, submissions_dir, verifications_file
-    from ..files import pvr_gym_home
+    from pvr_gym.board.files import ROOT, submissions_dir, verifications_file
+    from pvr_gym.files import pvr_gym_home
 
     root = root or ROOT
     base = Path(workdir) if workdir else pvr_gym_home() / "recheck"

@@ -32,16 +32,16 @@ from gymnasium import spaces
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from .config import PVREnvConfig
-from .envs.pixel_env import make_pixel_env
-from .observation import ObservationBuilder
-from .wrappers.features import encode_images
-from .wrappers.history import FeatureHistory
+from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.env.observation import ObservationBuilder
+from pvr_gym.envs.pixel_env import make_pixel_env
+from pvr_gym.wrappers.features import encode_images
+from pvr_gym.wrappers.history import FeatureHistory
 
 
 class FeaturePipeline:
     """Batched encoding for the vector envs: frames -> features, then the shared
-    :class:`~pvr_gym.observation.ObservationBuilder` (the single env's, with ``num_envs`` streams).
+    :class:`~pvr_gym.env.observation.ObservationBuilder` (the single env's, with ``num_envs`` streams).
 
     Video PVRs keep each sub-env's last T frames here.
     """
@@ -255,7 +255,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         encoder=None,
         render_devices: str | list[int] | None = None,
     ):
-        from .encoder_cache import encoder_for
+        from pvr_gym.env.encoder_cache import encoder_for
 
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -331,7 +331,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
 
     def step_async(self, actions) -> None:
         """Send the actions to the render workers and return at once (they step and render while the
-        caller does something else, e.g. encodes another group: see :mod:`pvr_gym.overlap`)."""
+        caller does something else, e.g. encodes another group: see :mod:`pvr_gym.env.overlap`)."""
         self.pixel_envs.step_async(actions)
 
     def step_wait(self):

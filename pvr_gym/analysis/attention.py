@@ -28,7 +28,7 @@ class AttentionRollout:
 
 
 def _afa_extractor(policy):
-    from .baselines.heads import AFAExtractor
+    from pvr_gym.baselines.heads import AFAExtractor
 
     for name in ("pi_features_extractor", "features_extractor"):
         ext = getattr(policy, name, None)
@@ -39,8 +39,8 @@ def _afa_extractor(policy):
 
 def rollout_attention(policy, env_cfg, episode_seed: int, n_frames: int = 6) -> AttentionRollout:
     """One deterministic episode of ``policy`` in the env ``env_cfg`` describes; ``n_frames`` evenly spaced steps."""
-    from .envs.pixel_env import MetaWorldPixelEnv
-    from .factory import encoder_for, wrap_features
+    from pvr_gym.env.factory import encoder_for, wrap_features
+    from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
 
     extractor = _afa_extractor(policy)
     if extractor is None:
@@ -81,8 +81,8 @@ def attention_maps(
     """Clean (and, if ``perturbation``, perturbed) rollouts of the saved policy in ``policy_dir``."""
     import warnings
 
-    from .baselines import load_policy
-    from .baselines.bc import scene_mismatch
+    from pvr_gym.baselines import load_policy
+    from pvr_gym.baselines.bc import scene_mismatch
 
     policy, train_cfg, meta = load_policy(policy_dir)
     if train_cfg.head != "afa":

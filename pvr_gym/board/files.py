@@ -1,6 +1,6 @@
 """Where the leaderboard's files are: a checkout's ``leaderboard/``, else the copy an installed wheel ships.
 
-A leaf module (standard library only), so the board (:mod:`pvr_gym.leaderboard`), the verifier and the
+A leaf module (standard library only), so the board (:mod:`pvr_gym.board.leaderboard`), the verifier and the
 reference check (:mod:`pvr_gym.bench`) all read the same places without importing one another.
 The wheel ships the schema, the paper's numbers and the committed submissions (the references of
 ``pvr-gym bench --check``) as ``pvr_gym.leaderboard_data``.
@@ -16,11 +16,11 @@ import json
 from pathlib import Path
 from typing import Any
 
-from .bench.markdown import md_cell  # noqa: F401  (the board escapes with it)
-from .files import sha256_stream
+from pvr_gym.bench.markdown import md_cell  # noqa: F401  (the board escapes with it)
+from pvr_gym.files import sha256_stream
 
-ROOT = Path(__file__).resolve().parents[1] / "leaderboard"  # a checkout: the board and its submissions
-PACKAGED = Path(__file__).resolve().parent / "leaderboard_data"  # an installed wheel's copy
+ROOT = Path(__file__).resolve().parents[2] / "leaderboard"  # a checkout: the board and its submissions
+PACKAGED = Path(__file__).resolve().parents[1] / "leaderboard_data"  # an installed wheel's copy
 
 
 def data_file(name: str) -> Path:

@@ -40,7 +40,7 @@ def _gl_checks(render_profiles: tuple[str, ...], size: int, frames: int) -> list
             ),
         )
     ]
-    from .envs.pixel_env import MetaWorldPixelEnv
+    from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
 
     for i, profile in enumerate(render_profiles):
         try:
@@ -106,7 +106,7 @@ def _cpu_bf16() -> str:
 
 
 def _omp_check() -> Check:
-    from . import omp
+    from pvr_gym.perf import omp
 
     policy = os.environ.get("OMP_WAIT_POLICY", "?")
     if omp.torch_was_loaded_first:
@@ -167,8 +167,8 @@ def _torch_checks() -> list[Check]:
 
 
 def _weights_checks(verify: bool) -> list[Check]:
-    from . import encoders
-    from .encoders import weights
+    from pvr_gym import encoders
+    from pvr_gym.encoders import weights
 
     out = []
     present, missing = [], []

@@ -1,0 +1,2 @@
+"""Analysis of PVRs and policies: the temporal-entanglement probe, probe-vs-success, attention strips,
+render galleries."""
