@@ -60,6 +60,8 @@ class TrainConfig:
     seed: int = 0
     standardize: bool = False  # per-dimension input standardisation (measured worse than the LayerNorm)
     val_fraction: float = 0.1  # demo episodes held out for the validation loss (at least 1 of >= 5)
+    weight_decay: float = 0.0  # Adam's L2 penalty (0: none, the default recipe)
+    early_stop: bool = False  # keep the weights with the lowest held-out MSE (checked every 100 batches)
 
     def validate(self) -> None:
         get_head(self.head)
@@ -69,6 +71,10 @@ class TrainConfig:
             raise ValueError(f"unknown temporal mode {self.temporal!r}; valid: {', '.join(TEMPORAL_MODES)}")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
+        if not 0.0 <= self.weight_decay < 1.0:
+            raise ValueError(f"weight_decay must be in [0, 1), got {self.weight_decay!r}")
+        if self.early_stop and not self.val_fraction:
+            raise ValueError("early_stop needs held-out demos: set val_fraction > 0")
 
     def env_kwargs(self) -> dict[str, Any]:
         """The ``gym.make`` options whose observation matches this training config."""
@@ -268,13 +274,25 @@ def train_bc(
         optimizer_kwargs={"lr": cfg.lr},
         device=device,
     )
+    if cfg.weight_decay:
+        # Adam's L2 term (added to the gradient). imitation refuses `weight_decay` in optimizer_kwargs and
+        # puts its own `l2_weight` in the loss calculator, which the MSE loss below replaces.
+        for group in trainer.optimizer.param_groups:
+            group["weight_decay"] = cfg.weight_decay
     if cfg.loss == "mse":
         trainer.loss_calculator = MSELossCalculator()
     losses: list[float] = []
 
+    best: dict[str, Any] = {}
+
     def held_out(i: int) -> None:
-        if on_val is not None and val is not None and (i == 1 or i % val_every == 0):
-            on_val(i, action_mse(policy, val, device))
+        watching = on_val is not None or cfg.early_stop
+        if watching and val is not None and (i == 1 or i % val_every == 0):
+            mse = action_mse(policy, val, device)
+            if on_val is not None:
+                on_val(i, mse)
+            if cfg.early_stop and mse < best.get("mse", float("inf")):
+                best.update(mse=mse, batch=i, state={k: v.detach().clone() for k, v in policy.state_dict().items()})
 
     trainer.loss_calculator = _Recording(trainer.loss_calculator, losses, on_batch, held_out)
     start = time.perf_counter()
@@ -283,6 +301,12 @@ def train_bc(
         trainer.train(n_batches=cfg.n_batches, progress_bar=progress is not None, log_interval=10**9)
     seconds = time.perf_counter() - start
     policy = trainer.policy
+    if cfg.early_stop and best and val is not None:
+        # The checks ran on the weights each checked batch was computed with; the final weights count too.
+        if action_mse(policy, val, device) > best["mse"]:
+            policy.load_state_dict(best["state"])
+        else:
+            best["batch"] = cfg.n_batches
     return policy, {
         "train_seconds": seconds,
         "transitions": len(data),
@@ -293,6 +317,7 @@ def train_bc(
         "loss_last": float(np.mean(losses[-20:])),
         "train_loss": action_mse(policy, data, device),
         "val_loss": action_mse(policy, val, device) if val is not None else None,
+        **({"early_stop_batch": best.get("batch")} if cfg.early_stop else {}),
     }
 
 

@@ -175,6 +175,7 @@ class AFAExtractor(BaseFeaturesExtractor):
         num_heads: int = 4,
         num_queries: int = 1,
         implementation: str = "fast",
+        dropout: float = 0.0,
     ):
         if implementation not in AFA_IMPLEMENTATIONS:
             raise ValueError(f"unknown AFA implementation {implementation!r}; valid: {', '.join(AFA_IMPLEMENTATIONS)}")
@@ -185,6 +186,10 @@ class AFAExtractor(BaseFeaturesExtractor):
         self.standardize = InputStandardizer(observation_space)
         self.afa = AttentiveFeatureAggregation(token_dim, embed_dim, num_heads, num_queries)
         self.implementation = implementation
+        if not 0.0 <= dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {dropout!r}")
+        # Dropout on the pooled vector (not on the attention weights: the fast form needs them to sum to 1).
+        self.dropout = nn.Dropout(dropout) if dropout else nn.Identity()
         self.norm = nn.LayerNorm(dim)
 
     @property
@@ -194,7 +199,7 @@ class AFAExtractor(BaseFeaturesExtractor):
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         obs = self.standardize(obs)
         aggregate = self.afa if self.implementation == "fast" else self.afa.reference_forward
-        return self.norm(torch.cat([aggregate(obs["tokens"]), *_side(obs)], dim=-1))
+        return self.norm(torch.cat([self.dropout(aggregate(obs["tokens"])), *_side(obs)], dim=-1))
 
 
 class SpatialSoftmax(nn.Module):

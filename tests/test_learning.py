@@ -283,6 +283,53 @@ def test_bc_reports_train_and_validation_loss_on_held_out_episodes():
     assert none_held["val_loss"] is None and none_held["transitions"] == 10 * 40
 
 
+def test_early_stop_keeps_the_weights_with_the_lowest_held_out_loss_and_weight_decay_changes_the_fit():
+    demos, cache = _fake_data(n_eps=10)
+    cfg = TrainConfig(head="global", n_batches=400, batch_size=64, lr=1e-3, net_arch=(64, 64))
+    seen: list[tuple[int, float]] = []
+    _, plain = train_bc(demos, cache, cfg, on_val=lambda i, mse: seen.append((i, mse)))
+    stopped_policy, stopped = train_bc(demos, cache, dataclasses.replace(cfg, early_stop=True))
+    seen.append((cfg.n_batches, plain["val_loss"]))  # the final weights are a candidate too
+    best_batch, best_mse = min(seen, key=lambda x: x[1])
+    # Same seed, same batches: the early-stopped fit is the plain one, rewound to its best checkpoint.
+    assert stopped["early_stop_batch"] == best_batch
+    assert stopped["val_loss"] == pytest.approx(best_mse, rel=1e-6) and stopped["val_loss"] <= plain["val_loss"]
+    # A recipe whose held-out loss rises again: stopping rewinds it.
+    over = dataclasses.replace(cfg, n_batches=1500, lr=3e-3)
+    seen.clear()
+    _, long = train_bc(demos, cache, over, on_val=lambda i, mse: seen.append((i, mse)))
+    _, long_stopped = train_bc(demos, cache, dataclasses.replace(over, early_stop=True))
+    assert long_stopped["val_loss"] <= long["val_loss"] and long_stopped["val_loss"] == pytest.approx(
+        min([m for _, m in seen] + [long["val_loss"]]), rel=1e-6
+    )
+    decayed = train_bc(demos, cache, dataclasses.replace(cfg, weight_decay=1e-2))[1]
+    assert decayed["train_loss"] != plain["train_loss"]
+    with pytest.raises(ValueError, match="early_stop needs held-out demos"):
+        TrainConfig(early_stop=True, val_fraction=0.0).validate()
+
+
+def test_afa_dropout_acts_in_training_only_and_zero_is_the_plain_head():
+    import gymnasium as gym
+
+    from pvr_gym.baselines.heads import AFAExtractor
+
+    space = gym.spaces.Dict(
+        {"tokens": gym.spaces.Box(-1, 1, (9, 16), np.float32), "proprio": gym.spaces.Box(-1, 1, (4,), np.float32)}
+    )
+    obs = {k: torch.as_tensor(v.sample()[None]) for k, v in space.spaces.items()}
+    torch.manual_seed(0)
+    plain = AFAExtractor(space, embed_dim=32, num_heads=4)
+    torch.manual_seed(0)
+    dropped = AFAExtractor(space, embed_dim=32, num_heads=4, dropout=0.5)
+    assert plain.state_dict().keys() == dropped.state_dict().keys()  # dropout adds no parameters
+    plain.eval(), dropped.eval()
+    assert torch.equal(plain(obs), dropped(obs))  # off at evaluation
+    dropped.train()
+    assert not torch.equal(plain(obs), dropped(obs))
+    with pytest.raises(ValueError, match="dropout must be in"):
+        AFAExtractor(space, dropout=1.0)
+
+
 def test_standardization_is_stored_in_the_policy_and_applied_in_predict(tmp_path):
     from pvr_gym.baselines.heads import InputStandardizer
 
