@@ -87,3 +87,23 @@ def test_flare_env_first_obs_has_zero_deltas():
 def test_bad_options_fail_at_once_with_choices(kwargs, exc, match):
     with pytest.raises(exc, match=match):
         gym.make("PVR-BinPicking-TE-v0", **kwargs)
+
+
+def test_the_pvr_features_wrapper_gives_the_envs_own_features():
+    """``PVRFeatures`` over a bare pixel env and the ``PVR-*`` env share one frames -> features step."""
+    from pvr_gym.env.encoder_cache import encoder_for
+    from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
+    from pvr_gym.wrappers import PVRFeatures
+
+    env = gym.make("PVR-DrawerOpen-v0", tokens=True, **FAST)
+    cfg = env.get_wrapper_attr("cfg")
+    wrapped = PVRFeatures(MetaWorldPixelEnv(**cfg.pixel_kwargs()), encoder_for(cfg), tokens=True)
+    pairs = [(env.reset(seed=3)[0], wrapped.reset(seed=3)[0])]
+    action = np.full(4, 0.3, np.float32)
+    pairs += [(env.step(action)[0], wrapped.step(action)[0]) for _ in range(2)]
+    for ref, obs in pairs:
+        assert set(obs) == {"pvr", "tokens", "proprio"} and wrapped.observation_space.contains(obs)
+        for key in obs:
+            np.testing.assert_array_equal(obs[key], ref[key])
+    env.close()
+    wrapped.close()

@@ -27,6 +27,7 @@ import numpy as np
 from gymnasium import spaces
 
 from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.env.frames import FrameEncoder
 from pvr_gym.wrappers.history import FeatureHistory
 from pvr_gym.wrappers.temporal import progress, progress_space, te_space, temporal_encoding
 
@@ -191,21 +192,11 @@ class PVRObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.builder = ObservationBuilder.for_encoder(cfg, self.encoder, space.spaces)
         self.observation_space = self.builder.observation_space
         self._stream = self.builder.stream(1)
-        frame_shape = space["image"].shape
-        self._frames = (
-            FeatureHistory(1, self.encoder.frames, frame_shape, "stack", np.uint8) if self.encoder.is_video else None
-        )
+        self._frames = FrameEncoder(self.encoder, cfg.tokens, 1, space["image"].shape)
 
     def _features(self, obs: dict[str, np.ndarray], new_episode: bool) -> dict[str, np.ndarray]:
-        from pvr_gym.wrappers.features import encode_images
-
-        images = obs["image"][None]
-        if self._frames is not None:
-            (self._frames.reset if new_episode else self._frames.push)(images)
-            images = self._frames.window()
-        feats = encode_images(self.encoder, images, self.cfg.tokens)
-        feats.update({k: np.asarray(v)[None] for k, v in obs.items() if k != "image"})
-        return feats
+        batch = {k: np.asarray(v)[None] for k, v in obs.items()}
+        return self._frames.features(batch, reset_mask=np.array([new_episode]))
 
     def _observe(self, feats: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return {k: v[0] for k, v in self._stream.observe(feats).items()}

@@ -33,91 +33,26 @@ from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.env.frames import FrameEncoder, encode_images
 from pvr_gym.env.observation import ObservationBuilder
 from pvr_gym.envs.pixel_env import make_pixel_env
-from pvr_gym.wrappers.features import encode_images
-from pvr_gym.wrappers.history import FeatureHistory
 
 
-class FeaturePipeline:
-    """Batched encoding for the vector envs: frames -> features, then the shared
-    :class:`~pvr_gym.env.observation.ObservationBuilder` (the single env's, with ``num_envs`` streams).
-
-    Video PVRs keep each sub-env's last T frames here.
-    """
+class FeaturePipeline(FrameEncoder):
+    """Batched encoding for the vector envs: frames -> features (:class:`~pvr_gym.env.frames.FrameEncoder`),
+    then the shared :class:`~pvr_gym.env.observation.ObservationBuilder` (the single env's, with
+    ``num_envs`` streams)."""
 
     def __init__(self, cfg: PVREnvConfig, encoder, num_envs: int, pixel_space: spaces.Dict):
+        super().__init__(encoder, cfg.tokens, num_envs, pixel_space["image"].shape)
         self.cfg = cfg
-        self.encoder = encoder
-        self.num_envs = num_envs
         self.builder = ObservationBuilder.for_encoder(cfg, encoder, pixel_space.spaces)
         self.stream = self.builder.stream(num_envs)
         self.single_observation_space = self.builder.observation_space
-        frame_shape = pixel_space["image"].shape
-        self.frames = (
-            FeatureHistory(num_envs, encoder.frames, frame_shape, "stack", np.uint8) if encoder.is_video else None
-        )
 
     @property
     def t(self) -> np.ndarray:
         return self.stream.t
-
-    def features(self, pixel_obs: dict[str, np.ndarray], reset_mask: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """Encode a batch of frames. Video PVRs first update each env's frame window: refilled where
-        ``reset_mask`` is set (all envs if None), the new frame appended elsewhere."""
-        images = pixel_obs["image"]
-        if self.frames is not None:
-            reset = np.ones(self.num_envs, bool) if reset_mask is None else reset_mask
-            self.frames.reset(images, reset)
-            self.frames.push(images, ~reset)
-            images = self.frames.window()
-        feats = encode_images(self.encoder, images, self.cfg.tokens)
-        for key, value in pixel_obs.items():
-            if key != "image":
-                feats[key] = np.array(value, copy=True)
-        return feats
-
-    def features_rows(
-        self, pixel_obs: dict[str, np.ndarray], rows: np.ndarray, previous: dict[str, np.ndarray]
-    ) -> dict[str, np.ndarray]:
-        """Like :meth:`features`, but encode only ``rows`` (a partial reset: their windows are refilled
-        for a video PVR); the other rows are ``previous`` (their frames and windows did not change)."""
-        if self.frames is not None:
-            self.frames.reset(pixel_obs["image"], rows)
-        # A lone restarted row stays a batch of one, as the committed records were made.
-        return self._encode_rows(pixel_obs, rows, previous, pair_lone_row=False)
-
-    def features_active(
-        self, pixel_obs: dict[str, np.ndarray], active: np.ndarray, reset: np.ndarray, previous: dict[str, np.ndarray]
-    ) -> dict[str, np.ndarray]:
-        """Like :meth:`features`, but encode only the ``active`` rows (the others are parked: their
-        frames did not change and their rows stay ``previous``); ``reset`` rows start a new window.
-
-        A lone active row is encoded as a pair: the CPU convolutions pick another kernel for a batch
-        of one, and a sub-env's features must not depend on how many others are still running (rows
-        of batches of two or more are bitwise those of the full batch)."""
-        if self.frames is not None:
-            self.frames.reset(pixel_obs["image"], active & reset)
-            self.frames.push(pixel_obs["image"], active & ~reset)
-        return self._encode_rows(pixel_obs, active, previous, pair_lone_row=True)
-
-    def _encode_rows(
-        self, pixel_obs: dict[str, np.ndarray], rows: np.ndarray, previous: dict[str, np.ndarray], pair_lone_row: bool
-    ) -> dict[str, np.ndarray]:
-        """``previous`` with ``rows`` re-encoded from this step's frames (or windows) and every
-        non-image key taken from ``pixel_obs``."""
-        feats = {k: v.copy() for k, v in previous.items()}
-        images = pixel_obs["image"] if self.frames is None else self.frames.window()
-        idx = np.flatnonzero(rows)
-        if len(idx):
-            pick = np.repeat(idx, 2) if pair_lone_row and len(idx) == 1 else idx
-            fresh = encode_images(self.encoder, images[pick], self.cfg.tokens)
-            for key, value in fresh.items():
-                feats[key][idx] = value[: len(idx)]
-        for key, value in pixel_obs.items():
-            if key != "image":
-                feats[key] = np.array(value, copy=True)
-        return feats
 
     def features_same_step(
         self, pixel_obs: dict[str, np.ndarray], final_pixels: dict[str, np.ndarray], done: np.ndarray

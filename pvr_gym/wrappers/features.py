@@ -7,7 +7,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..encoders import PVREncoder
-from .history import FeatureHistory
+from ..env.frames import FrameEncoder, encode_images  # noqa: F401  (encode_images: re-exported)
 
 
 def feature_spaces(encoder: PVREncoder, tokens: bool) -> dict[str, spaces.Box]:
@@ -16,16 +16,6 @@ def feature_spaces(encoder: PVREncoder, tokens: bool) -> dict[str, spaces.Box]:
     if tokens:
         out["tokens"] = spaces.Box(-np.inf, np.inf, (encoder.num_tokens, encoder.token_dim), np.float32)
     return out
-
-
-def encode_images(encoder: PVREncoder, images: np.ndarray, tokens: bool) -> dict[str, np.ndarray]:
-    """Encode ``[B, H, W, 3]`` uint8 frames (clips ``[B, T, H, W, 3]`` for video PVRs) in one batched
-    forward; float32 numpy outputs."""
-    out = encoder(images, tokens=tokens)
-    feats = {"pvr": out.global_.cpu().numpy()}
-    if tokens:
-        feats["tokens"] = out.tokens.cpu().numpy()
-    return feats
 
 
 class PVRFeatures(gym.Wrapper):
@@ -51,24 +41,21 @@ class PVRFeatures(gym.Wrapper):
         new = {k: v for k, v in env.observation_space.spaces.items() if keep_image or k != "image"}
         new.update(feature_spaces(encoder, tokens))
         self.observation_space = spaces.Dict(new)
-        frame_shape = env.observation_space["image"].shape
-        self._frames = FeatureHistory(1, encoder.frames, frame_shape, "stack", np.uint8) if encoder.is_video else None
+        self._encode = FrameEncoder(encoder, tokens, 1, env.observation_space["image"].shape)
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
-        if self._frames is not None:
-            self._frames.reset(obs["image"][None])
-        return self.observation(obs), info
+        return self._observation(obs, new_episode=True), info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        if self._frames is not None:
-            self._frames.push(obs["image"][None])
-        return self.observation(obs), reward, terminated, truncated, info
+        return self._observation(obs, new_episode=False), reward, terminated, truncated, info
 
-    def observation(self, observation):
-        batch = self._frames.window() if self._frames is not None else observation["image"][None]
-        feats = encode_images(self.encoder, batch, self.tokens)
-        obs = {k: v for k, v in observation.items() if self.keep_image or k != "image"}
-        obs.update({k: v[0] for k, v in feats.items()})
-        return obs
+    def _observation(self, observation, new_episode: bool):
+        batch = {k: np.asarray(v)[None] for k, v in observation.items()}
+        feats = self._encode.features(batch, reset_mask=np.array([new_episode]))
+        if self.keep_image:
+            feats["image"] = batch["image"]
+        else:
+            feats.pop("image", None)
+        return {k: v[0] for k, v in feats.items()}
