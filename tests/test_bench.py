@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import shutil
+import subprocess
 
 import numpy as np
 import pytest
@@ -512,6 +513,10 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     from pvr_gym.board.files import sha256_of
     from pvr_gym.board.verify import recheck
 
+    git = shutil.which("git")
+    if git:  # CI's view: the board as last landed, then a commit that adds the hand-written record
+        for args in (["init", "-q"], ["add", "."], ["-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "b"]):
+            subprocess.run([git, "-C", str(board), *args], check=True, capture_output=True)
     hand = dataclasses.replace(v, submission=paths[1].name, submission_sha256=sha256_of(paths[1]))
     record(hand, root=board)
     leaderboard.build(root=board)
@@ -530,6 +535,11 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     assert str(victim["episode_seed"]) in bad.format()
     assert main(["leaderboard", "build", "--check", "--recheck", "--board", str(board), "--workdir", str(checks)]) == 1
     assert "CONTRADICTS THE RECORD" in capsys.readouterr().out
+    if git:  # what .ci/run does: rerun only the records changed since the last landed commit
+        since = ["leaderboard", "build", "--check", "--recheck", "--since", "HEAD", "--board", str(board)]
+        assert main([*since, "--workdir", str(checks)]) == 1
+        out = capsys.readouterr().out
+        assert "CONTRADICTS THE RECORD" in out and "1 verification record(s)" in out and paths[0].name not in out
 
     other = json.loads(json.dumps(genuine))
     other["pvr"]["weights_sha256"] = "c" * 64
