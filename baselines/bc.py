@@ -27,12 +27,10 @@ import numpy as np
 import torch
 
 from pvr_gym.atomic import atomic_write_text
-from pvr_gym.env.config import TEMPORAL_MODES, PVREnvConfig
+from pvr_gym.env.config import TEMPORAL_MODES, ObservationFields, PVREnvConfig
 from pvr_gym.env.observation import ObservationBuilder
 
 from .heads import get_head, needs_tokens
-
-_ENV_DEFAULTS = PVREnvConfig()
 
 LOSSES = ("mse", "nll")
 POLICY_FILE = "policy.json"  # a policy folder's configs; written last, so its presence means complete
@@ -40,16 +38,10 @@ TOKENS_IN_RAM_BYTES = 2 << 30  # above this, training reads tokens from the memo
 
 
 @dataclasses.dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(ObservationFields):
     """BC settings. ``temporal``/``te_*``/``progress``/``history`` must match the evaluation env."""
 
     head: str = "global"
-    temporal: str = "none"
-    te_frequencies: int = _ENV_DEFAULTS.te_frequencies
-    te_scale: float = _ENV_DEFAULTS.te_scale
-    te_mode: str = _ENV_DEFAULTS.te_mode
-    progress: bool = False
-    history: int = _ENV_DEFAULTS.history
     horizon: int = 175
     loss: str = "mse"
     lr: float = 1e-4
@@ -78,16 +70,7 @@ class TrainConfig:
 
     def env_kwargs(self) -> dict[str, Any]:
         """The ``gym.make`` options whose observation matches this training config."""
-        return dict(
-            temporal=self.temporal,
-            tokens=needs_tokens(self.head),
-            te_frequencies=self.te_frequencies,
-            te_scale=self.te_scale,
-            te_mode=self.te_mode,
-            progress=self.progress,
-            history=self.history,
-            horizon=self.horizon,
-        )
+        return {**self.observation_kwargs(), "tokens": needs_tokens(self.head), "horizon": self.horizon}
 
     def env_config(self, **options: Any) -> PVREnvConfig:
         """The env config whose observation matches this training config (``options``: task, pvr, ...)."""

@@ -33,23 +33,16 @@ import torch.nn.functional as F
 from torch import nn
 
 from pvr_gym.atomic import atomic_path, atomic_write_text
-from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.env.config import ObservationFields, PVREnvConfig
 
 from .bc import POLICY_FILE, TrainConfig, episode_observations, split_episodes
 
 OBS_KEYS = ("pvr", "proprio", "te", "progress")
 
 
-_ENV_DEFAULTS = PVREnvConfig()
-
-
 @dataclasses.dataclass(frozen=True)
-class CTConfig:
-    temporal: str = "te"
-    te_frequencies: int = _ENV_DEFAULTS.te_frequencies
-    te_scale: float = _ENV_DEFAULTS.te_scale
-    te_mode: str = _ENV_DEFAULTS.te_mode
-    progress: bool = False
+class CTConfig(ObservationFields):
+    temporal: str = "te"  # the observation fields are ObservationFields' (the env's); this default differs
     horizon: int = 175
     context: int = 12
     chunk: int = 12
@@ -63,14 +56,7 @@ class CTConfig:
     seed: int = 0
 
     def obs_config(self, horizon: int | None = None) -> TrainConfig:
-        return TrainConfig(
-            temporal=self.temporal,
-            te_frequencies=self.te_frequencies,
-            te_scale=self.te_scale,
-            te_mode=self.te_mode,
-            progress=self.progress,
-            horizon=horizon or self.horizon,
-        )
+        return TrainConfig(**self.observation_kwargs(), horizon=horizon or self.horizon)
 
     def env_kwargs(self, horizon: int | None = None) -> dict:
         return self.obs_config(horizon).env_kwargs() | {"tokens": False}

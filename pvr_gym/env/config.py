@@ -32,7 +32,31 @@ MAX_HISTORY = 64  # FLARE / stack windows: the paper's is 3; 64 x 1280 floats pe
 
 
 @dataclasses.dataclass(frozen=True)
-class PVREnvConfig:
+class ObservationFields:
+    """The observation's time inputs, declared once: the env config, BC's :class:`~pvr_gym.baselines.TrainConfig`
+    and the causal transformer's ``CTConfig`` inherit them, so a policy's recorded fields are the env's.
+
+    Attributes:
+        temporal: ``none``, ``te`` (temporal encoding), ``flare`` or ``stack`` (feature history).
+        te_frequencies, te_scale, te_mode: TE's T, s and formula reading.
+        progress: add ``progress`` = t / horizon (with ``temporal="te"`` or alone).
+        history: window length for ``flare`` / ``stack``.
+    """
+
+    temporal: str = "none"
+    te_frequencies: int = DEFAULT_TE_FREQUENCIES
+    te_scale: float = DEFAULT_TE_SCALE
+    te_mode: str = DEFAULT_TE_MODE
+    progress: bool = False
+    history: int = DEFAULT_HISTORY
+
+    def observation_kwargs(self) -> dict[str, Any]:
+        """These fields as ``gym.make`` options."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(ObservationFields)}
+
+
+@dataclasses.dataclass(frozen=True)
+class PVREnvConfig(ObservationFields):
     """Options of a PVR env (all are keyword overrides at ``gym.make``).
 
     Attributes:
@@ -58,7 +82,6 @@ class PVREnvConfig:
     """
 
     task: str = "BinPicking"
-    temporal: str = "none"
     pvr: str = DEFAULT_PVR
     pvr_weights: str | None = None
     allow_custom_weights: bool = False
@@ -72,11 +95,6 @@ class PVREnvConfig:
     horizon: int | None = None
     render_profile: str = DEFAULT_RENDER_PROFILE
     terminate_on_success: bool = False
-    te_frequencies: int = DEFAULT_TE_FREQUENCIES
-    te_scale: float = DEFAULT_TE_SCALE
-    te_mode: str = DEFAULT_TE_MODE
-    progress: bool = False
-    history: int = DEFAULT_HISTORY
     perturbation: str | None = None
     split: str = "eval"
     level: str = "medium"
@@ -87,7 +105,8 @@ class PVREnvConfig:
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> PVREnvConfig:
         """Build and validate; an unknown option or value fails at once, listing the valid ones."""
-        names = [f.name for f in dataclasses.fields(cls)]
+        first = ("task", "temporal", "pvr")  # the options people set most, listed first in errors
+        names = [*first, *(f.name for f in dataclasses.fields(cls) if f.name not in first)]
         unknown = sorted(set(kwargs) - set(names))
         if unknown:
             raise TypeError(
