@@ -50,3 +50,15 @@ def test_env_options_have_machine_bounds(kwargs, message):
 
     with pytest.raises(ValueError, match=message):
         gym.make("PVR-BinPicking-FLARE-v0", **kwargs)
+
+
+def test_a_closed_pipe_ends_the_cli_quietly():
+    """`pvr-gym envs | true` (a reader that leaves at once, like `head`): no BrokenPipeError traceback."""
+    import shlex
+    import subprocess
+    import sys
+
+    cli = f"{shlex.quote(sys.executable)} -c 'import sys; from pvr_gym.cli import main; sys.exit(main())'"
+    for _ in range(3):  # the reader wins the race most times; any traceback fails
+        done = subprocess.run(["sh", "-c", f"{cli} envs | true"], capture_output=True, text=True, timeout=120)
+        assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr, done.stderr

@@ -40,6 +40,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         code = args.func(args)
+        sys.stdout.flush()  # a reader that left shows here, inside the handler, not at interpreter exit
+    except BrokenPipeError:
+        # `pvr-gym ... | head`: the reader left. Point stdout at /dev/null so the interpreter's final flush
+        # does not raise again, and end quietly with the shell's status for SIGPIPE.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except (ValueError, TypeError, FileNotFoundError, KeyError, ImportError, RuntimeError) as exc:
         # Bad input: say what was wrong and what is valid, without a traceback (PVR_GYM_DEBUG=1 shows it).
         if os.environ.get("PVR_GYM_DEBUG"):
