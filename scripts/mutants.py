@@ -212,7 +212,7 @@ MUTANTS = [
     Mutant(
         "verify-tolerant-on-own-kind",
         "pvr_gym/board/verify.py",
-        "    if same_kind(submitted_on, here) and not version_differences:",
+        "    if own_kind and not version_differences:",
         "    if False:",
         ("tests/test_machine_kind.py::test_judge_is_exact_on_the_submissions_kind_and_sized_elsewhere",),
         "a rerun on the submission's own machine kind that differs is called within tolerance",

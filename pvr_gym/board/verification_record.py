@@ -42,6 +42,18 @@ def draw(records: list[dict[str, Any]], jobs: int, episodes: int, seed: int) -> 
     return out
 
 
+def success_flips(differing: list[Any]) -> int:
+    """How many differing episodes flipped success (a step count that moved is not a flip); entries that
+    are not ``{"submitted": {...}, "rerun": {...}}`` count as none (a malformed record is refused elsewhere)."""
+    return sum(
+        isinstance(d, dict)
+        and isinstance(d.get("submitted"), dict)
+        and isinstance(d.get("rerun"), dict)
+        and bool(d["submitted"].get("success")) != bool(d["rerun"].get("success"))
+        for d in differing
+    )
+
+
 _RECORD_FIELDS: dict[str, type | tuple[type, ...]] = {
     "submission": str,
     "submission_sha256": str,
@@ -92,13 +104,7 @@ def record_problems(v: Any, submission: dict[str, Any]) -> list[str]:
     if v["verdict"] == "within tolerance":
         from pvr_gym.bench.machine import allowed_flips
 
-        flips = sum(
-            isinstance(d, dict)
-            and isinstance(d.get("submitted"), dict)
-            and isinstance(d.get("rerun"), dict)
-            and bool(d["submitted"].get("success")) != bool(d["rerun"].get("success"))
-            for d in v["differing"]
-        )
+        flips = success_flips(v["differing"])
         if flips > allowed_flips(v["episodes"]):
             return [
                 f"verdict 'within tolerance' with {flips} success flips of {v['episodes']} episodes: the tolerance "

@@ -51,7 +51,7 @@ from pvr_gym.bench.machine import (
     same_kind,
 )
 from pvr_gym.board.files import sha256_of, verifications_of
-from pvr_gym.board.verification_record import draw
+from pvr_gym.board.verification_record import draw, success_flips
 
 __all__ = [
     "GitError",
@@ -144,14 +144,15 @@ def judge(
     """
     if identical == episodes:
         return "identical", "every drawn episode identical"
-    if same_kind(submitted_on, here) and not version_differences:
+    own_kind = same_kind(submitted_on, here)
+    if own_kind and not version_differences:
         return "refuted", (
             f"same machine kind ({describe(here)}) and package versions as the submission: the benchmark is "
             "deterministic there, so every drawn episode must be identical"
         )
-    flips = sum(bool(d["submitted"]["success"]) != bool(d["rerun"]["success"]) for d in differing)
+    flips = success_flips(differing)
     allowed = allowed_flips(episodes)
-    why = "another machine kind" if not same_kind(submitted_on, here) else "other package versions"
+    why = "other package versions" if own_kind else "another machine kind"
     rule = (
         f"{why} than the submission's ({describe(submitted_on)} -> {describe(here)}): at most {allowed} of "
         f"{episodes} success flips (P <= {FALSE_REFUTATION_RATE:.0%} for an honest run at the measured "
