@@ -28,7 +28,7 @@ def main() -> None:
     args = parser.parse_args()
     folder = Path(args.folder)
     meta = json.loads((folder / "meta.json").read_text())
-    suite = get_suite(meta["suite"]["name"])
+    suite = get_suite(meta["suite"]["name"], meta["suite"]["version"])
     records = all_records(folder)
     rerun = []
     results = types.SimpleNamespace(path=folder)  # what _policy_dir reads of a ResultsFolder

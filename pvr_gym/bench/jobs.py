@@ -374,6 +374,7 @@ class _JobRun:
             n_batches=suite.n_batches,
             batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])),
             seed=job.seed,
+            head_kwargs=job.method.head_kwargs,
         )
         env_base = cfg.env_config(**self._env_options())
         pdir = _policy_dir(self.results, job.task, job.method, job.seed)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from typing import Any
 
 from ..defaults import DEFAULT_RENDER_PROFILE
 from ..envs.tasks import PAPER_TASKS, get_task
@@ -30,6 +31,18 @@ class Method:
 
     head: str = "global"
     temporal: str = "none"
+    # The head's keyword arguments (e.g. ``(("dropout", 0.3),)`` for AFA), as sorted (name, value) pairs so
+    # the method stays hashable. Part of the protocol; left out of the definition when empty, so suites
+    # defined before the field keep their hashes.
+    options: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "options", tuple(sorted((str(k), v) for k, v in self.options)))
+
+    @property
+    def head_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments the head's feature extractor is built with (``TrainConfig.head_kwargs``)."""
+        return dict(self.options)
 
     @property
     def name(self) -> str:
@@ -78,7 +91,13 @@ class Suite:
     description: str = ""
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        for m in d["methods"]:
+            if m["options"]:
+                m["options"] = dict(m["options"])
+            else:
+                del m["options"]  # methods without options read as before the field: their suites' hashes hold
+        return d
 
     def horizon_for(self, task: str) -> int:
         """The episode horizon on ``task``: the suite's, else the task table's."""
@@ -156,6 +175,49 @@ def severity(factor: str, level: str) -> Condition:
 
 RANK_TEXTURE, RANK_LIGHT = "3", "2"  # measured on dev starts per task (docs/benchmark.md, "The rank suite")
 
+ROBUSTNESS_V1 = Suite(
+    name="robustness",
+    version=1,
+    tasks=("BinPicking", "CoffeePull", "PegInsertSide"),
+    demos=25,
+    seeds=(0, 1),
+    episodes=10,
+    methods=(Method("global", "te"), Method("afa", "te")),
+    conditions=(
+        CLEAN,
+        severity("texture", "3"),
+        severity("texture", "4"),
+        severity("light", "2"),
+        severity("light", "3"),
+    ),
+    render_profile="fast",
+    n_batches=2000,
+    batch_size=256,
+    num_envs=4,
+    runtime="onnx",
+    description=(
+        "the paper's robustness comparison, AFA + TE vs global + TE, at two calibrated severities of texture and of "
+        "light (docs/perturbations.md, 'Severities, measured'): 3 mid-range tasks x 2 seeds x 4 perturbed conditions x 10 = 240 "
+        "paired perturbed episodes per method (80% power for a 10-point paired difference); ~2 h on 2 CPU cores "
+        "(resumable)"
+    ),
+)
+
+# v2: AFA with dropout 0.3 on its pooled vector, the recipe that stopped AFA memorising its 25 demos and was
+# point-best clean and under texture on dev starts (docs/afa-sweep.json, docs/benchmark.md "AFA recipes, measured").
+# Everything else is v1's, so v1's global+te is v2's baseline recipe too.
+ROBUSTNESS_V2 = dataclasses.replace(
+    ROBUSTNESS_V1,
+    version=2,
+    methods=(Method("global", "te"), Method("afa", "te", options=(("dropout", 0.3),))),
+    description=(
+        "the paper's robustness comparison, AFA + TE (dropout 0.3 on the pooled vector, chosen on dev starts) vs "
+        "global + TE, at two calibrated severities of texture and of light (docs/perturbations.md, 'Severities, "
+        "measured'): 3 mid-range tasks x 2 seeds x 4 perturbed conditions x 10 = 240 paired perturbed episodes per "
+        "method (80% power for a 10-point paired difference); ~2 h on 2 CPU cores (resumable)"
+    ),
+)
+
 SUITES: dict[str, Suite] = {
     "smoke": Suite(
         name="smoke",
@@ -212,33 +274,7 @@ SUITES: dict[str, Suite] = {
             "method, clean scenes (80% power for a 7-point paired difference); ~75 min on 2 CPU cores (resumable)"
         ),
     ),
-    "robustness": Suite(
-        name="robustness",
-        version=1,
-        tasks=("BinPicking", "CoffeePull", "PegInsertSide"),
-        demos=25,
-        seeds=(0, 1),
-        episodes=10,
-        methods=(Method("global", "te"), Method("afa", "te")),
-        conditions=(
-            CLEAN,
-            severity("texture", "3"),
-            severity("texture", "4"),
-            severity("light", "2"),
-            severity("light", "3"),
-        ),
-        render_profile="fast",
-        n_batches=2000,
-        batch_size=256,
-        num_envs=4,
-        runtime="onnx",
-        description=(
-            "the paper's robustness comparison, AFA + TE vs global + TE, at two calibrated severities of texture and of "
-            "light (docs/perturbations.md, 'Severities, measured'): 3 mid-range tasks x 2 seeds x 4 perturbed conditions x 10 = 240 "
-            "paired perturbed episodes per method (80% power for a 10-point paired difference); ~2 h on 2 CPU cores "
-            "(resumable)"
-        ),
-    ),
+    "robustness": ROBUSTNESS_V2,
     "rank": Suite(
         name="rank",
         # v1: tasks and severities chosen on dev starts (docs/benchmark.md, "The rank suite"): the three tasks of five
@@ -318,8 +354,21 @@ SUITES: dict[str, Suite] = {
 }
 
 
-def get_suite(name: str) -> Suite:
+# Versions replaced by a newer one, kept so the submissions made with them still validate and verify.
+RETIRED_SUITES: tuple[Suite, ...] = (ROBUSTNESS_V1,)
+
+
+def get_suite(name: str, version: int | None = None) -> Suite:
+    """The suite ``name``: its current version, or ``version`` (a retired one still validates and verifies
+    the submissions made with it)."""
     try:
-        return SUITES[name]
+        suite = SUITES[name]
     except KeyError:
         raise ValueError(f"unknown suite {name!r}; valid suites: {', '.join(SUITES)}") from None
+    if version is None or version == suite.version:
+        return suite
+    for old in RETIRED_SUITES:
+        if old.name == name and old.version == version:
+            return old
+    known = sorted([suite.version, *(s.version for s in RETIRED_SUITES if s.name == name)])
+    raise ValueError(f"suite {name!r} has no version {version}; known versions: {', '.join(map(str, known))}")

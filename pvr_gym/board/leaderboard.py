@@ -80,7 +80,7 @@ def _protocol_problems(data: dict) -> list[str]:
 
     name, version, digest = (data["suite"][k] for k in ("name", "version", "hash"))
     try:
-        suite = get_suite(name)
+        suite = get_suite(name, version)
     except ValueError as exc:
         return [f"suite: {exc}"]
     definition = data["suite"].get("definition")

@@ -171,7 +171,7 @@ def _check_provenance(data: dict[str, Any]):
     from pvr_gym.bench.suites import get_suite
     from pvr_gym.encoders.weights import WeightsNotFoundError
 
-    suite = get_suite(data["suite"]["name"])
+    suite = get_suite(data["suite"]["name"], data["suite"]["version"])
     pvr = data["pvr"]["name"]
     try:
         encoders.get_spec(pvr)
