@@ -4,6 +4,7 @@ import dataclasses
 import json
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -610,3 +611,39 @@ def test_contradictory_records_name_both_lines_and_non_records_their_line(tmp_pa
     (out / "jobs" / "c.jsonl").write_text('{"task": "T", "meth\n' + json.dumps(_rec(3, True)) + "\n")
     with pytest.warns(UnreadableLineWarning, match=r"c.jsonl:1: skipped a line that is not JSON"):
         assert len(all_records(out)) == 3
+
+
+def test_method_options_are_protocol_and_reach_the_head(tmp_path, monkeypatch):
+    """A method's head options (robustness v2's AFA dropout) change the suite's hash, are recorded in its
+    definition, and build the trained policy's head; suites without options keep the hashes their
+    committed submissions were made with, and a retired version still resolves."""
+    import dataclasses
+
+    from pvr_gym.baselines import load_policy
+    from pvr_gym.bench import run_suite
+    from pvr_gym.bench.suites import CLEAN, Method
+
+    committed = json.loads(next(Path("leaderboard/submissions").glob("*-robustness-*.json")).read_text())["suite"]
+    v1 = get_suite("robustness", committed["version"])
+    assert v1.hash == committed["hash"] and "options" not in v1.to_dict()["methods"][1]
+    v2 = get_suite("robustness")
+    assert v2.version > v1.version and v2.method("afa+te").head_kwargs == {"dropout": 0.3}
+    assert v2.to_dict()["methods"][1]["options"] == {"dropout": 0.3}
+    stronger = dataclasses.replace(v2, methods=(v2.methods[0], Method("afa", "te", options=(("dropout", 0.5),))))
+    assert stronger.hash != v2.hash
+    with pytest.raises(ValueError, match="has no version 99; known versions: 1, 2"):
+        get_suite("robustness", 99)
+
+    monkeypatch.setenv("PVR_GYM_HOME", str(tmp_path / "home"))
+    suite = dataclasses.replace(
+        get_suite("smoke"),
+        methods=(Method("afa", "te", options=(("embed_dim", 16), ("dropout", 0.5))),),
+        conditions=(CLEAN,),
+        episodes=1,
+        n_batches=5,
+    )
+    out = tmp_path / "afa"
+    run_suite(suite, out)
+    policy, cfg, _ = load_policy(out / "policies" / "DrawerOpen" / "afa+te" / "seed0")
+    assert cfg.head_kwargs == {"dropout": 0.5, "embed_dim": 16}
+    assert policy.features_extractor.dropout.p == 0.5 and policy.features_extractor.afa.key.out_features == 16
