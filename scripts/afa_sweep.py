@@ -40,7 +40,7 @@ def main() -> None:
     args = p.parse_args()
 
     from pvr_gym.baselines import TrainConfig, evaluate, train_bc
-    from pvr_gym.bench.jobs import _condition_kwargs, load_suite_encoder, prepare_task
+    from pvr_gym.bench.jobs import load_suite_encoder, prepare_task
     from pvr_gym.bench.suites import get_suite
 
     suite = get_suite("robustness")
@@ -86,7 +86,7 @@ def main() -> None:
                 if (task, name, cname) in done:
                     continue
                 c = conditions[cname]
-                env_c = env.replace(**_condition_kwargs(c))
+                env_c = env.replace(**c.env_overrides)
                 records, secs = evaluate(policy, env_c, seeds, num_envs=suite.num_envs)
                 succ = [bool(r.success) for r in records]
                 rows.append(

@@ -18,7 +18,7 @@ from pathlib import Path
 def main() -> None:
     from pvr_gym.baselines import evaluate, load_policy
     from pvr_gym.bench import get_suite
-    from pvr_gym.bench.jobs import _condition_kwargs, _policy_dir, all_records
+    from pvr_gym.bench.jobs import _policy_dir, all_records
     from pvr_gym.bench.reference import compare
     from pvr_gym.env.config import PVREnvConfig
 
@@ -37,7 +37,7 @@ def main() -> None:
         policy, _, pmeta = load_policy(_policy_dir(results, task, method, seed))
         base = PVREnvConfig.from_kwargs(**pmeta["env"]).replace(render_profile=args.profile)
         for c in suite.conditions:
-            cfg = base.replace(**_condition_kwargs(c))
+            cfg = base.replace(**c.env_overrides)
             seeds = suite.episode_seeds(seed)
             recs, secs = evaluate(policy, cfg, seeds, num_envs=suite.num_envs)
             print(

@@ -27,7 +27,8 @@ class AttentionRollout:
     success: bool
 
 
-def _afa_extractor(policy):
+def afa_extractor(policy):
+    """The policy's :class:`~pvr_gym.baselines.heads.AFAExtractor`, or None."""
     from pvr_gym.baselines.heads import AFAExtractor
 
     for name in ("pi_features_extractor", "features_extractor"):
@@ -42,7 +43,7 @@ def rollout_attention(policy, env_cfg, episode_seed: int, n_frames: int = 6) -> 
     from pvr_gym.env.factory import encoder_for, wrap_features
     from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
 
-    extractor = _afa_extractor(policy)
+    extractor = afa_extractor(policy)
     if extractor is None:
         raise ValueError("attention maps need a policy with the 'afa' head")
     cfg = env_cfg.replace(terminate_on_success=True)
@@ -79,6 +80,17 @@ def attention_maps(
     **env_options,
 ) -> list[AttentionRollout]:
     """Clean (and, if ``perturbation``, perturbed) rollouts of the saved policy in ``policy_dir``."""
+    policy, cfg = policy_env(policy_dir, task, **env_options)
+    out = [rollout_attention(policy, cfg, episode_seed, n_frames)]
+    if perturbation:
+        out.append(rollout_attention(policy, cfg.replace(perturbation=perturbation), episode_seed, n_frames))
+    return out
+
+
+def policy_env(policy_dir: str | Path, task: str, **env_options):
+    """The saved AFA policy in ``policy_dir`` and the env config it runs in on ``task``: its saved scene
+    (PVR, dtype, runtime, camera, size, render profile) unless ``env_options`` override it (with a warning
+    when that is another scene than it was trained in)."""
     import warnings
 
     from pvr_gym.baselines import load_policy
@@ -86,17 +98,15 @@ def attention_maps(
 
     policy, train_cfg, meta = load_policy(policy_dir)
     if train_cfg.head != "afa":
-        raise ValueError(f"attention maps need an 'afa' policy; {policy_dir} has the {train_cfg.head!r} head")
+        raise ValueError(f"attention needs an 'afa' policy; {policy_dir} has the {train_cfg.head!r} head")
     saved_env = meta.get("env", {})
-    base = {k: saved_env[k] for k in ("pvr", "dtype", "render_profile", "camera", "image_size") if k in saved_env}
+    keep = ("pvr", "dtype", "runtime", "render_profile", "camera", "image_size")
+    base = {k: saved_env[k] for k in keep if k in saved_env}
     cfg = train_cfg.env_config(task=task, **{**base, **env_options})
     mismatch = scene_mismatch(meta, cfg)
     if mismatch:
         warnings.warn(f"{policy_dir} runs in another scene than it was trained in: {'; '.join(mismatch)}", stacklevel=2)
-    out = [rollout_attention(policy, cfg, episode_seed, n_frames)]
-    if perturbation:
-        out.append(rollout_attention(policy, cfg.replace(perturbation=perturbation), episode_seed, n_frames))
-    return out
+    return policy, cfg
 
 
 FULL_TINT = 4.0  # attention at this multiple of uniform (or more) gets the full tint

@@ -25,7 +25,7 @@ from ..defaults import DEFAULT_PVR
 from .lock import writer_lock
 from .machine import machine_info
 from .progress import SuiteProgress
-from .suites import Condition, Method, Suite
+from .suites import Method, Suite
 
 RESULTS_SCHEMA = "pvr-gym/results"
 RESULTS_SCHEMA_VERSION = 1
@@ -463,7 +463,7 @@ class _JobRun:
             if not seeds:
                 continue
             self.say(f"evaluate {job.task} {job.method.name} seed {job.seed} {condition.name}: {len(seeds)} episodes")
-            env_cfg = env_base.replace(**_condition_kwargs(condition))
+            env_cfg = env_base.replace(**condition.env_overrides)
 
             def log(batch, condition=condition):  # appended as each episode ends: a kill loses nothing finished
                 if tracker is not None:
@@ -499,12 +499,6 @@ class _JobRun:
                 wins = sum(r.success for r in records)
                 tracker.say(f"evaluated {job.label} {condition.name}: {wins}/{len(records)} successes in {secs:.0f} s")
         return evaluated
-
-
-def _condition_kwargs(c: Condition) -> dict[str, Any]:
-    if c.perturbation is None:
-        return {}
-    return {"perturbation": c.perturbation, "split": c.split, "level": c.level}
 
 
 def job_list(

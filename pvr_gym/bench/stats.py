@@ -202,3 +202,28 @@ def _ratio(x, y):
     num, den = x.mean(axis=(-1, -2)), y.mean(axis=(-1, -2))
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(den > 0, num / np.where(den > 0, den, 1), np.nan)
+
+
+def spearman(x, y, level: float = 0.95) -> dict[str, Any]:
+    """Spearman's rank correlation of paired ``x``, ``y`` with ``n`` and a Fisher-z interval.
+
+    The interval uses the standard error ``sqrt(1.06 / (n - 3))`` of ``atanh(rho)`` (Fieller, Hartley and
+    Pearson, 1957); it needs ``n >= 4`` (``None`` below). With few units it is wide: that is the point of
+    reporting it.
+
+    >>> r = spearman([1, 2, 3, 4, 5, 6], [2, 1, 4, 3, 6, 5]); r["n"], round(r["rho"], 3)
+    (6, 0.829)
+    """
+    from scipy.stats import norm, spearmanr
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(f"spearman needs two paired 1-d samples, got shapes {x.shape} and {y.shape}")
+    n = len(x)
+    if n < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return {"n": n, "rho": None, "interval": None}
+    rho = float(spearmanr(x, y).statistic)
+    if n < 4:
+        return {"n": n, "rho": rho, "interval": None}
+    z, half = np.arctanh(np.clip(rho, -0.999999, 0.999999)), norm.ppf(0.5 + level / 2) * np.sqrt(1.06 / (n - 3))
+    return {"n": n, "rho": rho, "interval": [float(np.tanh(z - half)), float(np.tanh(z + half))]}

@@ -68,6 +68,13 @@ class Condition:
     split: str = "eval"
     level: str = "medium"
 
+    @property
+    def env_overrides(self) -> dict[str, Any]:
+        """The env config fields this condition sets (``PVREnvConfig.replace(**c.env_overrides)``)."""
+        if self.perturbation is None:
+            return {}
+        return {"perturbation": self.perturbation, "split": self.split, "level": self.level}
+
 
 @dataclasses.dataclass(frozen=True)
 class Suite:

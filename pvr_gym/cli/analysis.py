@@ -39,15 +39,57 @@ def _probe(args: argparse.Namespace) -> None:
 
 
 def _attention(args: argparse.Namespace) -> None:
+    if args.results:
+        return _attention_of_results(args)
+    if not args.policy:
+        raise ValueError("give --policy (a saved AFA policy folder) or --results (a results folder with --metrics)")
+    options = {"image_size": args.image_size} if args.image_size else {}
+    if args.metrics:
+        from pvr_gym.analysis.attention_metrics import format_metrics, policy_metrics
+
+        conditions = {"clean": {}}
+        if args.perturbation:
+            level = {"level": args.level} if args.level else {}
+            conditions[args.perturbation + (f"-{args.level}" if args.level else "")] = {
+                "perturbation": args.perturbation,
+                **level,
+            }
+        seeds = list(range(args.episode_seed, args.episode_seed + args.episodes))
+        rows = policy_metrics(args.policy, args.task, conditions, seeds, **options)
+        print(f"{args.task}, starts {seeds[0]}..{seeds[-1]}: AFA attention on the arm and task objects")
+        print(format_metrics(rows))
+        if args.json:
+            Path(args.json).write_text(json.dumps([r.to_dict() for r in rows], indent=1))
+            print(f"wrote {args.json}")
+        return None
     from pvr_gym.analysis.attention import attention_maps, plot_strip
 
-    options = {"image_size": args.image_size} if args.image_size else {}
     rollouts = attention_maps(args.policy, args.task, args.episode_seed, args.perturbation, args.frames, **options)
     title = f"{args.task}, start {args.episode_seed}: AFA attention per head ({Path(args.policy).name})"
     path = plot_strip(rollouts, args.out, title)
     for r in rollouts:
         print(f"{r.condition}: steps {r.steps}, {'success' if r.success else 'no success'}")
     print(f"wrote {path}")
+    return None
+
+
+def _attention_of_results(args: argparse.Namespace) -> None:
+    """``--results FOLDER --metrics``: every AFA policy of a results folder, then attention vs success."""
+    from pvr_gym.analysis.attention_metrics import (
+        ATTENTION_FILE,
+        attention_vs_success,
+        format_correlations,
+        measure_results,
+    )
+
+    if not args.metrics:
+        raise ValueError("--results measures a whole folder: add --metrics (the strip takes one --policy)")
+    data = measure_results(args.results, episodes=args.episodes, progress=say)
+    entries = data["entries"]
+    agree = sum(e["matches_records"] for e in entries)
+    print(f"{len(entries)} (policy, condition) measurements in {Path(args.results) / ATTENTION_FILE}")
+    print(f"their rollouts' successes equal the folder's records in {agree}/{len(entries)}")
+    print(format_correlations(attention_vs_success(args.results)))
 
 
 def _doctor(args: argparse.Namespace) -> int:
@@ -89,8 +131,29 @@ def register(sub) -> None:
     )
     pr.set_defaults(func=_probe)
 
-    at = sub.add_parser("attention", help="PNG strip of an AFA policy's attention, clean next to perturbed")
-    at.add_argument("--policy", required=True, help="a saved policy folder (policy.json + policy.pt), afa head")
+    at = sub.add_parser(
+        "attention",
+        help="PNG strip of an AFA policy's attention, clean next to perturbed; or (--metrics) its mass on the "
+        "task's arm and objects and its entropy, for a policy or a whole results folder",
+    )
+    at.add_argument("--policy", default=None, help="a saved policy folder (policy.json + policy.pt), afa head")
+    at.add_argument(
+        "--results",
+        default=None,
+        help="with --metrics: a results folder; measures each AFA policy in each of its suite's conditions "
+        "(into attention.json, resumable) and correlates the measures with the records' success",
+    )
+    at.add_argument(
+        "--metrics",
+        action="store_true",
+        help="measure instead of draw: per head, attention mass inside MuJoCo's segmentation of the arm and "
+        "task objects, and entropy relative to uniform",
+    )
+    at.add_argument(
+        "--episodes", type=bounded(int, 1, 1000), default=3, help="--metrics: episodes per condition (default 3)"
+    )
+    at.add_argument("--level", default=None, help="--metrics: the perturbation's severity, e.g. 3")
+    at.add_argument("--json", default=None, help="--metrics with --policy: also write the rows to this JSON file")
     at.add_argument("--task", default="BinPicking")
     at.add_argument("--episode-seed", type=int, default=0)
     at.add_argument("--perturbation", default=None, help="e.g. texture: a second row group in that scene")

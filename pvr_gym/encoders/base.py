@@ -57,6 +57,22 @@ class Preprocessing:
 IMAGENET = Preprocessing()
 
 
+def resize_crop_box(h: int, w: int, p: Preprocessing) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Where an ``h x w`` frame goes on its way into the network: the size it is resized to, and the
+    top-left corner of the ``input_size`` square cropped from that (so a pixel mask can follow it).
+
+    >>> resize_crop_box(256, 256, Preprocessing(input_size=224, crop_pct=0.875))
+    ((256, 256), (16, 16))
+    """
+    short = p.input_size if p.crop_pct >= 1.0 else int(math.floor(p.input_size / p.crop_pct))
+    if p.crop_pct >= 1.0 and h == w:
+        size = (p.input_size, p.input_size)
+    else:
+        scale = short / min(h, w)
+        size = (max(p.input_size, round(h * scale)), max(p.input_size, round(w * scale)))
+    return size, ((size[0] - p.input_size) // 2, (size[1] - p.input_size) // 2)
+
+
 class Backbone(nn.Module):
     """What a PVR builder returns: ``forward(x) -> (global [B, D], tokens [B, N, C])`` on a
     preprocessed float batch ``[B, 3, S, S]``."""
@@ -188,16 +204,9 @@ class PVREncoder(nn.Module):
         h, w = x.shape[-2:]
         if h == w == p.input_size:
             return x
-        short = p.input_size if p.crop_pct >= 1.0 else int(math.floor(p.input_size / p.crop_pct))
-        if p.crop_pct >= 1.0 and h == w:
-            size = (p.input_size, p.input_size)
-        else:
-            scale = short / min(h, w)
-            size = (max(p.input_size, round(h * scale)), max(p.input_size, round(w * scale)))
+        size, (top, left) = resize_crop_box(h, w, p)
         x = F.interpolate(x, size=size, mode=p.interpolation, align_corners=False, antialias=True)
         x = x.clamp_(0, 255)
-        top = (x.shape[-2] - p.input_size) // 2
-        left = (x.shape[-1] - p.input_size) // 2
         return x[..., top : top + p.input_size, left : left + p.input_size]
 
     @torch.inference_mode()
