@@ -121,6 +121,45 @@ def test_smoke_suite_runs_end_to_end(smoke_run):
     assert all(r["perturbation"]["values"]["texture"]["seed"] % 2 == 1 for r in texture)  # eval split
 
 
+def test_pvr_gym_train_trains_and_evaluates_what_the_benchmark_did(smoke_run, tmp_path, capsys):
+    """One train-and-evaluate path: ``pvr-gym train`` with a suite job's recipe on the same demos saves the
+    job's policy, bit for bit, and its evaluation of the same starts gives the job's records."""
+    import torch
+
+    from pvr_gym.cli import main
+
+    out, summary, _ = smoke_run
+    suite = get_suite("smoke")
+    starts = suite.episode_seeds(0)
+    argv = ["train", "--task", suite.tasks[0], "--n", str(suite.demos), "--size", str(suite.image_size)]
+    argv += ["--render-profile", suite.render_profile, "--runtime", suite.runtime, "--te", "--seed", "0"]
+    argv += [
+        "--batches",
+        str(suite.n_batches),
+        "--batch-size",
+        str(suite.batch_size),
+        "--num-envs",
+        str(suite.num_envs),
+    ]
+    argv += ["--episodes", str(len(starts)), "--eval-seed", str(starts[0]), "--out", str(tmp_path / "cli")]
+    assert starts == list(range(starts[0], starts[0] + len(starts)))
+    assert main(argv) == 0
+    job = torch.load(out / "policies" / suite.tasks[0] / "global+te" / "seed0" / "policy.pt", weights_only=True)
+    cli = torch.load(tmp_path / "cli" / "policy.pt", weights_only=True)
+    assert job.keys() == cli.keys()
+    for k in job["state_dict"]:
+        torch.testing.assert_close(cli["state_dict"][k], job["state_dict"][k], rtol=0, atol=0)
+    evaluated = [
+        (r["episode_seed"], r["success"], r["steps"]) for r in json.loads((tmp_path / "cli" / "eval.json").read_text())
+    ]
+    recorded = sorted(
+        (r["episode_seed"], r["success"], r["steps"])
+        for r in summary["records"]
+        if r["method"] == "global+te" and r["condition"] == "clean"
+    )
+    assert evaluated == recorded and "trained global (te)" in capsys.readouterr().out
+
+
 def test_killed_run_resumes_without_loss_or_duplicates(smoke_run):
     from pvr_gym.bench import Job, run_job
 

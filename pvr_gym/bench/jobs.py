@@ -328,177 +328,138 @@ class _JobRun:
             self.progress(message)
 
     def run(self, episode_seeds: Collection[int] | None) -> int:
+        from ..baselines.pipeline import Evaluation
+
         job = self.job
-        todo = [
-            (c, s)
-            for c in job.suite.conditions
-            for s in job.suite.episode_seeds(job.seed)
-            if (job.task, job.method.name, job.seed, c.name, s) not in self.results.done
-            and (episode_seeds is None or s in episode_seeds)
-        ]
-        if not todo:
+        evaluations = []
+        for c in job.suite.conditions:
+            seeds = [
+                s
+                for s in job.suite.episode_seeds(job.seed)
+                if (job.task, job.method.name, job.seed, c.name, s) not in self.results.done
+                and (episode_seeds is None or s in episode_seeds)
+            ]
+            if seeds:
+                evaluations.append(Evaluation(job.task, tuple(seeds), c.name, c.env_overrides))
+        if not evaluations:
             return 0
-        policy, env_base = self._multitask_policy() if job.method.multitask else self._task_policy()
-        return self._evaluate(policy, env_base, todo)
+        result = self._train_and_evaluate(evaluations)
+        for stage, secs in result.seconds.items():
+            self.timings[stage] = self.timings.get(stage, 0.0) + secs
+        return sum(len(r) for r in result.records.values())
 
     def _prepare(self, task: str) -> tuple:
         if self.prepared is not None:
             return self.prepared(task)
         return prepare_task(self.job.suite, task, self.enc, self.timings, self.tracker)
 
-    def _env_options(self) -> dict[str, Any]:
-        job = self.job
-        return dict(
-            task=job.task,
-            pvr=job.pvr,
+    def _train_and_evaluate(self, evaluations):
+        """The job's policy (trained unless saved in its folder), evaluated on ``evaluations``: a single-task
+        BC policy, or the causal transformer trained once over every task of the suite (then reused by
+        each task's job)."""
+        from ..baselines import TrainConfig
+        from ..baselines.pipeline import train_and_evaluate
+        from ..baselines.transformer import CTConfig
+
+        job, suite = self.job, self.job.suite
+        pdir = _policy_dir(self.results, job.task, job.method, job.seed)
+        if job.method.multitask:
+            sources = [(*self._prepare(t), suite.horizon_for(t)) for t in suite.tasks]
+            cfg = CTConfig(temporal=job.method.temporal, n_batches=suite.n_batches, seed=job.seed)
+            label = f"{job.method.name} s{job.seed} ({len(suite.tasks)} tasks)"
+        else:
+            demos, cache = self._prepare(job.task)
+            sources = [(demos, cache, suite.horizon_for(job.task))]
+            cfg = TrainConfig(
+                head=job.method.head,
+                temporal=job.method.temporal,
+                horizon=suite.horizon_for(job.task),
+                n_batches=suite.n_batches,
+                batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])),
+                seed=job.seed,
+                head_kwargs=job.method.head_kwargs,
+            )
+            label = job.label
+        return train_and_evaluate(
+            sources,
+            cfg,
+            pdir,
+            evaluations,
+            encoder=self.enc,
             device=job.device,
-            dtype=self.dtype,
-            runtime=self.enc.runtime,
-            camera=job.suite.camera,
-            image_size=job.suite.image_size,
-            render_profile=job.suite.render_profile,
+            num_envs=suite.num_envs,
+            reuse=True,
+            observer=_JobObserver(self, label),
         )
 
-    def _task_policy(self):
-        """The job's single-task BC policy (trained unless saved) and the env config that matches it."""
-        from ..baselines import TrainConfig, load_policy
-        from ..baselines.bc import UnsafePolicyError, is_saved_policy, scene_mismatch
-        from ..baselines.fit import fit_bc
 
-        job, suite = self.job, self.job.suite
-        demos, cache = self._prepare(job.task)
-        cfg = TrainConfig(
-            head=job.method.head,
-            temporal=job.method.temporal,
-            horizon=suite.horizon_for(job.task),
-            n_batches=suite.n_batches,
-            batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])),
-            seed=job.seed,
-            head_kwargs=job.method.head_kwargs,
-        )
-        env_base = cfg.env_config(**self._env_options())
-        pdir = _policy_dir(self.results, job.task, job.method, job.seed)
-        if is_saved_policy(pdir):
-            try:
-                policy, _, meta = load_policy(pdir)
-            except UnsafePolicyError as exc:  # an old full-pickle file: never unpickled; retrain it (same bits)
-                warnings.warn(f"retraining {pdir}: {exc}", stacklevel=2)
-            else:
-                mismatch = scene_mismatch(meta, env_base)
-                if mismatch:
-                    raise ValueError(
-                        f"{pdir} was trained in another scene than this suite evaluates in ({'; '.join(mismatch)}); "
-                        "use another --out"
-                    )
-                if self.tracker is not None:
-                    self.tracker.skip("train")
-                return policy, env_base
-        policy, _ = self._train(
-            job.label,
-            cfg.n_batches,
-            f"{cfg.batch_size}",
-            lambda on_batch: fit_bc(demos, cache, cfg, pdir, env_base, device=job.device, on_batch=on_batch),
-        )
-        return policy, env_base
+class _JobObserver:
+    """A job's progress lines, tracker stages and records: every hook of
+    :class:`~pvr_gym.baselines.pipeline.Observer` (not subclassed, so importing the benchmark stays light)."""
 
-    def _multitask_policy(self):
-        """The causal transformer for ``(method, seed)``, trained once over every task of the suite (then
-        loaded by each task's job), and the env config of the job's task that matches it."""
-        from ..baselines.bc import is_saved_policy
-        from ..baselines.fit import fit_transformer
-        from ..baselines.transformer import ChunkingAgent, CTConfig, load_transformer
+    def __init__(self, run: _JobRun, label: str):
+        self.run, self.label, self.tracker = run, label, run.tracker
 
-        job, suite = self.job, self.job.suite
-        pdir = _policy_dir(self.results, job.task, job.method, job.seed)
-        env_options = {**self._env_options(), "dtype": self.enc.dtype_name, "horizon": suite.horizon_for(job.task)}
-        if is_saved_policy(pdir):
-            model, _ = load_transformer(pdir)
-            if self.tracker is not None:
-                self.tracker.skip("train")
-            return ChunkingAgent(model), model.cfg.env_config(**env_options)
-        # every task's demos: the model is trained once, over all of them
-        sources = [(*self._prepare(t), suite.horizon_for(t)) for t in suite.tasks]
-        cfg = CTConfig(temporal=job.method.temporal, n_batches=suite.n_batches, seed=job.seed)
-        env_cfg = cfg.env_config(**env_options)
-        model, _ = self._train(
-            f"{job.method.name} s{job.seed} ({len(suite.tasks)} tasks)",
-            cfg.n_batches,
-            f"{cfg.batch_size} windows",
-            lambda on_batch: fit_transformer(
-                sources, cfg, pdir, {"tasks": list(suite.tasks), "env": env_cfg.to_dict()}, on_batch=on_batch
-            ),
-        )
-        return ChunkingAgent(model), env_cfg
+    def training(self, n_batches: int, batch: str) -> None:
+        self.n_batches = n_batches
+        self.run.say(f"train {self.label}")
+        if self.tracker is not None:
+            self.tracker.begin("train")
+            self.tracker.say(f"train {self.label}: {n_batches} batches of {batch}")
 
-    def _train(self, label: str, n_batches: int, batch: str, fit):
-        """Run ``fit(on_batch)`` (a trainer returning ``(policy, stats)``) timed as the ``train`` stage, with
-        the progress lines every fit prints: start, every batch, and the train / held-out MSE at the end."""
-        tracker = self.tracker
-        self.say(f"train {label}")
-        if tracker is not None:
-            tracker.begin("train")
-            tracker.say(f"train {label}: {n_batches} batches of {batch}")
+    def batch(self, i: int, loss: float) -> None:
+        if self.tracker is not None:
+            self.tracker.say(f"train {self.label}: batch {i}/{self.n_batches}, loss {loss:.4f}", force=False)
 
-        def on_batch(i: int, loss: float) -> None:
-            if tracker is not None:
-                tracker.say(f"train {label}: batch {i}/{n_batches}, loss {loss:.4f}", force=False)
-
-        policy, stats = _timed(self.timings, "train", lambda: fit(on_batch))
-        if tracker is not None:
-            tracker.end("train")
+    def trained(self, stats: dict[str, Any]) -> None:
+        if self.tracker is not None:
+            self.tracker.end("train")
             val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
-            tracker.say(
-                f"trained {label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
+            self.tracker.say(
+                f"trained {self.label} in {stats['train_seconds']:.0f} s: train MSE {stats['train_loss']:.4f}, val {val}"
             )
-        return policy, stats
 
-    def _evaluate(self, policy, env_base, todo) -> int:
-        """Evaluate every condition's missing episodes of the job; records are appended as episodes end."""
-        from ..baselines import evaluate
+    def loaded(self, folder: Path) -> None:
+        if self.tracker is not None:
+            self.tracker.skip("train")
 
-        job, tracker = self.job, self.tracker
-        evaluated = 0
-        for condition in job.suite.conditions:
-            seeds = [s for c, s in todo if c == condition]
-            if not seeds:
-                continue
-            self.say(f"evaluate {job.task} {job.method.name} seed {job.seed} {condition.name}: {len(seeds)} episodes")
-            env_cfg = env_base.replace(**condition.env_overrides)
+    def evaluating(self, evaluation) -> None:
+        job = self.run.job
+        self.run.say(
+            f"evaluate {job.task} {job.method.name} seed {job.seed} {evaluation.condition}: "
+            f"{len(evaluation.seeds)} episodes"
+        )
+        if self.tracker is not None:
+            self.tracker.begin("episode")
 
-            def log(batch, condition=condition):  # appended as each episode ends: a kill loses nothing finished
-                if tracker is not None:
-                    tracker.episodes(f"{job.label} {condition.name}", batch)
-                self.results.append(
-                    [
-                        {
-                            "task": job.task,
-                            "method": job.method.name,
-                            "seed": job.seed,
-                            "condition": condition.name,
-                            "episode_seed": r.episode_seed,
-                            "success": r.success,
-                            "steps": r.steps,
-                            "perturbation": r.perturbation,
-                        }
-                        for r in batch
-                    ]
-                )
+    def episodes(self, evaluation, records) -> None:
+        """Appended as each episode ends: a kill loses nothing finished."""
+        job = self.run.job
+        if self.tracker is not None:
+            self.tracker.episodes(f"{job.label} {evaluation.condition}", records)
+        self.run.results.append(
+            [
+                {
+                    "task": job.task,
+                    "method": job.method.name,
+                    "seed": job.seed,
+                    "condition": evaluation.condition,
+                    "episode_seed": r.episode_seed,
+                    "success": r.success,
+                    "steps": r.steps,
+                    "perturbation": r.perturbation,
+                }
+                for r in records
+            ]
+        )
 
-            if tracker is not None:
-                tracker.begin("episode")
-            records, secs = _timed(
-                self.timings,
-                "evaluate",
-                lambda env_cfg=env_cfg, seeds=seeds, log=log: evaluate(
-                    policy, env_cfg, seeds, num_envs=job.suite.num_envs, on_records=log
-                ),
+    def evaluated(self, evaluation, records, seconds: float) -> None:
+        if self.tracker is not None:
+            self.tracker.end("episode", count=0)  # episodes were counted as they ended
+            wins = sum(r.success for r in records)
+            self.tracker.say(
+                f"evaluated {self.run.job.label} {evaluation.condition}: {wins}/{len(records)} successes in {seconds:.0f} s"
             )
-            evaluated += len(records)
-            if tracker is not None:
-                tracker.end("episode", count=0)  # episodes were counted as they ended
-                wins = sum(r.success for r in records)
-                tracker.say(f"evaluated {job.label} {condition.name}: {wins}/{len(records)} successes in {secs:.0f} s")
-        return evaluated
 
 
 def job_list(

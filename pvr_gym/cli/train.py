@@ -2,8 +2,7 @@
 
 The handler only builds the library's configs (:class:`~pvr_gym.baselines.TrainConfig`,
 :class:`~pvr_gym.baselines.transformer.CTConfig`, whose fields give the defaults) and calls
-:func:`~pvr_gym.baselines.fit.fit_bc` / :func:`~pvr_gym.baselines.fit.fit_transformer`, the fit the
-benchmark's jobs call too.
+:func:`~pvr_gym.baselines.pipeline.train_and_evaluate`, the path the benchmark's jobs take too.
 """
 
 from __future__ import annotations
@@ -14,44 +13,83 @@ from pathlib import Path
 
 import numpy as np
 
-from pvr_gym.env.config import TEMPORAL_MODES, PVREnvConfig
+from pvr_gym.env.config import TEMPORAL_MODES
 
 from ._common import NUM_ENVS, add_demo_args, add_encoder_args, bounded, demo_set, say
 
 
-def _evaluate(policy, env_cfgs: dict[str, PVREnvConfig], args: argparse.Namespace, out: Path, single: bool) -> None:
-    from ..baselines import evaluate
+class _Printer:
+    """``pvr-gym train``'s lines: what was trained, then each task's evaluation (an Observer's hooks)."""
 
-    seeds = list(range(args.eval_seed, args.eval_seed + args.episodes))
-    results = {}
-    for task, env_cfg in env_cfgs.items():
-        records, secs = evaluate(
-            policy(), env_cfg.replace(perturbation=args.perturbation), seeds, num_envs=args.num_envs
-        )
-        results[task] = [r.__dict__ for r in records]
+    def __init__(self, what: str, out: Path):
+        self.what, self.out = what, out
+
+    def training(self, n_batches: int, batch: str) -> None:
+        pass
+
+    def batch(self, i: int, loss: float) -> None:
+        pass
+
+    def loaded(self, folder: Path) -> None:
+        pass
+
+    def evaluating(self, evaluation) -> None:
+        pass
+
+    def episodes(self, evaluation, records) -> None:
+        pass
+
+    def trained(self, stats: dict) -> None:
+        if "windows" in stats:  # the causal transformer
+            val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
+            print(
+                f"trained {self.what} on {stats['windows']} windows, {stats['batches']} batches in "
+                f"{stats['train_seconds']:.1f} s; train MSE {stats['train_loss']:.4f}, val {val}; saved {self.out}"
+            )
+        else:
+            print(
+                f"trained {self.what} on {stats['transitions']} transitions, {stats['batches']} batches "
+                f"in {stats['train_seconds']:.1f} s; loss {stats['loss_first']:.4f} -> {stats['loss_last']:.4f}; "
+                f"saved {self.out}"
+            )
+
+    def evaluated(self, evaluation, records, seconds: float) -> None:
+        seeds = evaluation.seeds
         print(
-            f"evaluated {task}: {len(records)} episodes (seeds {seeds[0]}..{seeds[-1]}) in {secs:.1f} s: "
+            f"evaluated {evaluation.task}: {len(records)} episodes (seeds {seeds[0]}..{seeds[-1]}) in {seconds:.1f} s: "
             f"success {np.mean([r.success for r in records]):.0%}"
         )
-    (out / "eval.json").write_text(json.dumps(next(iter(results.values())) if single else results, indent=1))
 
 
-def _env_options(args: argparse.Namespace, demos, runtime: str) -> dict:
-    """The env options a policy trained on ``demos`` is evaluated with: the demos' camera, size and profile."""
-    return dict(
-        pvr=args.pvr,
+def _run(args: argparse.Namespace, sources, cfg, out: Path, what: str, enc, meta: dict | None = None) -> None:
+    """Fit ``cfg`` on ``sources`` into ``out``, evaluate ``--episodes`` per task, write ``eval.json``."""
+    from ..baselines.pipeline import Evaluation, train_and_evaluate
+
+    tasks = [d.config["task"] for d, _, _ in sources]
+    seeds = tuple(range(args.eval_seed, args.eval_seed + args.episodes))
+    overrides = {"perturbation": args.perturbation}
+    evaluations = [Evaluation(t, seeds, args.perturbation or "clean", overrides) for t in tasks] if seeds else []
+    result = train_and_evaluate(
+        sources,
+        cfg,
+        out,
+        evaluations,
+        encoder=enc,
         device=args.device,
-        runtime=runtime,
-        camera=demos.config["camera"],
-        image_size=demos.config["image_size"],
-        render_profile=demos.config["render_profile"],
+        num_envs=args.num_envs,
+        meta=meta,
+        observer=_Printer(what, out),
     )
+    if evaluations:
+        per_task = {
+            t: [r.__dict__ for r in result.records[(t, e.condition)]] for t, e in zip(tasks, evaluations, strict=True)
+        }
+        (out / "eval.json").write_text(json.dumps(per_task[tasks[0]] if len(tasks) == 1 else per_task, indent=1))
 
 
 def _train(args: argparse.Namespace) -> None:
     from .. import encoders
     from ..baselines import TrainConfig
-    from ..baselines.fit import fit_bc
     from ..baselines.heads import needs_tokens
     from ..data import extract_features
     from ..envs.tasks import get_task
@@ -59,13 +97,14 @@ def _train(args: argparse.Namespace) -> None:
     temporal = "te" if args.te else args.temporal
     if args.head == "ct":
         return _train_transformer(args, temporal)
+    horizon = get_task(args.task).horizon
     cfg = TrainConfig(
         head=args.head,
         temporal=temporal,
         loss=args.loss,
         n_batches=args.batches,
         seed=args.seed,
-        horizon=get_task(args.task).horizon,
+        horizon=horizon,
         batch_size=args.batch_size or TrainConfig.batch_size,
         lr=args.lr,
     )
@@ -74,21 +113,14 @@ def _train(args: argparse.Namespace) -> None:
     enc = encoders.load(args.pvr, device=args.device, runtime=args.runtime)
     cache = extract_features(demos, enc, tokens=needs_tokens(args.head), progress=say)
     out = Path(args.out or f"runs/{demos.config['task']}-{args.pvr}-{args.head}-{temporal}-s{args.seed}")
-    env_cfg = cfg.env_config(task=args.task, **_env_options(args, demos, enc.runtime))
-    policy, stats = fit_bc(demos, cache, cfg, out, env_cfg, device=args.device, meta={"demos": str(demos.folder)})
-    print(
-        f"trained {args.head} ({temporal}) on {stats['transitions']} transitions, {stats['batches']} batches "
-        f"in {stats['train_seconds']:.1f} s; loss {stats['loss_first']:.4f} -> {stats['loss_last']:.4f}; saved {out}"
-    )
-    if args.episodes:
-        _evaluate(lambda: policy, {args.task: env_cfg}, args, out, single=True)
+    _run(args, [(demos, cache, horizon)], cfg, out, f"{args.head} ({temporal})", enc, {"demos": str(demos.folder)})
+    return None
 
 
 def _train_transformer(args: argparse.Namespace, temporal: str) -> None:
     """``pvr-gym train --head ct --task A,B``: one causal transformer over several tasks' demos."""
     from .. import encoders
-    from ..baselines.fit import fit_transformer
-    from ..baselines.transformer import ChunkingAgent, CTConfig
+    from ..baselines.transformer import CTConfig
     from ..data import extract_features
     from ..envs.tasks import get_task
 
@@ -103,23 +135,12 @@ def _train_transformer(args: argparse.Namespace, temporal: str) -> None:
         seed=args.seed,
     )
     enc = encoders.load(args.pvr, device=args.device, runtime=args.runtime)
-    sources, env_cfgs = [], {}
+    sources = []
     for task in tasks:
         demos = demo_set(args, task)
         sources.append((demos, extract_features(demos, enc, tokens=False, progress=say), get_task(task).horizon))
-        env_cfgs[task] = cfg.env_config(
-            task=task, horizon=get_task(task).horizon, **_env_options(args, demos, enc.runtime)
-        )
     out = Path(args.out or f"runs/ct-{'-'.join(tasks)}-{args.pvr}-{temporal}-s{args.seed}")
-    envs = {t: c.to_dict() for t, c in env_cfgs.items()}
-    model, stats = fit_transformer(sources, cfg, out, {"tasks": tasks, "envs": envs})
-    val = "-" if stats["val_loss"] is None else f"{stats['val_loss']:.4f}"
-    print(
-        f"trained ct ({temporal}) on {stats['windows']} windows of {len(tasks)} task(s), {stats['batches']} batches "
-        f"in {stats['train_seconds']:.1f} s; train MSE {stats['train_loss']:.4f}, val {val}; saved {out}"
-    )
-    if args.episodes:
-        _evaluate(lambda: ChunkingAgent(model), env_cfgs, args, out, single=False)
+    _run(args, sources, cfg, out, f"ct ({temporal}) of {len(tasks)} task(s)", enc)
 
 
 def register(sub) -> None:
