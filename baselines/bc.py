@@ -30,6 +30,8 @@ from pvr_gym.atomic import atomic_write_text
 from pvr_gym.env.config import TEMPORAL_MODES, ObservationFields, PVREnvConfig
 from pvr_gym.env.observation import ObservationBuilder
 
+from pvr_gym.encoders.base import check_token_layout
+
 from .heads import get_head, needs_tokens
 
 LOSSES = ("mse", "nll")
@@ -65,6 +67,11 @@ class TrainConfig(ObservationFields):
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
         if not 0.0 <= self.weight_decay < 1.0:
             raise ValueError(f"weight_decay must be in [0, 1), got {self.weight_decay!r}")
+        check_token_layout(self.token_layout)
+        if self.token_layout == "channels" and self.head == "spatial-softmax":
+            raise ValueError(
+                "spatial-softmax takes keypoints over the spatial grid: it needs token_layout='cells', not 'channels'"
+            )
         if self.early_stop and not self.val_fraction:
             raise ValueError("early_stop needs held-out demos: set val_fraction > 0")
 
@@ -118,6 +125,7 @@ class FeatureTransitions:
         self._pvr_width = cfg.history if cfg.temporal in ("flare", "stack") else 1
         self.acts = np.concatenate(acts).astype(np.float32)
         self.rows = np.concatenate(rows)
+        # The cache holds the encoder's tokens [frames, N, C] once; the config's layout is applied as they are read.
         self.tokens = cache.tokens if needs_tokens(cfg.head) else None
         if self.tokens is None and needs_tokens(cfg.head):
             raise ValueError(f"head {cfg.head!r} needs tokens: extract the features with tokens=True")
@@ -125,7 +133,7 @@ class FeatureTransitions:
         # read from the float16 memory map and a conversion every batch (~half of a fast AFA step here).
         self._tokens_ram = None
         if self.tokens is not None and len(self.rows) * np.prod(self.tokens.shape[1:]) * 4 <= TOKENS_IN_RAM_BYTES:
-            self._tokens_ram = np.asarray(self.tokens[self.rows], np.float32)
+            self._tokens_ram = self._arranged(self.tokens[self.rows])
         self.rng = np.random.default_rng(cfg.seed)
 
     def check_batch_size(self) -> None:
@@ -142,7 +150,8 @@ class FeatureTransitions:
             rows = np.sort(
                 np.random.default_rng(0).choice(self.rows, min(len(self.rows), max_token_rows), replace=False)
             )
-            arrays["tokens"] = np.asarray(self.tokens[rows], np.float32).reshape(-1, self.tokens.shape[-1])
+            sample = self._arranged(self.tokens[rows])
+            arrays["tokens"] = sample.reshape(-1, sample.shape[-1])
         out = {}
         for key, x in arrays.items():
             x = np.asarray(x, np.float64)
@@ -150,6 +159,12 @@ class FeatureTransitions:
             floor = max(0.05 * float(np.median(std)), 1e-6)
             out[key] = (mean.astype(np.float32), np.maximum(std, floor).astype(np.float32))
         return out
+
+    def _arranged(self, tokens: np.ndarray) -> np.ndarray:
+        """Cached tokens ``[B, N, C]`` as float32 in the config's layout."""
+        from pvr_gym.encoders.base import arrange_tokens
+
+        return arrange_tokens(np.asarray(tokens, np.float32), self.cfg.token_layout)
 
     def __len__(self) -> int:
         return len(self.acts)
@@ -164,7 +179,7 @@ class FeatureTransitions:
             order = np.argsort(self.rows[idx])  # sorted reads from the memory map
             toks = np.empty((len(idx), *self.tokens.shape[1:]), np.float32)
             toks[order] = self.tokens[self.rows[idx][order]]
-            obs["tokens"] = toks
+            obs["tokens"] = self._arranged(toks)
         return {"obs": DictObs(obs), "acts": self.acts[idx]}
 
     def __iter__(self):
@@ -174,7 +189,10 @@ class FeatureTransitions:
 
     def observation_space(self) -> gym.spaces.Dict:
         """The evaluation env's observation space for this config (the shared observation builder's)."""
-        tokens = tuple(self.tokens.shape[1:]) if self.tokens is not None else None
+        tokens = None
+        if self.tokens is not None:
+            n, c = self.tokens.shape[1:]
+            tokens = (n, c) if self.cfg.token_layout == "cells" else (c, n)
         return observation_builder(self.cfg, self.obs["pvr"].shape[1] // self._pvr_width, tokens).observation_space
 
 

@@ -27,6 +27,8 @@ VARIANTS = {
     "afa+te, dropout 0.3": ("afa+te", {}, {"dropout": 0.3}),
     "afa+te, early stop": ("afa+te", {"early_stop": True}, {}),
     "afa+te, 1 head": ("afa+te", {}, {"num_heads": 1}),
+    "afa+te, channels": ("afa+te", {"token_layout": "channels"}, {}),
+    "afa+te, channels, dropout 0.3": ("afa+te", {"token_layout": "channels"}, {"dropout": 0.3}),
 }
 
 

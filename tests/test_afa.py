@@ -25,11 +25,15 @@ def _grads(loss: torch.Tensor, inputs: list[torch.Tensor]) -> list[torch.Tensor]
     return [torch.zeros_like(x) if g is None else g for g, x in zip(grads, inputs, strict=True)]
 
 
+@pytest.mark.parametrize("layout", ["cells", "channels"])
 @pytest.mark.parametrize("heads, queries, embed", [(1, 1, 32), (4, 1, 256), (8, 2, 64), (2, 3, 48)])
-def test_fast_afa_equals_the_reference_form_outputs_gradients_attention(heads, queries, embed):
-    c = 96
+def test_fast_afa_equals_the_reference_form_outputs_gradients_attention(heads, queries, embed, layout):
+    """On both token layouts: 49 cells of 96 channels, or (``token_layout="channels"``) 96 channel tokens of 49."""
+    from pvr_gym.encoders import arrange_tokens
+
+    tokens = arrange_tokens(torch.randn(5, 49, 96) * 3 + 1.5, layout)  # off-centre, large: LayerNorm's work matters
+    n, c = tokens.shape[1:]
     afa = _perturbed_afa(c, embed, heads, queries, seed=heads * 10 + queries)
-    tokens = torch.randn(5, 49, c) * 3 + 1.5  # off-centre, large: LayerNorm's work matters
     weights = torch.randn(5, embed * queries)
 
     t_fast = tokens.clone().requires_grad_()
@@ -43,7 +47,7 @@ def test_fast_afa_equals_the_reference_form_outputs_gradients_attention(heads, q
     g_ref = _grads((out_ref * weights).sum(), [t_ref, *afa.parameters()])
 
     assert out_fast.shape == out_ref.shape == (5, embed * queries)
-    assert attn_fast.shape == attn_ref.shape == (5, heads, queries, 49)
+    assert attn_fast.shape == attn_ref.shape == (5, heads, queries, n)
     # Equal to 1e-5 of the output's scale (float32 sums in another order: ~1e-7 to 1e-6 seen).
     assert float((out_fast - out_ref).abs().max()) <= 1e-5 * max(1.0, float(out_ref.abs().max()))
     torch.testing.assert_close(attn_fast, attn_ref, rtol=1e-5, atol=1e-6)

@@ -410,6 +410,47 @@ def test_end_to_end_collect_extract_train_rollout(demos, encoder, cache_root, he
     assert [r.episode_seed for r in records] == [0, 1] and all(isinstance(r.success, bool) for r in records)
 
 
+def test_channel_tokens_end_to_end_env_features_afa_fit_and_evaluation(demos, encoder, cache_root, tmp_path):
+    """``token_layout="channels"``: the env's tokens are the cells' transposed (1280 tokens of 49), BC reads
+    the same cache in that layout, AFA fits and is evaluated in the env, and the layout is saved with it."""
+    import dataclasses
+
+    from pvr_gym.baselines.bc import FeatureTransitions
+
+    cells = gym.make("PVR-DrawerOpen-TE-v0", **DEMO, tokens=True)
+    channels = gym.make("PVR-DrawerOpen-TE-v0", **DEMO, tokens=True, token_layout="channels")
+    a, _ = cells.reset(seed=2)
+    b, _ = channels.reset(seed=2)
+    assert channels.observation_space["tokens"].shape == (1280, 49) and np.array_equal(b["tokens"], a["tokens"].T)
+    cells.close(), channels.close()
+
+    cache = extract_features(demos, encoder, tokens=True, root=cache_root)
+    cfg = TrainConfig(
+        head="afa", temporal="te", n_batches=5, batch_size=16, horizon=20, net_arch=(16,), token_layout="channels"
+    )
+    cfg = dataclasses.replace(cfg, head_kwargs={"embed_dim": 16, "num_heads": 2})
+    data = FeatureTransitions(demos, cache, cfg)
+    cell_data = FeatureTransitions(demos, cache, dataclasses.replace(cfg, token_layout="cells"))
+    idx = np.arange(4)
+    np.testing.assert_array_equal(
+        data.batch(idx)["obs"].get("tokens"), cell_data.batch(idx)["obs"].get("tokens").swapaxes(1, 2)
+    )
+    assert data.observation_space()["tokens"].shape == (1280, 49)
+    policy, _ = train_bc(demos, cache, cfg)
+    assert policy.features_extractor.afa.norm.normalized_shape == (49,)  # each token is one channel's 7 x 7 map
+    save_policy(tmp_path / "afa", policy, cfg)
+    loaded, saved_cfg, _ = load_policy(tmp_path / "afa")
+    assert saved_cfg.token_layout == "channels"
+    records, _ = evaluate(
+        loaded, {**DEMO, **saved_cfg.env_kwargs(), "pvr": "efficientnet-lite2"}, seeds=[0], num_envs=1
+    )
+    assert len(records) == 1 and isinstance(records[0].success, bool)
+    with pytest.raises(ValueError, match="spatial-softmax .* needs token_layout='cells'"):
+        TrainConfig(head="spatial-softmax", token_layout="channels").validate()
+    with pytest.raises(ValueError, match="unknown token layout 'rows'; valid: cells, channels"):
+        gym.make("PVR-DrawerOpen-v0", token_layout="rows")
+
+
 def test_training_obs_match_the_env_replaying_a_demo(demos, encoder, cache_root):
     from pvr_gym.baselines.bc import episode_observations
 

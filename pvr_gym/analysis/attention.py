@@ -99,6 +99,11 @@ def policy_env(policy_dir: str | Path, task: str, **env_options):
     policy, train_cfg, meta = load_policy(policy_dir)
     if train_cfg.head != "afa":
         raise ValueError(f"attention needs an 'afa' policy; {policy_dir} has the {train_cfg.head!r} head")
+    if train_cfg.token_layout != "cells":
+        raise ValueError(
+            f"{policy_dir} attends over {train_cfg.token_layout} tokens, which have no place in the frame: "
+            "attention strips and metrics need token_layout='cells'"
+        )
     saved_env = meta.get("env", {})
     keep = ("pvr", "dtype", "runtime", "render_profile", "camera", "image_size")
     base = {k: saved_env[k] for k in keep if k in saved_env}

@@ -131,6 +131,10 @@ def measure_episode(policy, env_cfg, episode_seed: int) -> dict:
     extractor = afa_extractor(policy)
     if extractor is None:
         raise ValueError("attention metrics need a policy with the 'afa' head")
+    if env_cfg.token_layout != "cells":
+        raise ValueError(
+            f"attention over {env_cfg.token_layout} tokens has no place in the frame: needs token_layout='cells'"
+        )
     cfg = env_cfg.replace(terminate_on_success=True)
     encoder = encoder_for(cfg)
     pixel = MetaWorldPixelEnv(**cfg.pixel_kwargs())

@@ -378,6 +378,7 @@ class _JobRun:
                 batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])),
                 seed=job.seed,
                 head_kwargs=job.method.head_kwargs,
+                token_layout=job.method.token_layout,
             )
             label = job.label
         return train_and_evaluate(

@@ -35,9 +35,14 @@ class Method:
     # the method stays hashable. Part of the protocol; left out of the definition when empty, so suites
     # defined before the field keep their hashes.
     options: tuple[tuple[str, Any], ...] = ()
+    token_layout: str = (
+        "cells"  # "channels": the head reads one token per channel (left out of the definition when cells)
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "options", tuple(sorted((str(k), v) for k, v in self.options)))
+        if self.token_layout not in ("cells", "channels"):
+            raise ValueError(f"unknown token layout {self.token_layout!r}; valid: cells, channels")
 
     @property
     def head_kwargs(self) -> dict[str, Any]:
@@ -46,7 +51,8 @@ class Method:
 
     @property
     def name(self) -> str:
-        return self.head if self.temporal == "none" else f"{self.head}+{self.temporal}"
+        head = self.head if self.token_layout == "cells" else f"{self.head}-{self.token_layout}"
+        return head if self.temporal == "none" else f"{head}+{self.temporal}"
 
     @property
     def multitask(self) -> bool:
@@ -99,11 +105,13 @@ class Suite:
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
-        for m in d["methods"]:
+        for m in d["methods"]:  # fields at their defaults are left out: suites defined before them keep their hashes
             if m["options"]:
                 m["options"] = dict(m["options"])
             else:
-                del m["options"]  # methods without options read as before the field: their suites' hashes hold
+                del m["options"]
+            if m["token_layout"] == "cells":
+                del m["token_layout"]
         return d
 
     def horizon_for(self, task: str) -> int:

@@ -5,6 +5,11 @@ task, camera, resolution, render profile and every episode file). Stored as floa
 (opened with ``mmap_mode="r"``, so ViT-B tokens never have to fit in memory) with an index that records
 their shapes and sha256. A truncated or corrupt file fails verification and the cache is rebuilt.
 
+Tokens are stored as the encoder gives them, ``[frames, N, C]`` (one per cell or patch). The
+``channels`` layout (``[C, N]``) is a transpose applied where they are read (BC's
+:class:`~pvr_gym.baselines.bc.FeatureTransitions`), so one cache serves both layouts and the key does
+not name one: a second copy would only double the largest file.
+
 Video PVRs (``encoder.frames = T > 1``) get one feature per step too: the clip of step t is the
 episode's frames ``t-T+1 .. t`` with the first frame repeated before the start (:func:`step_clips`),
 exactly the window the envs' frame history feeds the encoder.

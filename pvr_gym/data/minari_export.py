@@ -96,7 +96,9 @@ def _observation_space_and_episodes(
     def observations(i: int) -> dict[str, np.ndarray]:
         rows = cache.episode_slice(i)
         proprio = demos.episode(i, ("proprio",))["proprio"]
-        tokens = None if cache.tokens is None or not cfg.tokens else np.asarray(cache.tokens[rows], np.float32)
+        tokens = None
+        if cache.tokens is not None and cfg.tokens:
+            tokens = encoders.arrange_tokens(np.asarray(cache.tokens[rows], np.float32), cfg.token_layout)
         return builder.episode(np.asarray(cache.global_[rows], np.float32), proprio, tokens)
 
     return builder.observation_space, observations

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ..defaults import DEFAULT_PVR
 from . import efficientnet, mobilenet, video, zoo  # noqa: F401  (register the built-in PVRs)
-from .base import DTYPES, EncoderOutput, Preprocessing, PVREncoder
+from .base import DTYPES, TOKEN_LAYOUTS, EncoderOutput, Preprocessing, PVREncoder, arrange_tokens, check_token_layout
 from .checkpoints import UnsafePickleError, trusted_pickle
 from .registry import ENTRY_POINT_GROUP, PVRSpec, get_spec, register_pvr, registered, reload_entry_points
 from .runtime import RUNTIMES, RuntimeFallbackWarning, resolve_runtime
@@ -191,6 +191,7 @@ __all__ = [
     "PVRSpec",
     "Preprocessing",
     "RUNTIMES",
+    "TOKEN_LAYOUTS",
     "RuntimeFallbackWarning",
     "UnsafePickleError",
     "VERIFIED_STATUSES",
@@ -198,6 +199,8 @@ __all__ = [
     "WeightsLayoutError",
     "WeightsNotFoundError",
     "WeightsSource",
+    "arrange_tokens",
+    "check_token_layout",
     "download_weights",
     "resolve_runtime",
     "get_spec",

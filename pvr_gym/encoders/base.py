@@ -25,6 +25,32 @@ from torch import nn
 DTYPES = {"fp32": torch.float32, "bf16": torch.bfloat16, "fp16": torch.float16}
 
 
+TOKEN_LAYOUTS = ("cells", "channels")
+
+
+def check_token_layout(layout: str) -> None:
+    if layout not in TOKEN_LAYOUTS:
+        raise ValueError(f"unknown token layout {layout!r}; valid: {', '.join(TOKEN_LAYOUTS)}")
+
+
+def arrange_tokens(tokens, layout: str):
+    """An encoder's tokens ``[..., N, C]`` (one per spatial cell or patch) in ``layout``.
+
+    ``cells``: as they are. ``channels``: ``[..., C, N]``, one token per channel holding its flattened
+    map, the other reading of the paper's "channel-wise features in CNNs" for AFA. NumPy arrays come back
+    contiguous; torch tensors as a transposed view.
+
+    >>> arrange_tokens(np.zeros((2, 49, 1280)), "channels").shape
+    (2, 1280, 49)
+    """
+    check_token_layout(layout)
+    if layout == "cells":
+        return tokens
+    if isinstance(tokens, np.ndarray):
+        return np.ascontiguousarray(np.swapaxes(tokens, -1, -2))
+    return tokens.transpose(-1, -2)
+
+
 class EncoderOutput(NamedTuple):
     """``global_``: ``[B, D]`` (CLS token / average pool / the model's head); ``tokens``:
     ``[B, N, C]`` local features (ViT patch tokens without CLS, CNN map cells) or ``None``."""
@@ -168,6 +194,12 @@ class PVREncoder(nn.Module):
             shape = (1, self.frames, size, size, 3) if self.is_video else (1, size, size, 3)
             self._num_tokens = int(self(np.zeros(shape, np.uint8), tokens=True).tokens.shape[1])
         return self._num_tokens
+
+    def token_shape(self, layout: str = "cells") -> tuple[int, int]:
+        """The shape of one image's tokens in ``layout``: ``(N, C)`` for cells, ``(C, N)`` for channels."""
+        check_token_layout(layout)
+        n, c = self.num_tokens, self.token_dim
+        return (n, c) if layout == "cells" else (c, n)
 
     def preprocess(self, images: np.ndarray | torch.Tensor) -> torch.Tensor:
         """uint8 ``[B, H, W, 3]`` (or ``[H, W, 3]``) -> normalised float ``[B, 3, S, S]`` on device.

@@ -41,6 +41,8 @@ class ObservationFields:
         te_frequencies, te_scale, te_mode: TE's T, s and formula reading.
         progress: add ``progress`` = t / horizon (with ``temporal="te"`` or alone).
         history: window length for ``flare`` / ``stack``.
+        token_layout: how ``tokens`` (when the env or the head has them) are laid out: ``cells``
+            (``[N, C]``, one token per spatial cell or patch) or ``channels`` (``[C, N]``, one per channel).
     """
 
     temporal: str = "none"
@@ -49,6 +51,7 @@ class ObservationFields:
     te_mode: str = DEFAULT_TE_MODE
     progress: bool = False
     history: int = DEFAULT_HISTORY
+    token_layout: str = "cells"
 
     def observation_kwargs(self) -> dict[str, Any]:
         """These fields as ``gym.make`` options."""
@@ -71,7 +74,7 @@ class PVREnvConfig(ObservationFields):
         dtype: ``fp32``, ``bf16`` or ``fp16`` autocast for the encoder.
         runtime: ``auto``, ``torch`` or ``onnx``: what runs the encoder's backbone
             (:mod:`pvr_gym.encoders.runtime`; ``auto`` picks ONNX Runtime for CNNs on a CPU in fp32).
-        tokens: add the ``tokens`` key (local features ``[N, C]``).
+        tokens: add the ``tokens`` key (local features ``[N, C]``, or ``[C, N]`` with ``token_layout="channels"``).
         camera, image_size, horizon, render_profile, terminate_on_success: pixel env options.
         te_frequencies, te_scale, te_mode: TE's T, s and formula reading.
         progress: add ``progress`` = t / horizon (with ``temporal="te"`` or alone).
@@ -167,6 +170,7 @@ class PVREnvConfig(ObservationFields):
             raise ValueError(f"horizon must be >= 1, got {self.horizon!r}")
         if self.render_profile not in RENDER_PROFILES:
             raise ValueError(f"unknown render profile {self.render_profile!r}; valid: {', '.join(RENDER_PROFILES)}")
+        encoders.check_token_layout(self.token_layout)
         if self.temporal == "te":
             check_te_params(self.te_frequencies, self.te_scale, self.te_mode)
         if self.temporal in ("flare", "stack"):

@@ -9,17 +9,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from pvr_gym.encoders import PVREncoder
+from pvr_gym.encoders import PVREncoder, arrange_tokens
 from pvr_gym.wrappers.history import FeatureHistory
 
 
-def encode_images(encoder: PVREncoder, images: np.ndarray, tokens: bool) -> dict[str, np.ndarray]:
+def encode_images(
+    encoder: PVREncoder, images: np.ndarray, tokens: bool, token_layout: str = "cells"
+) -> dict[str, np.ndarray]:
     """Encode ``[B, H, W, 3]`` uint8 frames (clips ``[B, T, H, W, 3]`` for video PVRs) in one batched
-    forward; float32 numpy outputs."""
+    forward; float32 numpy outputs, the tokens in ``token_layout`` (:func:`~pvr_gym.encoders.arrange_tokens`)."""
     out = encoder(images, tokens=tokens)
     feats = {"pvr": out.global_.cpu().numpy()}
     if tokens:
-        feats["tokens"] = out.tokens.cpu().numpy()
+        feats["tokens"] = arrange_tokens(out.tokens.cpu().numpy(), token_layout)
     return feats
 
 
@@ -34,9 +36,10 @@ class FrameEncoder:
         >>> feats = enc.features({"image": frames, "proprio": proprio})   # {'pvr': [2, 1280], 'proprio': [2, 4]}
     """
 
-    def __init__(self, encoder, tokens: bool, num_envs: int, frame_shape: tuple[int, ...]):
+    def __init__(self, encoder, tokens: bool, num_envs: int, frame_shape: tuple[int, ...], token_layout: str = "cells"):
         self.encoder = encoder
         self.tokens = tokens
+        self.token_layout = token_layout
         self.num_envs = num_envs
         self.frames = (
             FeatureHistory(num_envs, encoder.frames, frame_shape, "stack", np.uint8) if encoder.is_video else None
@@ -51,7 +54,7 @@ class FrameEncoder:
             self.frames.reset(images, reset)
             self.frames.push(images, ~reset)
             images = self.frames.window()
-        feats = encode_images(self.encoder, images, self.tokens)
+        feats = encode_images(self.encoder, images, self.tokens, self.token_layout)
         for key, value in pixel_obs.items():
             if key != "image":
                 feats[key] = np.array(value, copy=True)
@@ -91,7 +94,7 @@ class FrameEncoder:
         idx = np.flatnonzero(rows)
         if len(idx):
             pick = np.repeat(idx, 2) if pair_lone_row and len(idx) == 1 else idx
-            fresh = encode_images(self.encoder, images[pick], self.tokens)
+            fresh = encode_images(self.encoder, images[pick], self.tokens, self.token_layout)
             for key, value in fresh.items():
                 feats[key][idx] = value[: len(idx)]
         for key, value in pixel_obs.items():

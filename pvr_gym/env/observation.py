@@ -73,7 +73,7 @@ class ObservationBuilder:
         cls, cfg: PVREnvConfig, encoder, base_spaces: Mapping[str, spaces.Space] | None = None
     ) -> ObservationBuilder:
         """The builder for ``encoder``'s widths (reads the token count only when tokens are asked for)."""
-        tokens = (encoder.num_tokens, encoder.token_dim) if cfg.tokens else None
+        tokens = encoder.token_shape(cfg.token_layout) if cfg.tokens else None
         return cls(cfg, encoder.global_dim, tokens, base_spaces)
 
     @property
@@ -192,7 +192,7 @@ class PVRObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.builder = ObservationBuilder.for_encoder(cfg, self.encoder, space.spaces)
         self.observation_space = self.builder.observation_space
         self._stream = self.builder.stream(1)
-        self._frames = FrameEncoder(self.encoder, cfg.tokens, 1, space["image"].shape)
+        self._frames = FrameEncoder(self.encoder, cfg.tokens, 1, space["image"].shape, cfg.token_layout)
 
     def _features(self, obs: dict[str, np.ndarray], new_episode: bool) -> dict[str, np.ndarray]:
         batch = {k: np.asarray(v)[None] for k, v in obs.items()}

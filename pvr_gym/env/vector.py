@@ -64,7 +64,7 @@ class FeaturePipeline(FrameEncoder):
         idx = np.flatnonzero(done)
         if self.frames is None:
             feats = self.features(pixel_obs)
-            final = encode_images(self.encoder, final_pixels["image"], self.cfg.tokens)
+            final = encode_images(self.encoder, final_pixels["image"], self.cfg.tokens, self.cfg.token_layout)
             step = {k: v.copy() for k, v in feats.items()}
             for key, value in final.items():
                 step[key][idx] = value
@@ -72,9 +72,9 @@ class FeaturePipeline(FrameEncoder):
             images = pixel_obs["image"].copy()
             images[idx] = final_pixels["image"]
             self.frames.push(images)  # the final frame ends the done envs' windows
-            step = encode_images(self.encoder, self.frames.window(), self.cfg.tokens)
+            step = encode_images(self.encoder, self.frames.window(), self.cfg.tokens, self.cfg.token_layout)
             self.frames.reset(pixel_obs["image"], done)
-            fresh = encode_images(self.encoder, self.frames.window()[idx], self.cfg.tokens)
+            fresh = encode_images(self.encoder, self.frames.window()[idx], self.cfg.tokens, self.cfg.token_layout)
             feats = {k: v.copy() for k, v in step.items()}
             for key, value in fresh.items():
                 feats[key][idx] = value
