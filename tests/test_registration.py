@@ -90,10 +90,11 @@ def test_bad_options_fail_at_once_with_choices(kwargs, exc, match):
 
 
 def test_the_pvr_features_wrapper_gives_the_envs_own_features():
-    """``PVRFeatures`` over a bare pixel env and the ``PVR-*`` env share one frames -> features step."""
+    """``PVRFeatures`` (deprecated, still shipped for 0.2) over a bare pixel env and the ``PVR-*`` env share
+    one frames -> features step."""
     from pvr_gym.env.encoder_cache import encoder_for
     from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
-    from pvr_gym.wrappers import PVRFeatures
+    from pvr_gym.wrappers.features import PVRFeatures
 
     env = gym.make("PVR-DrawerOpen-v0", tokens=True, **FAST)
     cfg = env.get_wrapper_attr("cfg")

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-from pvr_gym.wrappers import FLARE, FeatureHistory, FeatureStack, TemporalEncoding, progress, temporal_encoding
+from pvr_gym.wrappers import FeatureHistory, progress, temporal_encoding
+from pvr_gym.wrappers.flare import FLARE, FeatureStack  # deprecated at the package level (0.2)
+from pvr_gym.wrappers.temporal import TemporalEncoding
 
 
 def test_te_matches_the_papers_formula_by_hand():
@@ -135,3 +137,14 @@ def test_history_masks_only_touch_selected_envs():
     np.testing.assert_allclose(h.fused(), [[1, 2], [5, 5]])
     with pytest.raises(ValueError, match="history"):
         FeatureHistory(1, 1, 1)
+
+
+@pytest.mark.parametrize("name", ["PVRFeatures", "TemporalEncoding", "FeatureFusion", "FLARE", "FeatureStack"])
+def test_the_duplicate_wrappers_still_import_with_a_warning_naming_the_one_wrapper(name):
+    import pvr_gym.wrappers as wrappers
+
+    with pytest.warns(DeprecationWarning, match=rf"pvr_gym.wrappers.{name} is deprecated .*PVRObservation"):
+        cls = getattr(wrappers, name)
+    assert callable(cls) and name not in wrappers.__all__
+    with pytest.raises(AttributeError, match="has no attribute 'Nope'"):
+        wrappers.Nope  # noqa: B018
