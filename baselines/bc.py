@@ -27,10 +27,9 @@ import numpy as np
 import torch
 
 from pvr_gym.atomic import atomic_write_text
+from pvr_gym.encoders.base import check_token_layout
 from pvr_gym.env.config import TEMPORAL_MODES, ObservationFields, PVREnvConfig
 from pvr_gym.env.observation import ObservationBuilder
-
-from pvr_gym.encoders.base import check_token_layout
 
 from .heads import get_head, needs_tokens
 
