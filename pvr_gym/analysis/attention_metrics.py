@@ -315,6 +315,23 @@ def attention_vs_success(folder: str | Path) -> list[dict]:
     return rows
 
 
+def format_entries(entries: list[dict]) -> str:
+    """A Markdown table of a folder's measurements: per policy and condition, the heads' mean mass (and
+    the uniform head's), mean entropy and the measured episodes' successes."""
+    lines = [
+        "| task | method | seed | condition | mass (mean of heads) | uniform | mass / uniform | entropy | successes |",
+        "|---|---|---:|---|---:|---:|---:|---:|---:|",
+    ]
+    for e in entries:
+        mass = float(np.mean(e["mass"]))
+        lines.append(
+            f"| {e['task']} | {e['method']} | {e['seed']} | {e['condition']} | {mass:.3f} | {e['uniform_mass']:.3f} | "
+            f"{mass / e['uniform_mass']:.2f} | {float(np.mean(e['entropy'])):.3f} | "
+            f"{sum(e['successes'])}/{len(e['successes'])} |"
+        )
+    return "\n".join(lines)
+
+
 def format_correlations(rows: list[dict]) -> str:
     """A Markdown table of :func:`attention_vs_success`."""
     lines = ["| attention measure | outcome | unit | n | Spearman rho [95% CI] |", "|---|---|---|---:|---|"]

@@ -79,6 +79,7 @@ def _attention_of_results(args: argparse.Namespace) -> None:
         ATTENTION_FILE,
         attention_vs_success,
         format_correlations,
+        format_entries,
         measure_results,
     )
 
@@ -87,7 +88,8 @@ def _attention_of_results(args: argparse.Namespace) -> None:
     data = measure_results(args.results, episodes=args.episodes, progress=say)
     entries = data["entries"]
     agree = sum(e["matches_records"] for e in entries)
-    print(f"{len(entries)} (policy, condition) measurements in {Path(args.results) / ATTENTION_FILE}")
+    print(format_entries(entries))
+    print(f"\n{len(entries)} (policy, condition) measurements in {Path(args.results) / ATTENTION_FILE}")
     print(f"their rollouts' successes equal the folder's records in {agree}/{len(entries)}")
     print(format_correlations(attention_vs_success(args.results)))
 
