@@ -118,6 +118,9 @@ def test_a_results_folder_is_measured_against_its_own_records(tmp_path, monkeypa
         assert len(e["mass"]) == len(e["entropy"]) == 2 and 0 < e["uniform_mass"] < 1
         assert all(0 <= m <= 1 for m in e["mass"]) and all(0 < h <= 1 for h in e["entropy"])
         assert e["steps"] >= 1 and e["episodes"] == suite.episode_seeds(0)[:1]
+        assert [(p["episode_seed"], p["success"]) for p in e["per_episode"]] == list(
+            zip(e["episodes"], e["successes"], strict=True)
+        )
     stamp = (out / "attention.json").stat().st_mtime_ns
     assert main(["attention", "--results", str(out), "--metrics", "--episodes", "1"]) == 0  # nothing left to do
     assert (out / "attention.json").stat().st_mtime_ns == stamp
@@ -139,6 +142,9 @@ def test_attention_against_success_ranks_units_by_hand(tmp_path):
                     "mass": [mass, mass],
                     "uniform_mass": 0.2,
                     "entropy": [1 - mass / 2] * 2,
+                    "per_episode": [
+                        {"episode_seed": 0, "success": seed >= 3, "mass": mass, "uniform_mass": 0.2, "entropy": 0.9}
+                    ],
                 }
             )
         for episode in range(6):
@@ -154,3 +160,8 @@ def test_attention_against_success_ranks_units_by_hand(tmp_path):
     assert rows[("mass", "drop (clean - perturbed)", "policy")]["rho"] == pytest.approx(-1.0)
     assert rows[("entropy", "perturbed success", "policy")]["rho"] == pytest.approx(-1.0)
     assert rows[("mass / uniform", "perturbed success", "policy x condition")]["n"] == 6
+    episode = rows[("mass", "perturbed success", "episode")]  # six texture episodes, the last three successes
+    assert episode["n"] == 6 and episode["rho"] == pytest.approx(
+        np.corrcoef([0, 1, 2, 3, 4, 5], [1, 1, 1, 4, 4, 4])[0, 1]
+    )
+    assert rows[("entropy", "perturbed success", "episode")]["rho"] is None  # a constant measure has no rank order

@@ -116,6 +116,9 @@ class AttentionMetrics:
     uniform_mass: float  # the mask's mean coverage: what a uniform head would get
     entropy: list[float]  # per head, relative to uniform
     mass_by_group: dict[str, list[float]]  # per head, inside the arm's and the objects' masks alone
+    per_episode: list[dict] = dataclasses.field(
+        default_factory=list
+    )  # seed, success, steps, mass, entropy (head means)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -186,6 +189,17 @@ def measure_condition(policy, env_cfg, episode_seeds: list[int], condition: str)
         uniform_mass=round(float(np.concatenate([r["uniform"] for r in runs]).mean()), 6),
         entropy=mean("entropy"),
         mass_by_group={"arm": mean("arm"), "objects": mean("objects")},
+        per_episode=[
+            {
+                "episode_seed": int(s),
+                "success": r["success"],
+                "steps": len(r["uniform"]),
+                "mass": round(float(r["mass"].mean()), 6),
+                "uniform_mass": round(float(r["uniform"].mean()), 6),
+                "entropy": round(float(r["entropy"].mean()), 6),
+            }
+            for s, r in zip(episode_seeds, runs, strict=True)
+        ],
     )
 
 
@@ -270,8 +284,9 @@ def measure_results(folder: str | Path, episodes: int = 3, progress=None) -> dic
 def attention_vs_success(folder: str | Path) -> list[dict]:
     """Spearman correlations of the measured attention with success, from a folder's ``attention.json``
     and its records: per policy (attention and success over the perturbed conditions pooled; the drop is
-    clean minus perturbed success) and per (policy, perturbed condition). Each row has ``n`` and a 95%
-    interval (:func:`pvr_gym.bench.stats.spearman`)."""
+    clean minus perturbed success), per (policy, perturbed condition), and per measured perturbed episode
+    (its own attention against its own success). Each row has ``n`` and a 95% interval
+    (:func:`pvr_gym.bench.stats.spearman`); the last two units share policies, so theirs are not independent."""
     import json
 
     from pvr_gym.bench.jobs import all_records
@@ -312,6 +327,15 @@ def attention_vs_success(folder: str | Path) -> list[dict]:
             rows.append(
                 {"measure": name, "outcome": "perturbed success", "unit": "policy x condition", **spearman(x, succ)}
             )
+        episodes = [
+            (value({**ep, "mass": [ep["mass"]], "entropy": [ep["entropy"]]}), float(ep["success"]))
+            for e in entries
+            if e["condition"] != "clean"
+            for ep in e.get("per_episode", [])
+        ]
+        if episodes:
+            x, succ = zip(*episodes, strict=True)
+            rows.append({"measure": name, "outcome": "perturbed success", "unit": "episode", **spearman(x, succ)})
     return rows
 
 
