@@ -18,6 +18,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from pvr_gym.env.config import PVREnvConfig
@@ -44,6 +45,27 @@ def predict_rows(predict: Callable[[Any], np.ndarray], obs: Any, batch: int = PO
         index = np.minimum(np.arange(start, start + batch), n - 1)
         out.append(np.asarray(predict(_rows(obs, index)))[: min(batch, n - start)])
     return np.concatenate(out) if out else np.asarray(predict(obs))
+
+
+def check_spaces_match(policy, space) -> None:
+    """Refuse an env whose observation the policy was not trained on. SB3's ``predict`` reshapes each key to
+    the policy's space, so a transposed or reordered key of the same size (tokens in another layout) would
+    otherwise act, silently, on scrambled inputs."""
+    expected = getattr(policy, "observation_space", None)
+    if not isinstance(expected, gym.spaces.Dict) or not isinstance(space, gym.spaces.Dict):
+        return
+    problems = [
+        f"{key}: the policy takes {tuple(expected[key].shape)}, the env gives "
+        f"{tuple(space[key].shape) if key in space.spaces else 'nothing'}"
+        for key in expected.spaces
+        if key not in space.spaces or tuple(space[key].shape) != tuple(expected[key].shape)
+    ]
+    if problems:
+        raise ValueError(
+            "the env's observation is not the one the policy was trained on ("
+            + "; ".join(problems)
+            + "): build the env from the policy's config (TrainConfig.env_config / policy.json's env)"
+        )
 
 
 @dataclasses.dataclass
@@ -101,7 +123,10 @@ def evaluate(
     start = time.perf_counter()
     try:
         for size in sizes:
-            groups.append(_Group(PVRVectorEnv(cfg, size, encoder=encoder), cfg, seeds, queue, policy, stateful))
+            vec = PVRVectorEnv(cfg, size, encoder=encoder)
+            if not groups:
+                check_spaces_match(policy, vec.single_observation_space)
+            groups.append(_Group(vec, cfg, seeds, queue, policy, stateful))
         for g in groups:
             g.send()
         while any(g.pending for g in groups):

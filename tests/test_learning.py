@@ -423,6 +423,12 @@ def test_channel_tokens_end_to_end_env_features_afa_fit_and_evaluation(demos, en
     b, _ = channels.reset(seed=2)
     assert channels.observation_space["tokens"].shape == (1280, 49) and np.array_equal(b["tokens"], a["tokens"].T)
     cells.close(), channels.close()
+    vec = gym.make_vec("PVR-DrawerOpen-TE-v0", num_envs=2, **DEMO, tokens=True, token_layout="channels")
+    first, _ = vec.reset(seed=2)  # sub-env 0 starts where the single env did
+    stepped = vec.step(np.zeros((2, 4), np.float32))[0]
+    assert first["tokens"].shape == stepped["tokens"].shape == (2, 1280, 49)
+    np.testing.assert_array_equal(first["tokens"][0], b["tokens"])
+    vec.close()
 
     cache = extract_features(demos, encoder, tokens=True, root=cache_root)
     cfg = TrainConfig(
@@ -445,6 +451,9 @@ def test_channel_tokens_end_to_end_env_features_afa_fit_and_evaluation(demos, en
         loaded, {**DEMO, **saved_cfg.env_kwargs(), "pvr": "efficientnet-lite2"}, seeds=[0], num_envs=1
     )
     assert len(records) == 1 and isinstance(records[0].success, bool)
+    cells_env = {**DEMO, **saved_cfg.env_kwargs(), "pvr": "efficientnet-lite2", "token_layout": "cells"}
+    with pytest.raises(ValueError, match=r"tokens: the policy takes \(1280, 49\), the env gives \(49, 1280\)"):
+        evaluate(loaded, cells_env, seeds=[0], num_envs=1)  # SB3 would reshape the transposed tokens silently
     with pytest.raises(ValueError, match="spatial-softmax .* needs token_layout='cells'"):
         TrainConfig(head="spatial-softmax", token_layout="channels").validate()
     with pytest.raises(ValueError, match="unknown token layout 'rows'; valid: cells, channels"):

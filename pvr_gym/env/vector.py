@@ -44,7 +44,7 @@ class FeaturePipeline(FrameEncoder):
     ``num_envs`` streams)."""
 
     def __init__(self, cfg: PVREnvConfig, encoder, num_envs: int, pixel_space: spaces.Dict):
-        super().__init__(encoder, cfg.tokens, num_envs, pixel_space["image"].shape)
+        super().__init__(encoder, cfg.tokens, num_envs, pixel_space["image"].shape, cfg.token_layout)
         self.cfg = cfg
         self.builder = ObservationBuilder.for_encoder(cfg, encoder, pixel_space.spaces)
         self.stream = self.builder.stream(num_envs)
