@@ -127,12 +127,14 @@ def describe(machine: dict[str, Any], short: bool = False) -> str:
     return f"{machine['arch']} {machine['cpu_model']}, {level}, {run}{gpu} {machine.get('dtype', '')}".rstrip()
 
 
-# Across machine kinds an episode's success flips with about this probability. Measured 2026-12-18 on
-# the only pair of kinds seen so far (records of platform fc-v2771, CPU not recorded, rerun on an AVX-512
-# + AMX Xeon, fc-v2836): the main job 3 of 48 paired episodes; verification draws of the quick and
-# robustness submissions 1 of 8 and 2 of 10 (the recheck of their first records), 0 of 8 and 4 of 20
-# (their re-verification, seeds 20261222 and 20261223). Pooled 10 of 94.
-CROSS_KIND_FLIP_RATE = 10 / 94
+# Across machine kinds an episode's success flips with about this probability. Measured on the only pair of
+# kinds seen so far (records of platform fc-v2771, CPU not recorded, rerun on an AVX-512 + AMX Xeon, fc-v2836).
+# 2026-12-18 (afternoon): the main job 3 of 48 paired episodes; verification draws of the quick and robustness
+# submissions 1 of 8 and 2 of 10 (the recheck of their first records), 0 of 8 and 4 of 20 (their
+# re-verification, seeds 20261222 and 20261223): 10 of 94. 2026-12-18 (night): robustness v2's global+te, the
+# same protocol as v1's, run on fc-v2836, against v1's global+te records: 45 of 300 (10 of them are the draw
+# counted above, with 2 flips). Pooled without the overlap: 53 of 384.
+CROSS_KIND_FLIP_RATE = 53 / 384
 FALSE_REFUTATION_RATE = 0.01
 
 
@@ -143,7 +145,7 @@ def allowed_flips(episodes: int, rate: float = CROSS_KIND_FLIP_RATE, alpha: floa
 
     Examples:
         >>> [allowed_flips(n) for n in (4, 8, 12, 48)]
-        [2, 3, 4, 11]
+        [2, 4, 5, 13]
     """
     if episodes < 0:
         raise ValueError(f"episodes must be >= 0, got {episodes}")
