@@ -128,6 +128,7 @@ def measure_episode(policy, env_cfg, episode_seed: int) -> dict:
     """Roll ``policy`` out for one episode of ``env_cfg`` and measure every step's attention against the
     segmentation of the frame it saw. Returns per-step ``mass`` / ``entropy`` ``[T, heads]``, group masses,
     ``uniform`` ``[T]`` and ``success``."""
+    from pvr_gym.baselines.evaluate import predict_rows
     from pvr_gym.env.factory import encoder_for, wrap_features
     from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
 
@@ -150,7 +151,10 @@ def measure_episode(policy, env_cfg, episode_seed: int) -> dict:
         relevant = np.concatenate([groups["arm"], groups["objects"]])
         for _ in range(cfg.resolved_horizon):
             seg = pixel.renderer.segmentation(pixel.unwrapped_metaworld.data)  # the frame ``obs`` was made from
-            action, _ = policy.predict({k: v[None] for k, v in obs.items()}, deterministic=True)
+            # The evaluator's fixed-size policy batch (predict_rows), so the actions, and so the episode, are its.
+            action = predict_rows(
+                lambda o: policy.predict(o, deterministic=True)[0], {k: v[None] for k, v in obs.items()}
+            )
             att = extractor.last_attention[0].mean(1).cpu().numpy()  # [heads, N] (mean over queries)
             grid = int(round(np.sqrt(att.shape[-1])))
             if grid * grid != att.shape[-1]:
