@@ -17,6 +17,7 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -142,7 +143,11 @@ def train_and_evaluate(
             )
             seconds["train"] = time.perf_counter() - t0
             observer.trained(stats)
-        policy, agent = model, lambda: ChunkingAgent(model)  # a fresh context per evaluation
+        policy = model
+
+        def agent() -> Any:  # a fresh context per evaluation
+            return ChunkingAgent(model)
+
     elif isinstance(cfg, TrainConfig):
         if len(sources) != 1:
             raise ValueError(f"BC trains on one task's demos; got {len(sources)} sources ({', '.join(tasks)})")
@@ -172,7 +177,11 @@ def train_and_evaluate(
             policy, stats = fit_bc(demos, features, cfg, out, env, device=device, on_batch=observer.batch, meta=meta)
             seconds["train"] = time.perf_counter() - t0
             observer.trained(stats)
-        agent = lambda: policy  # noqa: E731  (stateless: the same policy serves every evaluation)
+        bc_policy = policy
+
+        def agent() -> Any:  # stateless: the same policy serves every evaluation
+            return bc_policy
+
     else:
         raise TypeError(f"cfg must be a TrainConfig (BC) or a CTConfig (causal transformer), got {type(cfg).__name__}")
     records = _evaluate_all(agent, envs, evaluations, num_envs, observer, seconds)
@@ -192,7 +201,7 @@ def _evaluate_all(agent, envs, evaluations, num_envs, observer, seconds) -> dict
             envs[e.task].replace(**e.overrides),
             list(e.seeds),
             num_envs=num_envs,
-            on_records=lambda batch, e=e: observer.episodes(e, batch),
+            on_records=functools.partial(observer.episodes, e),
         )
         seconds["evaluate"] = seconds.get("evaluate", 0.0) + secs
         out[(e.task, e.condition)] = records

@@ -79,7 +79,7 @@ def token_coverage(mask: np.ndarray, grid: int, preprocessing=None) -> np.ndarra
     if preprocessing is not None:
         from pvr_gym.encoders.base import resize_crop_box
 
-        (h, w), (top, left) = resize_crop_box(*m.shape, preprocessing)
+        (h, w), (top, left) = resize_crop_box(m.shape[0], m.shape[1], preprocessing)
         if (h, w) != m.shape:
             m = cv2.resize(m, (w, h), interpolation=cv2.INTER_AREA)
         m = m[top : top + preprocessing.input_size, left : left + preprocessing.input_size]
@@ -318,10 +318,11 @@ def attention_vs_success(folder: str | Path) -> list[dict]:
             perturbed = [e for e in entries if (e["task"], e["method"], e["seed"]) == p and e["condition"] != "clean"]
             success = [rate((*p, e["condition"])) for e in perturbed]
             clean = rate((*p, "clean"))
-            if not perturbed or None in success or clean is None:
+            rates = [x for x in success if x is not None]
+            if not perturbed or len(rates) < len(success) or clean is None:
                 continue
-            per_policy.append((np.mean([value(e) for e in perturbed]), np.mean(success), clean - np.mean(success)))
-            per_cell += [(value(e), s) for e, s in zip(perturbed, success, strict=True)]
+            per_policy.append((np.mean([value(e) for e in perturbed]), np.mean(rates), clean - np.mean(rates)))
+            per_cell += [(value(e), s) for e, s in zip(perturbed, rates, strict=True)]
         if per_policy:
             x, succ, drop = zip(*per_policy, strict=True)
             rows.append({"measure": name, "outcome": "perturbed success", "unit": "policy", **spearman(x, succ)})

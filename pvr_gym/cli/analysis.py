@@ -47,7 +47,7 @@ def _attention(args: argparse.Namespace) -> None:
     if args.metrics:
         from pvr_gym.analysis.attention_metrics import format_metrics, policy_metrics
 
-        conditions = {"clean": {}}
+        conditions: dict[str, dict] = {"clean": {}}
         if args.perturbation:
             level = {"level": args.level} if args.level else {}
             conditions[args.perturbation + (f"-{args.level}" if args.level else "")] = {
