@@ -139,7 +139,8 @@ class _Windows:
         self.cfg = cfg
         self.episodes = []
         for source in sources:
-            demos, cache, horizon = (*source, None)[:3]
+            demos, cache = source[0], source[1]  # (demos, cache) or (demos, cache, horizon)
+            horizon = source[2] if len(source) > 2 else None
             ocfg = cfg.obs_config(horizon)
             train_eps, val_eps = split_episodes(len(demos), cfg.val_fraction, cfg.seed)
             keep = set({"all": range(len(demos)), "train": train_eps, "val": val_eps}[split])

@@ -117,6 +117,19 @@ class Verification:
         return "\n".join(lines)
 
 
+def versions_match(recorded: dict[str, str], here: dict[str, str]) -> bool:
+    """Whether ``here`` has every version a record names, the lock included. Compared on the record's own
+    keys, so a record made before a key was recorded (the lock, say) still compares on what it names.
+
+    Examples:
+        >>> versions_match({"numpy": "2.4.6"}, {"numpy": "2.4.6", "lock": "cpu:ab12"})
+        True
+        >>> versions_match({"numpy": "2.4.6", "lock": "cpu:ab12"}, {"numpy": "2.4.6", "lock": "none"})
+        False
+    """
+    return all(here.get(k) == v for k, v in recorded.items())
+
+
 def replays_a_subset(runtime: str) -> bool:
     """Whether the drawn episodes alone can be rerun and still match: an episode's outcome must not depend
     on the episodes that share its steps. The policy is called on fixed-size batches
@@ -448,7 +461,7 @@ def recheck(
                 f": the record says {v['identical']}/{v['episodes']} identical, differing {claimed[3]}; "
                 f"the rerun gives {r.identical}/{r.episodes}, differing {got[3]}"
             )
-        exact = same_kind(v["machine"], r.machine) and v.get("versions") == r.versions
+        exact = same_kind(v["machine"], r.machine) and versions_match(v.get("versions", {}), r.versions)
         if exact:
             agrees, rule = got == claimed, f"exact: the record's machine kind and versions ({describe(r.machine)})"
         else:

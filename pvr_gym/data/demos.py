@@ -43,15 +43,27 @@ MANIFEST_VERSION = 1
 STOP_MODES = ("success", "horizon")
 
 
+RECORDED_PACKAGES = (
+    "pvr-gym", "metaworld", "mujoco", "gymnasium", "numpy", "torch", "timm", "stable-baselines3",
+    "onnxruntime", "opencv-python-headless",
+)  # fmt: skip
+
+
 def package_versions() -> dict[str, str]:
+    """The versions a record names: Python, the packages that decide its outcomes, and ``lock``, the lock
+    this environment was installed from (``cpu:<sha256>``; ``none`` outside it: :mod:`pvr_gym.lockfile`).
+    Comparisons use the keys a record has, so records made before a key was added still compare."""
     from importlib import metadata
 
+    from ..lockfile import lock_status
+
     out = {"python": platform.python_version()}
-    for name in ("pvr-gym", "metaworld", "mujoco", "gymnasium", "numpy", "torch", "timm", "stable-baselines3"):
+    for name in RECORDED_PACKAGES:
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             pass
+    out["lock"] = lock_status().label
     return out
 
 

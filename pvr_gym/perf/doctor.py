@@ -205,6 +205,22 @@ def _weights_checks(verify: bool) -> list[Check]:
     return out
 
 
+def _lock_check() -> Check:
+    """Whether the installed packages are a lock's pins: what records name as ``versions["lock"]``."""
+    from pvr_gym.lockfile import lock_status
+
+    status = lock_status()
+    if status.lock:
+        return Check("lock", OK, f"{status.describe()}; records name lock {status.label}")
+    return Check(
+        "lock",
+        WARN,
+        status.describe(),
+        "bash scripts/setup.sh installs requirements/cpu.lock; records made outside it are verified within "
+        "tolerance, not identical (docs/install.md)",
+    )
+
+
 def run_checks(
     render_profiles: tuple[str, ...] = ("fast", "benchmark"),
     size: int = 224,
@@ -212,12 +228,13 @@ def run_checks(
     verify_weights: bool = True,
     progress: Callable[[str], None] | None = None,
 ) -> list[Check]:
-    """Every check, in order: GL and rendering, torch and the accelerator, PVR weights."""
+    """Every check, in order: GL and rendering, torch and the accelerator, the lock, PVR weights."""
     say = progress or (lambda _m: None)
     say("rendering")
     checks = _gl_checks(render_profiles, size, frames)
     say("torch and accelerator")
     checks += _torch_checks()
+    checks.append(_lock_check())
     say("PVR weights")
     checks += _weights_checks(verify_weights)
     return checks
