@@ -5,6 +5,8 @@
 #   bash scripts/device-check.sh [--out DIR] [--dry-run]
 #
 # Steps (each under its own time limit; a step that fails or times out is recorded and the rest run):
+#   0. the lock this venv was installed from (requirements/gpu.lock: PVR_GYM_LOCK=gpu bash scripts/setup.sh
+#      over the machine's own CUDA torch; or cpu.lock, whose PyPI torch is a CUDA 13 build)
 #   1. pvr-gym doctor (GL vendor/renderer, ms per render, torch/CUDA, GPU memory, bf16, weights)
 #   2. the GPU tests (pytest -m gpu: CUDA features vs CPU features, vector env on CUDA, overlap on CUDA)
 #   3. pvr-gym throughput --device cuda for EfficientNet-Lite2, random-weight ViT-B/16 and ResNet-50:
@@ -57,6 +59,11 @@ else
   SIM=()
 fi
 
+# Which lock this venv matches: informative (a GPU image's own torch and packages are outside both).
+if "$BIN/python" pvr_gym/lockfile.py matches gpu > "$OUT/lock.txt" 2>&1; then LOCKED=gpu.lock
+elif "$BIN/python" pvr_gym/lockfile.py matches cpu > "$OUT/lock.txt" 2>&1; then LOCKED=cpu.lock
+else LOCKED="none, outside the locks: see lock.txt"; fi
+printf 'lock\t0 (%s)\t0\n' "$LOCKED" >> "$OUT/steps.tsv"
 step doctor 90 "$BIN/pvr-gym" doctor --no-verify --json "$OUT/doctor.json"
 step gpu-tests 150 "$BIN/python" -m pytest -q -rs -m gpu tests/test_gpu.py -p no:cacheprovider
 # pytest exits 0 when every GPU test skips: that is no check. Say why no GPU test ran (a CPU-only torch
@@ -107,12 +114,12 @@ fi
   echo "| step | exit | seconds |"
   echo "|---|---|---:|"
   while IFS=$'\t' read -r name rc secs; do echo "| $name | $rc | $secs |"; done < "$OUT/steps.tsv"
-  for f in "$OUT"/doctor.txt "$OUT"/throughput-*.txt; do
+  for f in "$OUT"/lock.txt "$OUT"/doctor.txt "$OUT"/throughput-*.txt; do
     [ -f "$f" ] || continue
     echo
     echo "## $(basename "$f" .txt)"
     echo
-    grep -E '^\||^all needed|^FAILED|^throughput:' "$f"
+    grep -E '^\||^all needed|^FAILED|^throughput:|^installed from|^outside the lock|^no lock' "$f"
   done
   if [ -f "$OUT/paper-slice.txt" ]; then
     echo

@@ -22,7 +22,11 @@ def test_device_check_dry_run_completes_and_writes_one_folder(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     summary = (out / "summary.md").read_text()
     steps = [line.split("\t") for line in (out / "steps.tsv").read_text().splitlines()]
-    assert [s[0] for s in steps] == ["doctor", "gpu-tests", "throughput-efficientnet-lite2", "paper-slice"]
+    assert [s[0] for s in steps] == ["lock", "doctor", "gpu-tests", "throughput-efficientnet-lite2", "paper-slice"]
+    # The venv the tests run in was installed from the CPU lock (scripts/setup.sh): the check names it.
+    assert steps[0][1] in ("0 (cpu.lock)", "0 (gpu.lock)") or steps[0][1].startswith("0 (none")
+    assert "## lock" in summary
+    steps = steps[1:]
     assert steps[0][1] == steps[2][1] == "0" and steps[3][1].startswith("skipped")
     # No GPU test can run here: the dry run records that as skipped, with the reason, never as a pass.
     assert steps[1][1].startswith("skipped (dry run, no GPU test ran: torch ")
