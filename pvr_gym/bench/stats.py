@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 from scipy.stats import trim_mean
 
+TASK_STREAM = 7919  # the task draw's random stream, apart from the within-task draws (any fixed number)
+
 
 def iqm(scores: np.ndarray) -> float | np.ndarray:
     """Interquartile mean of run scores ``[..., tasks, seeds]`` (or any array): the mean of the middle
@@ -89,19 +91,28 @@ class ScoreTable:
     def conditions(self) -> list[str]:
         return sorted({c for _, c in self.data}, key=lambda c: (c != "clean", c))
 
-    def _resampled(self, arr: np.ndarray, reps: int, seed: int) -> np.ndarray:
+    def _resampled(self, arr: np.ndarray, reps: int, seed: int, over_tasks: bool = False) -> np.ndarray:
         """``[reps, tasks, seeds]`` bootstrap run scores. Indices depend only on (reps, seed, shape), so
-        arrays of one shape get the same resampling: paired across methods and conditions."""
+        arrays of one shape get the same resampling: paired across methods and conditions.
+
+        ``over_tasks``: the tasks are resampled too (tasks as a sample of a population of tasks), then seeds
+        within each drawn task, then episodes. Without it the tasks are fixed (stratified): the interval is
+        about these tasks. The task draw has its own stream, so the within-task draws are the same."""
         rng = np.random.default_rng(seed)
         T, S, E = arr.shape
         s_idx = rng.integers(S, size=(reps, T, S))
         e_idx = rng.integers(E, size=(reps, T, S, E))
-        t = np.arange(T)[None, :, None, None]
+        if over_tasks:
+            t = np.random.default_rng([seed, TASK_STREAM]).integers(T, size=(reps, T))[:, :, None, None]
+        else:
+            t = np.arange(T)[None, :, None, None]
         return arr[t, s_idx[..., None], e_idx].mean(-1)
 
-    def _ci(self, stat, arrays: list[np.ndarray], reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    def _ci(
+        self, stat, arrays: list[np.ndarray], reps: int = 2000, seed: int = 0, over_tasks: bool = False
+    ) -> tuple[float, float, float]:
         point = float(stat(*[a.mean(-1) for a in arrays]))
-        boots = np.asarray(stat(*[self._resampled(a, reps, seed) for a in arrays]))
+        boots = np.asarray(stat(*[self._resampled(a, reps, seed, over_tasks) for a in arrays]))
         lo, hi = np.nanpercentile(boots, [2.5, 97.5])  # nan: a ratio whose replicate has a zero denominator
         return point, float(lo), float(hi)
 
@@ -131,6 +142,50 @@ class ScoreTable:
             "mean_diff": self._ci(lambda x, y: x.mean(axis=(-1, -2)) - y.mean(axis=(-1, -2)), [xa, xb], reps),
             "prob_improvement": self._ci(prob_improvement, [xa, xb], reps),
         }
+
+
+    def across_tasks(self, a: tuple[str, str], b: tuple[str, str], reps: int = 2000) -> dict[str, Any]:
+        """Paired ``a - b`` of mean success read two ways, and how much it moves from task to task.
+
+        * ``mean_diff``: tasks as a sample (resampled, then seeds, then episodes): a claim about tasks
+          like these. ``on_these_tasks``: the stratified interval (tasks fixed), a claim about these tasks.
+        * ``per_task``: each task's difference (a forest), and ``wins``: tasks where each side is ahead.
+        * ``between_task_sd``: the spread of the true per-task difference, the observed SD of the per-task
+          differences less their within-task sampling noise (method of moments: ``var_t(d_t) -
+          mean_t(se_t^2)``, floored at 0), with an interval from resampling tasks; ``observed_sd`` beside it.
+
+        Examples:
+            >>> r = table.across_tasks(("lite0", "clean"), ("lite2", "clean"))
+            >>> r["mean_diff"], r["on_these_tasks"], r["between_task_sd"]
+        """
+        xa, xb = self.data[a], self.data[b]
+
+        def diff(x, y):
+            return x.mean(axis=(-1, -2)) - y.mean(axis=(-1, -2))
+
+        d_t = xa.mean(axis=(-1, -2)) - xb.mean(axis=(-1, -2))
+        within = self._resampled(xa, reps, 0).mean(-1) - self._resampled(xb, reps, 0).mean(-1)  # [reps, T]
+        se2 = within.var(axis=0, ddof=1) if reps > 1 else np.zeros_like(d_t)
+        T = len(self.tasks)
+        out: dict[str, Any] = {
+            "tasks": T,
+            "mean_diff": self._ci(diff, [xa, xb], reps, over_tasks=True),
+            "on_these_tasks": self._ci(diff, [xa, xb], reps),
+            "per_task": {t: float(d) for t, d in zip(self.tasks, d_t, strict=True)},
+            "wins": {"a": int((d_t > 0).sum()), "b": int((d_t < 0).sum()), "ties": int((d_t == 0).sum())},
+            "observed_sd": float(d_t.std(ddof=1)) if T > 1 else None,
+            "between_task_sd": None,
+        }
+        if T > 1:
+
+            def sd(idx: np.ndarray) -> np.ndarray:
+                var = d_t[idx].var(axis=-1, ddof=1) - se2[idx].mean(axis=-1)
+                return np.sqrt(np.clip(var, 0, None))
+
+            t_idx = np.random.default_rng([0, TASK_STREAM]).integers(T, size=(reps, T))
+            lo, hi = np.percentile(sd(t_idx), [2.5, 97.5])
+            out["between_task_sd"] = (float(sd(np.arange(T))), float(lo), float(hi))
+        return out
 
 
 def summarize(records: list[dict[str, Any]], reps: int = 2000) -> dict[str, Any]:
