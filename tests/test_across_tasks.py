@@ -37,6 +37,7 @@ def test_one_task_winner_is_resolved_on_these_tasks_but_not_across_tasks() -> No
     point2, lo2, hi2 = r["mean_diff"]
     assert point2 == pytest.approx(point)
     assert lo2 < 0 < hi2, r["mean_diff"]  # across tasks: one task carries it, so not resolved
+    assert r["mean_diff_bootstrap"][1] < 0 < r["mean_diff_bootstrap"][2]
     assert r["wins"] == {"a": 1, "b": 9, "ties": 0}
     assert r["per_task"]["task00"] == pytest.approx(1.0) and r["per_task"]["task05"] == pytest.approx(-0.05)
     sd, sd_lo, sd_hi = r["between_task_sd"]
@@ -68,3 +69,40 @@ def test_one_task_has_no_spread() -> None:
     b = np.zeros((1, 2, 5))
     r = _table({"A": a, "B": b}).across_tasks(("A", "clean"), ("B", "clean"), reps=200)
     assert r["between_task_sd"] is None and r["observed_sd"] is None and r["tasks"] == 1
+    assert r["mean_diff"] is None
+
+
+def _records(rates: dict[str, float], episodes: int = 20) -> list[dict]:
+    return [
+        {
+            "task": task,
+            "seed": 0,
+            "method": "global+te",
+            "condition": "clean",
+            "episode_seed": e,
+            "success": e < rate * episodes,
+        }
+        for task, rate in rates.items()
+        for e in range(episodes)
+    ]
+
+
+def test_the_board_reports_each_pair_on_these_tasks_and_across_tasks() -> None:
+    from pvr_gym.bench.ranking import rank_pvrs
+    from pvr_gym.board.leaderboard import render_rankings_markdown
+
+    entries = [
+        ("A", _records({"t1": 1.0, "t2": 0.5, "t3": 0.5})),
+        ("B", _records({"t1": 0.0, "t2": 0.55, "t3": 0.55})),
+        ("C", _records({"t1": 0.0, "t2": 0.0, "t3": 0.0})),
+    ]
+    ranking = rank_pvrs(entries, reps=500)
+    ab = next(p for p in ranking["pairs"] if {p["a"], p["b"]} == {"A", "B"})
+    assert ab["resolved"] and not ab["across_tasks"]["resolved"]  # one task carries A's lead
+    assert ab["across_tasks"]["wins"] == {"a": 1, "b": 2, "ties": 0}
+    text = "\n".join(render_rankings_markdown([{"suite": "made-up v1", **ranking}]))
+    assert "| A | B | clean | +30.0 [" in text and "| 1 / 2 |" in text
+
+    one_task = rank_pvrs([(n, [r for r in recs if r["task"] == "t1"]) for n, recs in entries], reps=200)
+    assert all("across_tasks" not in p for p in one_task["pairs"])
+    assert "- (one task)" in "\n".join(render_rankings_markdown([{"suite": "made-up v1", **one_task}]))

@@ -54,7 +54,9 @@ def rank_pvrs(
     """Order ``entries`` ((PVR name, records) of one suite version) by ``method``'s pooled success and
     compare every pair. Returns ``rows`` (best first: pooled / clean / perturbed mean with intervals and
     the group letters) and ``pairs`` (every pair and condition: ``a - b`` with its interval and
-    ``resolved``)."""
+    ``resolved``, both on these tasks, i.e. tasks fixed; with two tasks or more also ``across_tasks``: the
+    interval with tasks resampled, its verdict, the between-task SD of the difference, the tasks each side
+    wins and the per-task differences). The letters are on these tasks."""
     names = [p for p, _ in entries]
     if len(set(names)) != len(names):
         raise ValueError(f"one submission per PVR and suite version, got {sorted(names)}")
@@ -68,16 +70,25 @@ def rank_pvrs(
         for a, b in combinations(order, 2):  # a ranked above b: a - b is >= 0 on the pooled condition
             d = tables[c].difference((a, c), (b, c), reps)
             _, lo, hi = d["mean_diff"]
-            pairs.append(
-                {
-                    "a": a,
-                    "b": b,
-                    "condition": c,
-                    "mean_diff": d["mean_diff"],
-                    "prob_improvement": d["prob_improvement"],
-                    "resolved": bool(lo > 0 or hi < 0),
+            pair = {
+                "a": a,
+                "b": b,
+                "condition": c,
+                "mean_diff": d["mean_diff"],
+                "prob_improvement": d["prob_improvement"],
+                "resolved": bool(lo > 0 or hi < 0),
+            }
+            if len(tables[c].tasks) > 1:
+                x = tables[c].across_tasks((a, c), (b, c), reps)
+                _, xlo, xhi = x["mean_diff"]
+                pair["across_tasks"] = {
+                    "mean_diff": x["mean_diff"],
+                    "resolved": bool(xlo > 0 or xhi < 0),
+                    "between_task_sd": x["between_task_sd"],
+                    "wins": x["wins"],
+                    "per_task": x["per_task"],
                 }
-            )
+            pairs.append(pair)
     resolved = {frozenset({d["a"], d["b"]}) for d in pairs if d["condition"] == POOLED and d["resolved"]}
     letters = group_letters(order, resolved)
     rows = [

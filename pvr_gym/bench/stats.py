@@ -143,12 +143,16 @@ class ScoreTable:
             "prob_improvement": self._ci(prob_improvement, [xa, xb], reps),
         }
 
-
     def across_tasks(self, a: tuple[str, str], b: tuple[str, str], reps: int = 2000) -> dict[str, Any]:
         """Paired ``a - b`` of mean success read two ways, and how much it moves from task to task.
 
-        * ``mean_diff``: tasks as a sample (resampled, then seeds, then episodes): a claim about tasks
-          like these. ``on_these_tasks``: the stratified interval (tasks fixed), a claim about these tasks.
+        * ``mean_diff``: tasks as a sample: Student's t interval over the per-task differences (each the
+          task's paired mean over its seeds and starts), a claim about tasks like these.
+          ``mean_diff_bootstrap``: the hierarchical bootstrap with tasks resampled, then seeds, then
+          episodes; it is too narrow with few tasks (at no true difference it excluded 0 in 22% of
+          simulated 3-task suites and 10% of 10-task ones: :mod:`pvr_gym.bench.task_power`), so the verdict
+          uses the t interval. ``on_these_tasks``: the stratified interval (tasks fixed), a claim about
+          these tasks.
         * ``per_task``: each task's difference (a forest), and ``wins``: tasks where each side is ahead.
         * ``between_task_sd``: the spread of the true per-task difference, the observed SD of the per-task
           differences less their within-task sampling noise (method of moments: ``var_t(d_t) -
@@ -167,9 +171,17 @@ class ScoreTable:
         within = self._resampled(xa, reps, 0).mean(-1) - self._resampled(xb, reps, 0).mean(-1)  # [reps, T]
         se2 = within.var(axis=0, ddof=1) if reps > 1 else np.zeros_like(d_t)
         T = len(self.tasks)
+        if T > 1:
+            from .task_power import t_interval
+
+            lo, hi = t_interval(d_t)
+            across: tuple[float, float, float] | None = (float(d_t.mean()), float(lo), float(hi))
+        else:
+            across = None
         out: dict[str, Any] = {
             "tasks": T,
-            "mean_diff": self._ci(diff, [xa, xb], reps, over_tasks=True),
+            "mean_diff": across,
+            "mean_diff_bootstrap": self._ci(diff, [xa, xb], reps, over_tasks=True),
             "on_these_tasks": self._ci(diff, [xa, xb], reps),
             "per_task": {t: float(d) for t, d in zip(self.tasks, d_t, strict=True)},
             "wins": {"a": int((d_t > 0).sum()), "b": int((d_t < 0).sum()), "ties": int((d_t == 0).sum())},

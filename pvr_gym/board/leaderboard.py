@@ -341,7 +341,12 @@ def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
         "Per suite version, the PVRs ordered by pooled success of the compared method (every condition of the",
         "suite, clean and perturbed, on the same episodes). PVRs that share a letter are **not told apart**: no",
         "interval of a pair among them excludes 0 (95% per pair, hierarchical bootstrap, not corrected for the",
-        "number of pairs). A pair is *resolved* only when its interval excludes 0.",
+        "number of pairs). A pair is *resolved* only when its interval excludes 0. The letters and the first",
+        "interval are **on these tasks** (tasks fixed, seeds and starts resampled): a claim about the suite's",
+        "tasks. *Across tasks* treats the tasks as a sample, a claim about tasks like them: Student's t over the",
+        "per-task differences (a percentile bootstrap over so few tasks is too narrow: it excluded 0 in 22% of",
+        "simulated 3-task suites with no true difference). With 3 tasks (t = 4.30) it is wide by design.",
+        "The between-task SD is how much the difference moves from task to task (net of sampling noise).",
         "",
     ]
     if not rankings:
@@ -362,13 +367,22 @@ def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
             )
         lines += [
             "",
-            "| A | B | condition | A - B (points) | resolved |",
-            "|---|---|---|---:|---|",
+            "| A | B | condition | A - B on these tasks (points) | resolved on these tasks | A - B across tasks "
+            "| resolved across tasks | between-task SD | tasks A / B ahead |",
+            "|---|---|---|---:|---|---:|---|---:|---:|",
         ]
         for d in ranking["pairs"]:
+            x = d.get("across_tasks")
+            across = (
+                f"{_points(x['mean_diff'])} | {'yes' if x['resolved'] else 'no'} | "
+                + (_points(x["between_task_sd"]).replace("+", "") if x["between_task_sd"] else "-")
+                + f" | {x['wins']['a']} / {x['wins']['b']}"
+                if x
+                else "- | - (one task) | - | -"
+            )
             lines.append(
                 f"| {_md(d['a'])} | {_md(d['b'])} | {CONDITION_LABELS.get(d['condition'], d['condition'])} "
-                f"| {_points(d['mean_diff'])} | {'yes' if d['resolved'] else 'no'} |"
+                f"| {_points(d['mean_diff'])} | {'yes' if d['resolved'] else 'no'} | {across} |"
             )
         lines.append("")
     return lines

@@ -113,6 +113,27 @@ def _power(args: argparse.Namespace) -> None:
     )
     ns = sorted({12, 60, 120, 240, 480, n, *(args.n or [])})
     print("\n".join(power.format_table(q, sorted({0.07, 0.10, 0.15, 0.25, d}), ns, alpha=args.alpha)))
+    if args.between_sd is not None:
+        from ..bench.task_power import format_grid
+
+        if not (args.between_sd == args.between_sd and 0 <= args.between_sd <= 100):
+            raise ValueError(f"--between-sd must be in [0, 100] points, got {args.between_sd!r}")
+        costs = (args.seconds_per_task, args.seconds_per_episode)
+        if (costs[0] is None) != (costs[1] is None):
+            raise ValueError("give both --seconds-per-task and --seconds-per-episode, or neither")
+        print()
+        grid = format_grid(
+            args.tasks,
+            args.starts,
+            q,
+            d,
+            args.between_sd / 100,
+            alpha=args.alpha,
+            sims=args.sims,
+            seconds_per_task=costs[0],
+            seconds_per_episode=costs[1],
+        )
+        print("\n".join(grid))
 
 
 def register(sub) -> None:
@@ -175,4 +196,22 @@ def register(sub) -> None:
     pw.add_argument(
         "--n", type=bounded(int, 1, 10_000_000), nargs="*", default=None, help="more episode counts for the table"
     )
+    pw.add_argument(
+        "--between-sd",
+        type=float,
+        default=None,
+        help="between-task SD of the difference, in points: then size a tasks x starts design by simulation "
+        "(tasks as the sample; docs/benchmark.md gives the measured SDs)",
+    )
+    pw.add_argument("--tasks", type=bounded(int, 2, 1000), nargs="+", default=[6, 10, 12, 16, 20], help="task counts")
+    pw.add_argument(
+        "--starts",
+        type=bounded(int, 1, 100_000),
+        nargs="+",
+        default=[18, 36, 72],
+        help="paired starts per task (seeds x conditions x starts), for --between-sd",
+    )
+    pw.add_argument("--sims", type=bounded(int, 100, 100_000), default=2000, help="simulated suites per cell")
+    pw.add_argument("--seconds-per-task", type=float, default=None, help="fixed cost per task and PVR (features, fits)")
+    pw.add_argument("--seconds-per-episode", type=float, default=None, help="cost of one evaluated episode")
     pw.set_defaults(func=_power)
