@@ -108,12 +108,14 @@ def main() -> None:
     head, _, temporal = args.method.partition("+")
     dev_seeds = [DEV_SEED_BASE + e for e in range(args.episodes)]
     expert_seeds = [DEV_SEED_BASE + 100_000 + e for e in range(args.expert_starts)]
+    # Every task's expert first (physics only, ~30 s a task): the pool's first filter is known early.
     for task in tasks:
-        horizon = get_task(task).horizon
         if (task, "expert", None, DEFAULT, "clean") not in done:
             rate, secs = expert_success(task, expert_seeds)
             save(dict(task=task, kind="expert", demos=None, success=rate, starts=len(expert_seeds), seconds=secs))
             print(f"{task}: expert {rate:.0%} of {len(expert_seeds)} dev starts ({secs:.0f} s)", flush=True)
+    for task in tasks:
+        horizon = get_task(task).horizon
         todo = [
             (d, pvr, cond)
             for pvr in args.pvrs
