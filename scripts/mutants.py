@@ -71,6 +71,14 @@ MUTANTS = [
         "restarting one sub-env zeroes every sub-env's TE clock and FLARE history",
     ),
     Mutant(
+        "same-step-reset-unmasked",
+        "pvr_gym/env/vector.py",
+        "self.pipeline.reset(feats, done)",
+        "self.pipeline.reset(feats, None)",
+        ("tests/test_vector.py::test_same_step_autoreset_restarts_only_the_finished_sub_env",),
+        "with SameStep autoreset, one sub-env's end restarts every sub-env's TE clock and history",
+    ),
+    Mutant(
         "stream-reset-ignores-mask",
         "pvr_gym/env/observation.py",
         "self.t[mask] = 0",

@@ -155,3 +155,33 @@ def test_parked_sub_envs_are_not_simulated_and_leave_the_others_bitwise_unchange
         vec.park([True])
     for env in (vec, twin, single):
         env.close()
+
+
+def test_same_step_autoreset_restarts_only_the_finished_sub_env():
+    """SameStep: when one sub-env ends, only its TE clock and history restart; the others' observations
+    stay those of their own episode (a sub-env reset apart puts them out of step)."""
+    from gymnasium.vector import AutoresetMode
+
+    opts = dict(**FAST, horizon=3)
+    vec = gym.make_vec("PVR-BinPicking-TE-v0", num_envs=2, autoreset_mode=AutoresetMode.SAME_STEP, **opts)
+    single = gym.make("PVR-BinPicking-TE-v0", **opts)
+    actions = np.random.default_rng(2).uniform(-1, 1, (5, 2, 4)).astype(np.float32)
+    vec.reset(seed=20)
+    vec.step(actions[0])
+    obs, _ = vec.reset(seed=[None, 31], options={"reset_mask": np.array([False, True])})  # sub-env 1 restarts
+    _assert_obs_close(obs, 1, single.reset(seed=31)[0])
+    for step in (1, 2):  # sub-env 0 reaches its horizon at step 2, sub-env 1 is one step behind
+        obs, _, _, trunc, info = vec.step(actions[step])
+        expected, *_ = single.step(actions[step, 1])
+        assert trunc.tolist() == [step == 2, False]
+        _assert_obs_close(obs, 1, expected)
+    fresh = gym.make("PVR-BinPicking-TE-v0", **opts)
+    assert obs["te"][0].tolist() == fresh.reset(seed=0)[0]["te"].tolist()  # sub-env 0 restarted: step 0
+    fresh.close()
+    obs, _, _, trunc, info = vec.step(actions[3])  # now sub-env 1 ends: its final obs is in info
+    expected, *_ = single.step(actions[3, 1])
+    assert trunc.tolist() == [False, True]
+    final = info["final_obs"][1]
+    _assert_obs_close({k: v[None] for k, v in final.items()}, 0, expected)
+    vec.close()
+    single.close()
