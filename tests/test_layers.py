@@ -1,6 +1,6 @@
 """The package is layered, and no import runs back up a layer (lazy imports inside functions included).
 
-    utilities (atomic, files, seeds, perf.omp) -> envs -> defaults, encoders -> env, wrappers and the
+    utilities (atomic, files, seeds, perf.omp, lockfile) -> envs -> defaults, encoders -> env, wrappers and the
     package root (``import pvr_gym`` registers the ids) -> data, baselines, perf, demo -> bench, analysis
     -> board -> cli
 
@@ -14,7 +14,7 @@ import pytest
 from test_import_graph import import_graph
 
 LAYERS: list[tuple[str, ...]] = [
-    ("pvr_gym.atomic", "pvr_gym.files", "pvr_gym.seeds", "pvr_gym._moved", "pvr_gym.perf.omp"),
+    ("pvr_gym.atomic", "pvr_gym.files", "pvr_gym.seeds", "pvr_gym._moved", "pvr_gym.perf.omp", "pvr_gym.lockfile"),
     ("pvr_gym.envs",),
     ("pvr_gym.defaults", "pvr_gym.encoders"),
     ("pvr_gym.env", "pvr_gym.wrappers", "pvr_gym"),

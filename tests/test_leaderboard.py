@@ -358,3 +358,48 @@ def test_ci_base_names_a_landed_ancestor_of_this_checkout():
         pytest.skip("shallow clone: the base may be outside it")
     ok = subprocess.run(["git", "-C", str(ROOT), "merge-base", "--is-ancestor", lines[0], "HEAD"])
     assert ok.returncode == 0, f"leaderboard/ci-base {lines[0]} is not an ancestor of HEAD"
+
+
+def _paper(tmp_path, mutate):
+    root = Path(__file__).resolve().parents[1] / "leaderboard"
+    paper = json.loads((root / "paper_reported.json").read_text())
+    mutate(paper)
+    return _write(tmp_path, paper, "paper_reported.json")
+
+
+def test_paper_rows_are_escaped_and_malformed_ones_refused(tmp_path):
+    """The paper's table is someone's edit rendered into both pages: names are escaped, numbers must be
+    success rates, and a line break in a name is refused (it would add a fake Markdown row)."""
+
+    def hostile_name(p):
+        p["rows"][0]["pvr"] = '<img src=x onerror="alert(1)">'
+
+    paper = leaderboard.load_paper_reported(_paper(tmp_path, hostile_name))
+    page = leaderboard.render_html([], paper, [], "")
+    md = leaderboard.render_markdown([], paper, [], [])
+    assert "<img src=x" not in page and "&lt;img src=x" in page
+    assert "<img src=x" not in md and "&lt;img src=x" in md
+    cases = [
+        (lambda p: p["rows"][0].update(clean_te="<img src=x onerror=alert(1)>"), "clean_te must be a success rate"),
+        (lambda p: p["rows"][0].update(pvr="DINOv2\n| 1 | fake | 99 |"), "must be one line of printable text"),
+        (lambda p: p["rows"][0].update(perturbed_te=float("nan")), "perturbed_te must be a success rate"),
+        (lambda p: p["rows"][0].update(clean_plain=140), "clean_plain must be a success rate"),
+        (lambda p: p["rows"][0].update(extra="x"), "row 0 needs exactly the keys"),
+        (lambda p: p.update(script="<script>"), "needs exactly the keys note, columns, rows"),
+    ]
+    for mutate, reason in cases:
+        with pytest.raises(leaderboard.SubmissionError, match=re.escape(reason)):
+            leaderboard.load_paper_reported(_paper(tmp_path, mutate))
+
+
+def test_one_row_per_pvr_suite_version_and_weights(tmp_path, board):
+    first = leaderboard.submit(_write(tmp_path, _submission(), "a.json"), root=board)
+    copy = _submission()
+    copy["machine"]["device"] = "cpu (copy 2)"  # differs only where a row does not look
+    with pytest.raises(leaderboard.SubmissionError, match=f"duplicates {re.escape(first.name)}: one row per PVR"):
+        leaderboard.submit(_write(tmp_path, copy, "b.json"), root=board)
+    # A copy placed by hand is refused by the build too, naming the row it duplicates.
+    raw = json.dumps(copy).encode()
+    (board / "submissions" / leaderboard.submission_name(copy, raw)).write_bytes(raw)
+    with pytest.raises(leaderboard.SubmissionError, match="duplicates"):
+        leaderboard.build(board)

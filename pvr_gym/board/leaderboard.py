@@ -213,9 +213,32 @@ def submit(path: str | Path, root: Path | None = None) -> Path:
     if problems:
         raise SubmissionError(path, problems)
     raw = path.read_bytes()
-    dest = (root or ROOT) / "submissions" / submission_name(json.loads(raw), raw)
+    data = json.loads(raw)
+    dest = (root or ROOT) / "submissions" / submission_name(data, raw)
+    for other in sorted(dest.parent.glob("*.json")):
+        if other != dest and row_key(json.loads(other.read_text())) == row_key(data):
+            raise SubmissionError(path, [_duplicate_problem(row_key(data), other)])
     atomic_copy(path, dest)
     return dest
+
+
+def row_key(data: dict) -> tuple[str, str, int, str | None]:
+    """What one board row stands for: (PVR, suite, suite version, weights sha256). One submission each:
+    copies that differ in anything else (a device string, a date) would fill the board with one PVR."""
+    return (
+        data["pvr"]["name"],
+        data["suite"]["name"],
+        int(data["suite"]["version"]),
+        data["pvr"].get("weights_sha256"),
+    )
+
+
+def _duplicate_problem(key: tuple, other: Path) -> str:
+    pvr, suite, version, weights = key
+    return (
+        f"duplicates {other.name}: one row per PVR, suite version and weights ({pvr}, {suite} v{version}, "
+        f"weights {str(weights)[:12]}); to replace that row, remove {other.name} in the same change"
+    )
 
 
 def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
@@ -468,16 +491,62 @@ def render_markdown(
         "",
         "## Reported by the paper (not reproduced here)",
         "",
-        paper["note"],
+        " ".join(html.escape(paper["note"]).split()),
         "",
         "| PVR | clean, plain | clean, FLARE | clean, TE | perturbed, TE | perturbed, TE + AFA |",
         "|---|---:|---:|---:|---:|---:|",
     ]
     for p in paper["rows"]:
-        lines.append(
-            f"| {p['pvr']} | {p['clean_plain']}% | {p['clean_flare']}% | {p['clean_te']}% | {p['perturbed_te']}% | {p['perturbed_te_afa']}% |"
-        )
+        lines.append(f"| {_md(p['pvr'])} | " + " | ".join(f"{p[k]}%" for k in PAPER_COLUMNS) + " |")
     return "\n".join(lines) + "\n"
+
+
+PAPER_COLUMNS = ("clean_plain", "clean_flare", "clean_te", "perturbed_te", "perturbed_te_afa")
+
+
+def load_paper_reported(path: Path) -> dict[str, Any]:
+    """``paper_reported.json``, checked before any of it is rendered: a note, the five column labels, and
+    rows of a PVR name (one line of printable text) with a success rate in [0, 100] per column. Anything
+    else is refused, naming the row and field (it is someone's edit, rendered into the board's pages)."""
+    import math
+
+    where = path.name
+    try:
+        paper = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SubmissionError(path, [f"{where}: not readable JSON: {exc}"]) from None
+    problems = []
+    if not isinstance(paper, dict) or set(paper) != {"note", "columns", "rows"}:
+        keys = sorted(paper) if isinstance(paper, dict) else type(paper).__name__
+        raise SubmissionError(path, [f"{where}: needs exactly the keys note, columns, rows; got {keys}"])
+    if not isinstance(paper["note"], str):
+        problems.append(f"{where}: note must be text")
+    columns = paper["columns"]
+    if (
+        not isinstance(columns, dict)
+        or tuple(columns) != PAPER_COLUMNS
+        or not all(isinstance(v, str) for v in columns.values())
+    ):
+        problems.append(f"{where}: columns must label exactly {', '.join(PAPER_COLUMNS)}, in that order")
+    rows = paper["rows"] if isinstance(paper["rows"], list) else []
+    if not isinstance(paper["rows"], list):
+        problems.append(f"{where}: rows must be a list")
+    for i, row in enumerate(rows):
+        if not isinstance(row, dict) or set(row) != {"pvr", *PAPER_COLUMNS}:
+            problems.append(f"{where}: row {i} needs exactly the keys pvr, {', '.join(PAPER_COLUMNS)}")
+            continue
+        name = row["pvr"]
+        if not isinstance(name, str) or not name.strip() or not name.isprintable() or len(name) > 80:
+            problems.append(
+                f"{where}: row {i}: pvr must be one line of printable text (<= 80 characters), got {name!r}"
+            )
+        for k in PAPER_COLUMNS:
+            v = row[k]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 0 <= v <= 100:
+                problems.append(f"{where}: row {i} ({name!r}): {k} must be a success rate in [0, 100], got {v!r}")
+    if problems:
+        raise SubmissionError(path, problems)
+    return paper
 
 
 def render_rankings_html(rankings: list[dict[str, Any]]) -> str:
@@ -521,7 +590,9 @@ def render_html(rows: list[dict], paper: dict, rankings: list[dict] | None = Non
             f"<td>{html.escape(r['device'])}</td><td>{html.escape(_verified(r))}</td></tr>"
         )
     paper_rows = "".join(
-        f"<tr><td>{html.escape(p['pvr'])}</td>" + "".join(f"<td>{p[k]}%</td>" for k in paper["columns"]) + "</tr>"
+        f"<tr><td>{html.escape(p['pvr'])}</td>"
+        + "".join(f"<td>{html.escape(str(p[k]))}%</td>" for k in PAPER_COLUMNS)
+        + "</tr>"
         for p in paper["rows"]
     )
     return f"""<!doctype html>
@@ -578,12 +649,18 @@ document.body.dataset.rows = document.querySelectorAll("table#board tbody tr").l
 def load_submissions(root: Path | None = None) -> list[tuple[Path, dict]]:
     """Every submission under ``root/submissions``, validated; raises if any is invalid."""
     root = root or ROOT
-    out = []
+    out: list[tuple[Path, dict]] = []
+    seen: dict[tuple, Path] = {}
     for path in sorted((root / "submissions").glob("*.json")):
         problems = validate(path)
         if problems:
             raise SubmissionError(path, problems)
-        out.append((path, json.loads(path.read_text())))
+        data = json.loads(path.read_text())
+        key = row_key(data)
+        if key in seen:
+            raise SubmissionError(path, [_duplicate_problem(key, seen[key])])
+        seen[key] = path
+        out.append((path, data))
     return out
 
 
@@ -598,7 +675,7 @@ def pvr_pairs(submissions: list[tuple[Path, dict]], refuted: Collection[str] = f
 def build(root: Path | None = None, check: bool = False) -> list[Path]:
     """Write ``README.md`` and ``index.html`` from the submissions; with ``check``, only verify they are current."""
     root = root or ROOT
-    paper = json.loads(data_file("paper_reported.json").read_text())
+    paper = load_paper_reported(data_file("paper_reported.json"))
     submissions = load_submissions(root)
     rows = _rows(submissions)
     from pvr_gym.bench.forest import forest_svg
