@@ -56,9 +56,16 @@ class Pin:
         return self.marker is None or Marker(self.marker).evaluate(env)
 
 
-def lock_path(name: str = "cpu", repo: Path = REPO) -> Path:
+PACKAGED = Path(__file__).resolve().parent / "requirements"  # a wheel's copy (pyproject's package-data)
+
+
+def lock_path(name: str = "cpu", repo: Path | None = None) -> Path:
+    """``requirements/<name>.lock`` of ``repo``; by default the checkout's, else the installed wheel's copy."""
     if name not in LOCKS:
         raise ValueError(f"unknown lock {name!r}; valid: {', '.join(LOCKS)}")
+    if repo is None:
+        local = REPO / "requirements" / f"{name}.lock"
+        return local if local.exists() else PACKAGED / f"{name}.lock"
     return repo / "requirements" / f"{name}.lock"
 
 
@@ -107,7 +114,7 @@ def inputs_hash(repo: Path = REPO) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-def consistency_problems(repo: Path = REPO, lock: str = "cpu") -> list[str]:
+def consistency_problems(repo: Path = REPO, lock: str = "cpu") -> list[str]:  # a checkout's inputs
     """Why the lock no longer matches its inputs; empty when it does.
 
     Each requirement of pyproject.toml (every extra included) and of the .in files must be pinned in the
@@ -195,7 +202,7 @@ def _differences(path: Path, installed: dict[str, str], skip: re.Pattern | None 
 
 
 @functools.cache
-def lock_status(repo: Path = REPO) -> LockStatus:
+def lock_status(repo: Path | None = None) -> LockStatus:
     """Whether the installed packages are exactly a lock's pins (packages beyond the lock, such as a PVR
     plugin, are allowed: they do not change what the lock pins)."""
     cpu = lock_path("cpu", repo)

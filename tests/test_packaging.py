@@ -54,6 +54,8 @@ def test_wheel_ships_what_the_cli_reads_and_py_typed(installed_wheel):
         "pvr_gym/py.typed",
         "pvr_gym/leaderboard_data/schema.json",
         "pvr_gym/leaderboard_data/paper_reported.json",
+        "pvr_gym/requirements/cpu.lock",  # so an installed wheel can say whether it matches the lock
+        "pvr_gym/requirements/gpu.lock",
     } <= names
     assert {"pvr_gym/envs/pixel_env.py", "pvr_gym/baselines/bc.py", "pvr_gym/env/observation.py"} <= names
     assert not any(n.startswith(("envs/", "baselines/", "leaderboard/", "tests/")) for n in names)
@@ -77,6 +79,23 @@ def test_installed_wheel_runs_envs_and_validates_the_committed_submissions(insta
     valid = _run_installed(site, "leaderboard", "validate", *map(str, submissions))
     assert valid.returncode == 0, valid.stderr
     assert valid.stdout.count(": valid") == len(submissions)
+    # The wheel's own copy of the lock: this test environment was installed from it (scripts/setup.sh).
+    lock = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from pvr_gym.lockfile import lock_path, lock_status; print(lock_path()); print(lock_status().label)",
+        ],
+        cwd=site.parent,
+        env={**os.environ, "PYTHONPATH": str(site)},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
+    assert lock[0].startswith(str(site)) and lock[0].endswith("pvr_gym/requirements/cpu.lock"), lock
+    from pvr_gym.lockfile import lock_status
+
+    assert lock[1] == lock_status().label  # the same lock file, so the same label as the checkout's
 
 
 def test_suite_hash_covers_the_protocol_not_the_description():
