@@ -61,3 +61,40 @@ def atomic_copy(src: str | Path, dest: str | Path) -> None:
     """Copy ``src`` to ``dest`` atomically."""
     with atomic_path(dest) as tmp:
         shutil.copyfile(src, tmp)
+
+
+class LinkedFileError(OSError):
+    """A file pvr-gym appends to in place is a link: writing would change the file it points at."""
+
+
+def open_unlinked(path: str | Path, flags: int, mode: int = 0o644) -> int:
+    """``os.open`` for a file written in place (a results log, a lock), refusing links of both kinds: a
+    symbolic link (``O_NOFOLLOW``) and a hard link (more than one name for the file). Either would let
+    someone who can write the results folder point pvr-gym's writes at a file outside it.
+
+    Example:
+        >>> fd = open_unlinked(Path("results/quick/results.jsonl"), os.O_WRONLY | os.O_APPEND | os.O_CREAT)
+    """
+    import stat
+
+    path = Path(path)
+    try:
+        fd = os.open(path, flags | os.O_NOFOLLOW, mode)
+    except OSError as exc:
+        if path.is_symlink():
+            raise LinkedFileError(
+                f"{path} is a symbolic link (to {os.readlink(path)}); pvr-gym never writes through one. "
+                "Remove it and run again"
+            ) from None
+        raise exc
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode) or st.st_nlink > 1:
+        os.close(fd)
+        what = (
+            "not a regular file" if not stat.S_ISREG(st.st_mode) else f"a hard link ({st.st_nlink} names for one file)"
+        )
+        raise LinkedFileError(
+            f"{path} is {what}; pvr-gym writes it in place, which would change the linked file too. "
+            "Remove it (a resumed run keeps its records in the other files) and run again"
+        )
+    return fd

@@ -686,3 +686,45 @@ def test_method_options_are_protocol_and_reach_the_head(tmp_path, monkeypatch):
     policy, cfg, _ = load_policy(out / "policies" / "DrawerOpen" / "afa+te" / "seed0")
     assert cfg.head_kwargs == {"dropout": 0.5, "embed_dim": 16}
     assert policy.features_extractor.dropout.p == 0.5 and policy.features_extractor.afa.key.out_features == 16
+
+
+@pytest.mark.parametrize("kind", ["symlink", "hardlink"])
+@pytest.mark.parametrize("target", ["lock", "log"])
+def test_lock_and_log_are_never_written_through_a_link(tmp_path, kind, target):
+    """A results folder someone else can write must not aim pvr-gym's writes outside it: the lock and the
+    log refuse a symbolic link and a hard link alike, and the file linked to is left as it was."""
+    import types
+
+    from pvr_gym.atomic import LinkedFileError
+    from pvr_gym.bench.jobs import ResultsFolder
+    from pvr_gym.bench.lock import FolderInUseError, writer_lock
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious\n")
+    log = tmp_path / "out" / "results.jsonl"
+    log.parent.mkdir()
+    planted = log.parent / "results.jsonl.lock" if target == "lock" else log
+    (planted.symlink_to if kind == "symlink" else planted.hardlink_to)(victim)
+    reason = "symbolic link" if kind == "symlink" else "a hard link"
+    if target == "lock":
+        with pytest.raises(FolderInUseError, match=reason):
+            with writer_lock(log):
+                pass
+    else:
+        folder = types.SimpleNamespace(log=log, done=set())
+        with pytest.raises(LinkedFileError, match=reason):
+            ResultsFolder.append(folder, [_rec(0, True)])  # type: ignore[arg-type]
+    assert victim.read_text() == "precious\n"
+
+
+def test_the_log_appends_whole_lines_after_a_torn_one(tmp_path):
+    import types
+
+    from pvr_gym.bench.jobs import ResultsFolder
+
+    log = tmp_path / "results.jsonl"
+    log.write_bytes(b'{"task": "T"}\n{"torn": ')
+    folder = types.SimpleNamespace(log=log, done=set())
+    ResultsFolder.append(folder, [_rec(0, True), _rec(1, False)])  # type: ignore[arg-type]
+    lines = log.read_bytes().split(b"\n")
+    assert lines[1] == b'{"torn": ' and json.loads(lines[2])["episode_seed"] == 0 and lines[-1] == b""

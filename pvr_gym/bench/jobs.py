@@ -20,7 +20,7 @@ from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Any
 
-from ..atomic import atomic_write_text
+from ..atomic import atomic_write_text, open_unlinked
 from ..defaults import DEFAULT_PVR
 from .lock import writer_lock
 from .machine import machine_info
@@ -165,16 +165,15 @@ class ResultsFolder:
         self.done = {_record_key(r) for r in all_records(self.path)}
 
     def append(self, records: list[dict[str, Any]]) -> None:
-        torn = False
-        if self.log.exists() and self.log.stat().st_size:
-            with open(self.log, "rb") as f:  # a run killed mid-write leaves a line without its newline
-                f.seek(-1, os.SEEK_END)
-                torn = f.read(1) != b"\n"
-        with open(self.log, "a") as f:
-            if torn:
-                f.write("\n")  # end the torn line (ignored when read) so this record stays whole
-            for r in records:
-                f.write(json.dumps(r) + "\n")
+        # No link of either kind: appending through one would write records into the file it points at.
+        fd = open_unlinked(self.log, os.O_RDWR | os.O_APPEND | os.O_CREAT)
+        with os.fdopen(fd, "rb+") as f:
+            size = os.fstat(fd).st_size
+            if size:  # a run killed mid-write leaves a line without its newline
+                f.seek(size - 1)
+                if f.read(1) != b"\n":
+                    f.write(b"\n")  # end the torn line (ignored when read) so this record stays whole
+            f.write("".join(json.dumps(r) + "\n" for r in records).encode())
             f.flush()
             os.fsync(f.fileno())
         self.done |= {_record_key(r) for r in records}

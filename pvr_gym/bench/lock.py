@@ -23,6 +23,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
+from ..atomic import LinkedFileError, open_unlinked
+
 _held: dict[str, tuple[IO[str], int]] = {}  # resolved log path -> (open lock file, nesting depth)
 
 
@@ -54,15 +56,10 @@ def writer_lock(log: str | Path) -> Iterator[None]:
     else:
         lock_path = log.with_name(log.name + ".lock")
         try:
-            # O_NOFOLLOW: a lock file planted as a symlink must not make us truncate the file it points to.
-            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
-        except OSError:
-            if lock_path.is_symlink():
-                raise FolderInUseError(
-                    f"{lock_path} is a symbolic link (to {os.readlink(lock_path)}); pvr-gym never writes through one. "
-                    "Remove it and run again"
-                ) from None
-            raise
+            # No link of either kind: a planted lock file must not make us truncate the file it points to.
+            fd = open_unlinked(lock_path, os.O_RDWR | os.O_CREAT)
+        except LinkedFileError as exc:
+            raise FolderInUseError(str(exc)) from None
         f = os.fdopen(fd, "r+")
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
