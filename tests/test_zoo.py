@@ -456,3 +456,25 @@ def test_bench_rate_is_items_per_second_of_a_known_call():
 
     rate = _rate(lambda: time.sleep(0.01), items=4, seconds=0.3)
     assert 4 / 0.03 < rate <= 4 / 0.01  # sleep never returns early; a loaded machine can triple it
+
+
+def test_a_file_swapped_during_import_is_never_what_gets_cached_or_pinned(tmp_path, pvr_home):
+    """`pvr import` hashes, checks and copies one read of the file: swapping the file while its layout is
+    checked (the slow step) leaves the checked bytes in the cache, under the pin of those bytes."""
+    import dataclasses
+    import hashlib
+
+    from pvr_gym.encoders.weights import import_file, read_pin
+
+    original = tmp_path / "upstream.pth"
+    torch.save({"x": torch.zeros(3)}, original)
+    genuine = original.read_bytes()
+    source = dataclasses.replace(encoders.get_spec("dino-vitb16").weights, sha256=None, size=None, filename="w.pth")
+
+    def swap_while_checking(path):
+        original.write_bytes(b"payload that would run on load")  # the attacker's swap, mid-import
+
+    path, digest, status = import_file("test-race", source, original, verify=swap_while_checking)
+    assert status == "pinned" and digest == hashlib.sha256(genuine).hexdigest()
+    assert path.read_bytes() == genuine
+    assert read_pin("test-race", "w.pth") == digest

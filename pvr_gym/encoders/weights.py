@@ -262,11 +262,14 @@ def import_file(
     src = Path(src).expanduser()
     if not src.is_file():
         raise WeightsNotFoundError(f"no such file: {src}")
-    digest, status = check(src, source, pvr)
-    if status != "registered" and verify is not None:
-        verify(src)
+    # One read: the hash, the layout check and the cached copy are all of the same bytes, so a file
+    # swapped while it is imported cannot be pinned (or later loaded) in place of the one checked.
     dest = cache_path(pvr, source.filename)
-    atomic_copy(src, dest)
+    with verified_snapshot(src) as (snapshot, digest):
+        digest, status = check(snapshot, source, pvr, digest=digest, shown=src)
+        if status != "registered" and verify is not None:
+            verify(snapshot)
+        atomic_copy(snapshot, dest)
     if status in ("unpinned", "prefix"):
         write_pin(pvr, source.filename, digest)
         status = "pinned"
