@@ -35,6 +35,7 @@ def atomic_path(path: str | Path, suffix: str = "") -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = _temp_name(path, suffix)
     _remove(tmp)
+    _remove_orphans(path, suffix)
     try:
         yield tmp
         if tmp.is_dir() and path.is_dir():
@@ -42,6 +43,27 @@ def atomic_path(path: str | Path, suffix: str = "") -> Iterator[Path]:
         os.replace(tmp, path)
     finally:
         _remove(tmp)
+
+
+def _remove_orphans(path: Path, suffix: str) -> None:
+    """Remove the temporary files of ``path`` left by killed processes (a killed ONNX export leaves a
+    16 MB one); a live process's are left alone."""
+    for tmp in path.parent.glob(f"{glob_escape(path.name)}.*.partial{glob_escape(suffix)}"):
+        pid_text = tmp.name[len(path.name) + 1 : -len(f".partial{suffix}")]
+        if not pid_text.isdigit() or int(pid_text) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid_text), 0)
+        except ProcessLookupError:
+            _remove(tmp)
+        except PermissionError:  # alive, another user's
+            pass
+
+
+def glob_escape(text: str) -> str:
+    import glob
+
+    return glob.escape(text)
 
 
 def _remove(p: Path) -> None:

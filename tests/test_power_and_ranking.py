@@ -58,8 +58,9 @@ def test_power_command_prints_the_arithmetic(capsys):
     assert main(["power", "--q", "0.3", "--d", "15"]) == 0
     out = capsys.readouterr().out
     assert "= 97 paired episodes" in out and "| 97 |" in out
-    assert main(["power", "--q", "0.3", "--d", "0"]) == 2
-    assert "--d must be in (0, 100]" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["power", "--q", "0.3", "--d", "0"])
+    assert exc.value.code == 2 and "--d: 0 is out of range: valid 0.1 .. 100" in capsys.readouterr().err
 
 
 def test_group_letters_by_hand():

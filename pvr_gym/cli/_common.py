@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from ..defaults import DEFAULT_PVR, DEFAULT_RENDER_PROFILE
 
@@ -41,7 +42,37 @@ def _num(x: float) -> str:
     return f"{int(x):,}" if float(x).is_integer() else f"{x:g}"
 
 
+def folder(text: str) -> str:
+    """An argparse ``type`` for a folder to read or write: not empty, and not a file already there."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path is no folder (it would mean the current folder)")
+    if Path(text).exists() and not Path(text).is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: a file is there; give a folder")
+    return text
+
+
+def output_file(text: str) -> str:
+    """An argparse ``type`` for a file to write: not empty, not a folder, in a folder that exists or can be made."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path is no file name")
+    p = Path(text)
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: a folder is there; give a file name")
+    parent = next((a for a in p.resolve().parents if a.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: {parent} is a file, so no file can be written under it")
+    return text
+
+
+def nonempty(text: str) -> str:
+    """An argparse ``type`` for a name (a camera, a board folder): not empty or blank."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty value is not allowed here")
+    return text
+
+
 # Bounds that fit a machine: what the CLI refuses before starting (the library checks the same in configs).
+SEED = bounded(int, 0, 2**32 - 1)  # numpy's and MetaWorld's seeds are unsigned 32-bit
 IMAGE_SIZE = bounded(int, 16, 1024)
 NUM_ENVS = bounded(int, 1, 64)
 EPISODES = bounded(int, 1, 100_000)
@@ -66,11 +97,11 @@ def csv(text: str | None, kind=str, option: str = ""):
 def add_demo_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", default="BinPicking")
     p.add_argument("--n", type=bounded(int, 1, 10_000), default=25, help="successful demos")
-    p.add_argument("--camera", default=None)
+    p.add_argument("--camera", type=nonempty, default=None)
     p.add_argument("--size", type=IMAGE_SIZE, default=None, help="image size (default: the task table's)")
     p.add_argument("--render-profile", default=DEFAULT_RENDER_PROFILE)
     p.add_argument("--stop", default="success", help="success (end at first success) or horizon")
-    p.add_argument("--root", default=None, help="demo root (default $PVR_GYM_HOME/demos)")
+    p.add_argument("--root", type=folder, default=None, help="demo root (default $PVR_GYM_HOME/demos)")
 
 
 def add_encoder_args(p: argparse.ArgumentParser, runtime_default: str | None = "auto") -> None:

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ..defaults import DEFAULT_PVR
-from ._common import IMAGE_SIZE, bounded, csv, say
+from ._common import IMAGE_SIZE, SEED, bounded, csv, folder, output_file, say
 
 
 def _probe(args: argparse.Namespace) -> None:
@@ -123,7 +123,7 @@ def register(sub) -> None:
     pr.add_argument("--render-profile", default="fast")
     pr.add_argument("--image-size", type=IMAGE_SIZE, default=None, help="default: the task table's")
     pr.add_argument("--device", default="cpu")
-    pr.add_argument("--out", default="probe")
+    pr.add_argument("--out", type=folder, default="probe")
     pr.add_argument(
         "--success",
         nargs="+",
@@ -138,7 +138,9 @@ def register(sub) -> None:
         help="PNG strip of an AFA policy's attention, clean next to perturbed; or (--metrics) its mass on the "
         "task's arm and objects and its entropy, for a policy or a whole results folder",
     )
-    at.add_argument("--policy", default=None, help="a saved policy folder (policy.json + policy.pt), afa head")
+    at.add_argument(
+        "--policy", type=folder, default=None, help="a saved policy folder (policy.json + policy.pt), afa head"
+    )
     at.add_argument(
         "--results",
         default=None,
@@ -155,17 +157,19 @@ def register(sub) -> None:
         "--episodes", type=bounded(int, 1, 1000), default=3, help="--metrics: episodes per condition (default 3)"
     )
     at.add_argument("--level", default=None, help="--metrics: the perturbation's severity, e.g. 3")
-    at.add_argument("--json", default=None, help="--metrics with --policy: also write the rows to this JSON file")
+    at.add_argument(
+        "--json", type=output_file, default=None, help="--metrics with --policy: also write the rows to this JSON file"
+    )
     at.add_argument("--task", default="BinPicking")
-    at.add_argument("--episode-seed", type=int, default=0)
+    at.add_argument("--episode-seed", type=SEED, default=0)
     at.add_argument("--perturbation", default=None, help="e.g. texture: a second row group in that scene")
     at.add_argument("--frames", type=bounded(int, 1, 64), default=6, help="evenly spaced steps to show")
     at.add_argument("--image-size", type=IMAGE_SIZE, default=None, help="default: the policy's env")
-    at.add_argument("--out", default="attention.png")
+    at.add_argument("--out", type=output_file, default="attention.png")
     at.set_defaults(func=_attention)
 
     doc = sub.add_parser("doctor", help="GL backend, render speed, torch / accelerator, PVR weights; remedies")
     doc.add_argument("--render-profiles", default="fast,benchmark", help="profiles to time (comma-separated)")
     doc.add_argument("--no-verify", action="store_true", help="do not hash weights files other than the default's")
-    doc.add_argument("--json", default=None, help="also write the checks to this JSON file")
+    doc.add_argument("--json", type=output_file, default=None, help="also write the checks to this JSON file")
     doc.set_defaults(func=_doctor)

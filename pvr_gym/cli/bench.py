@@ -84,12 +84,8 @@ def _records_of(path: str) -> tuple[str, list[dict]]:
 def _power(args: argparse.Namespace) -> None:
     from ..bench import power
 
-    for name, value in (("--d", args.d), ("--power", args.power), ("--alpha", args.alpha)):
-        if value is None:
-            continue
-        if not (value == value and (0 < value <= 100 if name == "--d" else 0 < value < 1)):
-            valid = "(0, 100] points" if name == "--d" else "(0, 1)"
-            raise ValueError(f"{name} must be in {valid}, got {value!r}")
+    if not (args.power == args.power and 0 < args.power < 1):  # --d, --q and --alpha are bounded by argparse
+        raise ValueError(f"--power must be in (0, 1), got {args.power!r}")
     if args.compare:
         (name_a, recs_a), (name_b, recs_b) = (_records_of(p) for p in args.compare)
         m = power.discordance(recs_a, recs_b, method=args.method, condition=args.condition)
@@ -186,13 +182,22 @@ def register(sub) -> None:
             "'pvr-gym power --q 0.3 --d 15'; 'pvr-gym power --compare results/rank-a results/rank-b --d 15'."
         ),
     )
-    pw.add_argument("--q", type=float, default=None, help="discordance in (0, 1] (default: measured by --compare)")
-    pw.add_argument("--d", type=float, default=15.0, help="difference to resolve, in points of success (default 15)")
+    pw.add_argument(
+        "--q", type=bounded(float, 1e-4, 1), default=None, help="discordance in (0, 1] (default: measured by --compare)"
+    )
+    pw.add_argument(
+        "--d",
+        type=bounded(float, 0.1, 100),
+        default=15.0,
+        help="difference to resolve, in points of success (default 15)",
+    )
     pw.add_argument("--compare", nargs=2, metavar=("A", "B"), help="two results folders or submission files")
     pw.add_argument("--method", default=None, help="with --compare: only this method's episodes")
     pw.add_argument("--condition", default=None, help="with --compare: only this condition's episodes")
     pw.add_argument("--power", type=float, default=0.8, help="wanted power in (0, 1) (default 0.8)")
-    pw.add_argument("--alpha", type=float, default=0.05, help="two-sided test level in (0, 1) (default 0.05)")
+    pw.add_argument(
+        "--alpha", type=bounded(float, 1e-6, 0.5), default=0.05, help="two-sided test level in (0, 1) (default 0.05)"
+    )
     pw.add_argument(
         "--n", type=bounded(int, 1, 10_000_000), nargs="*", default=None, help="more episode counts for the table"
     )

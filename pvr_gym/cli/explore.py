@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from ..defaults import DEFAULT_PVR, DEFAULT_RENDER_PROFILE
-from ._common import EPISODES, NUM_ENVS, SECONDS, bounded
+from ._common import EPISODES, NUM_ENVS, SECONDS, SEED, bounded, output_file
 
 
 def _add_throughput_args(p: argparse.ArgumentParser) -> None:
@@ -25,7 +25,7 @@ def _add_throughput_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--simulate-encoder-ms",
-        type=float,
+        type=bounded(float, 0, 60_000),
         default=None,
         metavar="MS",
         help="replace the encoder by one that sleeps MS per batch of --num-envs frames (no CPU, like an accelerator)",
@@ -128,7 +128,7 @@ def register(sub) -> None:
     demo = sub.add_parser("demo", help="scripted-expert rollout in a PVR env, then the throughput table")
     demo.add_argument("--env-id", default="PVR-BinPicking-TE-v0")
     demo.add_argument("--episodes", type=EPISODES, default=2)
-    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--seed", type=SEED, default=0)
     demo.add_argument("--no-throughput", action="store_true", help="skip the throughput table")
     _add_throughput_args(demo)
     demo.set_defaults(func=_demo)
@@ -144,10 +144,10 @@ def register(sub) -> None:
     gal = sub.add_parser("gallery", help="PNG grid of the perturbations (task x perturbation) and their reset cost")
     gal.add_argument("--task", default="BinPicking", help="task name, comma-separated names, or 'all' (the paper's 10)")
     gal.add_argument("--perturbation", default="all", help="e.g. texture, texture+light, all")
-    gal.add_argument("--out", default="gallery.png")
+    gal.add_argument("--out", type=output_file, default="gallery.png")
     gal.add_argument("--split", default="eval", help="train or eval")
     gal.add_argument("--level", default="medium", help="easy, medium or hard")
-    gal.add_argument("--seed", type=int, default=0)
+    gal.add_argument("--seed", type=SEED, default=0)
     gal.add_argument("--size", type=bounded(int, 16, 512), default=224, help="tile size in pixels")
     gal.add_argument("--render-profile", default=DEFAULT_RENDER_PROFILE)
     gal.set_defaults(func=_gallery)

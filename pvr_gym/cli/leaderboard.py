@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._common import bounded, say
+from ._common import SEED, bounded, folder, say
 
 
 def _lb_validate(args: argparse.Namespace) -> None:
@@ -111,7 +111,7 @@ def register(sub) -> None:
     v.set_defaults(func=_lb_validate)
     sbm = lb_sub.add_parser("submit", help="validate and copy into leaderboard/submissions/")
     sbm.add_argument("file")
-    sbm.add_argument("--board", default=None, help=BOARD_HELP)
+    sbm.add_argument("--board", type=folder, default=None, help=BOARD_HELP)
     sbm.set_defaults(func=_lb_submit)
     ver = lb_sub.add_parser(
         "verify",
@@ -128,14 +128,16 @@ def register(sub) -> None:
         default=4,
         help="episode seeds per drawn job, in every condition (default 4)",
     )
-    ver.add_argument("--seed", type=int, default=None, help="the verifier's seed (default: random, printed)")
-    ver.add_argument("--workdir", default=None, help="results folder of the rerun (default $PVR_GYM_HOME/verify/...)")
-    ver.add_argument("--board", default=None, help=BOARD_HELP)
+    ver.add_argument("--seed", type=SEED, default=None, help="the verifier's seed (default: random, printed)")
+    ver.add_argument(
+        "--workdir", type=folder, default=None, help="results folder of the rerun (default $PVR_GYM_HOME/verify/...)"
+    )
+    ver.add_argument("--board", type=folder, default=None, help=BOARD_HELP)
     ver.add_argument("--no-record", action="store_true", help="do not add the outcome to leaderboard/verifications/")
     ver.set_defaults(func=_lb_verify)
     b = lb_sub.add_parser("build", help="write leaderboard/README.md and index.html")
     b.add_argument("--check", action="store_true", help="only check that the built board is up to date")
-    b.add_argument("--board", default=None, help=BOARD_HELP)
+    b.add_argument("--board", type=folder, default=None, help=BOARD_HELP)
     b.add_argument(
         "--recheck",
         action="store_true",
@@ -152,7 +154,7 @@ def register(sub) -> None:
         "recheck",
         help="rerun every submission's latest verification from its recorded seed and compare with the record",
     )
-    rc.add_argument("--board", default=None, help=BOARD_HELP)
-    rc.add_argument("--workdir", default=None, help="where the reruns go (default $PVR_GYM_HOME/recheck)")
+    rc.add_argument("--board", type=folder, default=None, help=BOARD_HELP)
+    rc.add_argument("--workdir", type=folder, default=None, help="where the reruns go (default $PVR_GYM_HOME/recheck)")
     rc.add_argument("--since", default=None, metavar="COMMIT", help=SINCE_HELP)
     rc.set_defaults(func=_recheck)

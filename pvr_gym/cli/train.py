@@ -15,7 +15,7 @@ import numpy as np
 
 from pvr_gym.env.config import TEMPORAL_MODES
 
-from ._common import NUM_ENVS, add_demo_args, add_encoder_args, bounded, demo_set, say
+from ._common import NUM_ENVS, SEED, add_demo_args, add_encoder_args, bounded, demo_set, folder, say
 
 
 class _Printer:
@@ -170,12 +170,14 @@ def register(sub) -> None:
         "--batch-size", type=bounded(int, 1, 1 << 20), default=None, help="default: 256 (BC), 64 windows (ct)"
     )
     tr.add_argument("--lr", type=bounded(float, 1e-12, 10.0), default=TrainConfig.lr)
-    tr.add_argument("--seed", type=int, default=TrainConfig.seed)
-    tr.add_argument("--out", default=None, help="policy folder (default runs/<task>-<pvr>-<head>-<temporal>-s<seed>)")
+    tr.add_argument("--seed", type=SEED, default=TrainConfig.seed)
+    tr.add_argument(
+        "--out", type=folder, default=None, help="policy folder (default runs/<task>-<pvr>-<head>-<temporal>-s<seed>)"
+    )
     tr.add_argument(
         "--episodes", type=bounded(int, 0, 100_000), default=10, help="evaluation episodes after training (0: none)"
     )
-    tr.add_argument("--eval-seed", type=int, default=0, help="first evaluation reset seed (demos use >= 1e6)")
+    tr.add_argument("--eval-seed", type=SEED, default=0, help="first evaluation reset seed (demos use >= 1e6)")
     tr.add_argument("--num-envs", type=NUM_ENVS, default=2)
     tr.add_argument("--perturbation", default=None, help="evaluate in perturbed scenes, e.g. texture")
     tr.set_defaults(func=_train)

@@ -28,6 +28,7 @@ RENDER_MODES = ("rgb_array", None)
 
 
 MIN_IMAGE_SIZE, MAX_IMAGE_SIZE = 16, 1024  # 1024 px is a 3 MB frame: far past any PVR input; beyond it, a typo
+MAX_HORIZON = 100_000  # MetaWorld's tasks end within 500 steps; a TE clock and a demo's steps must fit memory
 MAX_HISTORY = 64  # FLARE / stack windows: the paper's is 3; 64 x 1280 floats per sub-env is already 320 kB
 
 
@@ -166,8 +167,12 @@ class PVREnvConfig(ObservationFields):
                 f"image_size {self.image_size!r} is out of range: valid {MIN_IMAGE_SIZE} .. {MAX_IMAGE_SIZE} pixels "
                 "(a frame's memory grows with its square)"
             )
-        if self.horizon is not None and self.horizon < 1:
-            raise ValueError(f"horizon must be >= 1, got {self.horizon!r}")
+        if self.horizon is not None and not 1 <= self.horizon <= MAX_HORIZON:
+            raise ValueError(f"horizon {self.horizon!r} is out of range: valid 1 .. {MAX_HORIZON:,} steps")
+        if not 1 <= self.history <= MAX_HISTORY:
+            raise ValueError(
+                f"history {self.history!r} is out of range: valid 1 .. {MAX_HISTORY} steps (2 or more for flare and stack)"
+            )
         if self.render_profile not in RENDER_PROFILES:
             raise ValueError(f"unknown render profile {self.render_profile!r}; valid: {', '.join(RENDER_PROFILES)}")
         encoders.check_token_layout(self.token_layout)

@@ -26,6 +26,7 @@ Examples:
 
 from __future__ import annotations
 
+import numbers
 import warnings
 
 import gymnasium as gym
@@ -38,14 +39,26 @@ DEFAULT_TE_FREQUENCIES = 4
 DEFAULT_TE_SCALE = 175.0
 
 
+MAX_TE_FREQUENCIES = 64  # 128 channels; with s = 4, channel 64 has a period of 2^65 steps
+MAX_TE_SCALE = 1e3
+
+
 def check_te_params(num_frequencies: int, scale: float, mode: str) -> None:
     """Validate TE parameters; warns on the degenerate ``s <= 2`` of the paper's formula."""
     if mode not in TE_MODES:
         raise ValueError(f"unknown TE mode {mode!r}; valid modes: {', '.join(TE_MODES)}")
-    if int(num_frequencies) != num_frequencies or num_frequencies < 1:
-        raise ValueError(f"te_frequencies (T) must be a positive integer, got {num_frequencies!r}")
-    if not scale > 0:
-        raise ValueError(f"te_scale (s) must be > 0, got {scale!r}")
+    if (
+        isinstance(num_frequencies, bool)
+        or not isinstance(num_frequencies, numbers.Real)
+        or int(num_frequencies) != num_frequencies
+        or not 1 <= num_frequencies <= MAX_TE_FREQUENCIES
+    ):
+        raise ValueError(
+            f"te_frequencies (T) must be an integer in 1 .. {MAX_TE_FREQUENCIES}, got {num_frequencies!r} "
+            "(beyond that 2^k and s^k overflow to NaN, and the slowest channels are already constant over an episode)"
+        )
+    if not 0 < scale <= MAX_TE_SCALE:
+        raise ValueError(f"te_scale (s) must be in (0, {MAX_TE_SCALE:g}], got {scale!r}")
     if mode == "paper" and scale <= 2:
         warnings.warn(
             f"te_scale={scale} <= 2 with the paper's formula: every channel pair is the parity of t or "
