@@ -455,14 +455,18 @@ def load_policy(folder: str | Path, allow_unsafe_pickle: bool = False):
     return policy, cfg, meta
 
 
-SCENE_FIELDS = ("render_profile", "camera", "image_size")
+SCENE_FIELDS = ("pvr", "render_profile", "camera", "image_size")
+UNRECORDED_SCENE = "the policy records no scene (its policy.json has no 'env')"
 
 
-def scene_mismatch(meta: dict[str, Any], env: PVREnvConfig) -> list[str]:
+def scene_mismatch(meta: dict[str, Any], env: PVREnvConfig, allow_unrecorded: bool = False) -> list[str]:
     """How ``env``'s scene differs from the one the policy was trained in (``policy.json``'s ``env``):
-    ``["render_profile: trained on 'fast', evaluated on 'benchmark'", ...]``; empty when it matches or
-    the policy did not record its scene."""
-    trained = meta.get("env") or {}
+    ``["render_profile: trained on 'fast', evaluated on 'benchmark'", ...]``; empty when it matches.
+    The PVR counts as part of the scene: features of another PVR are another input. A policy that
+    recorded no scene is a problem too (nothing vouches for the scene), unless ``allow_unrecorded``."""
+    trained = meta.get("env")
+    if not trained:
+        return [] if allow_unrecorded else [UNRECORDED_SCENE]
     wanted = env.to_dict()
     out = []
     for field in SCENE_FIELDS:

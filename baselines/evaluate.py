@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -84,6 +85,7 @@ def evaluate(
     num_envs: int = 2,
     on_records: Callable[[list[EpisodeRecord]], None] | None = None,
     overlap: bool | None = None,
+    meta: dict[str, Any] | None = None,
 ) -> tuple[list[EpisodeRecord], float]:
     """Run one episode per seed in a batched vector env; returns per-episode records (in ``seeds``
     order) and wall seconds.
@@ -96,6 +98,10 @@ def evaluate(
     dict: task, pvr, temporal, tokens, horizon, perturbation, ...); episodes end at the first success.
     ``on_records`` receives each finished episode's record as soon as it ends (so a caller can log it).
 
+    ``meta``: the policy's ``policy.json`` (what :func:`~pvr_gym.baselines.bc.load_policy` returns third);
+    with it, a scene other than the one the policy was trained in (PVR, render profile, camera, image
+    size), or none recorded, is warned about before any episode runs.
+
     ``overlap`` splits the sub-envs into two groups that alternate (one renders while the other is
     encoded; see :mod:`pvr_gym.env.overlap`); ``None`` chooses it when the encoder is off the CPU and the
     policy is stateless. Results are deterministic for the same seeds, ``num_envs`` and ``overlap``.
@@ -106,6 +112,11 @@ def evaluate(
 
     base = env if isinstance(env, PVREnvConfig) else PVREnvConfig.from_kwargs(**env)
     cfg = base.replace(terminate_on_success=True)
+    if meta is not None:
+        from .bc import scene_mismatch
+
+        if problems := scene_mismatch(meta, cfg):
+            warnings.warn(f"evaluating in another scene than the policy's: {'; '.join(problems)}", stacklevel=2)
     seeds = [int(s) for s in seeds]
     if not seeds:
         return [], 0.0

@@ -128,7 +128,17 @@ def train_and_evaluate(
         }
         model = None
         if reuse and is_saved_policy(out):
-            model, _ = load_transformer(out)
+            model, saved = load_transformer(out)
+            mismatch = [
+                f"{t}: {problem}"
+                for t, env in envs.items()
+                for problem in scene_mismatch({"env": (saved.get("envs") or {}).get(t)}, env)
+            ]
+            if mismatch:
+                raise ValueError(
+                    f"{out} was trained in another scene than this evaluates in ({'; '.join(mismatch)}); "
+                    "use another folder"
+                )
             observer.loaded(out)
             stats = None
         else:

@@ -529,6 +529,31 @@ def test_causal_transformer_rolls_out_in_the_env_multitask(demos, encoder, cache
     assert len(records) == 2 and all(r.steps <= 30 for r in records)
 
 
+def test_a_reused_causal_transformer_must_match_the_scene(demos, encoder, cache_root, tmp_path):
+    """The transformer's reuse path checks each task's scene as BC's does: a model saved from another
+    camera, or one whose policy.json records no scene, is refused."""
+    import json
+
+    from pvr_gym.baselines.pipeline import train_and_evaluate
+
+    cache = extract_features(demos, encoder, tokens=False, root=cache_root)
+    cfg = CTConfig(temporal="te", horizon=30, d_model=16, depth=1, heads=2, n_batches=2, batch_size=4)
+    out = tmp_path / "ct"
+    train_and_evaluate([(demos, cache, 30)], cfg, out, encoder=encoder)
+    train_and_evaluate([(demos, cache, 30)], cfg, out, encoder=encoder, reuse=True)  # same scene: reused
+    policy_json = out / "policy.json"
+    meta = json.loads(policy_json.read_text())
+    task = demos.config["task"]
+    meta["envs"][task]["camera"] = "corner3"
+    policy_json.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=f"{task}: camera: trained on 'corner3'"):
+        train_and_evaluate([(demos, cache, 30)], cfg, out, encoder=encoder, reuse=True)
+    del meta["envs"]
+    policy_json.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="records no scene"):
+        train_and_evaluate([(demos, cache, 30)], cfg, out, encoder=encoder, reuse=True)
+
+
 def test_train_cli_fits_one_causal_transformer_over_several_tasks(demos, demo_root, tmp_path, capsys):
     import json
 
@@ -733,4 +758,34 @@ def test_scene_mismatch_names_each_field():
         "render_profile: trained on 'fast', evaluated on 'benchmark'",
         "image_size: trained on 224, evaluated on 128",
     ]
-    assert scene_mismatch({}, trained) == []  # nothing recorded: nothing to compare
+    # The PVR is part of the scene; a policy that recorded none is a problem unless allowed.
+    assert scene_mismatch(meta, trained.replace(pvr="efficientnet-lite0")) == [
+        "pvr: trained on 'efficientnet-lite2', evaluated on 'efficientnet-lite0'"
+    ]
+    assert scene_mismatch({}, trained) == ["the policy records no scene (its policy.json has no 'env')"]
+    assert scene_mismatch({}, trained, allow_unrecorded=True) == []
+
+
+def test_evaluate_warns_when_given_the_policys_metadata_and_another_scene(monkeypatch):
+    """evaluate() with the policy's policy.json warns before any episode runs; the episodes are not run
+    here (the encoder is stubbed to fail at once)."""
+    import importlib
+
+    ev = importlib.import_module("pvr_gym.baselines.evaluate")
+    from pvr_gym.env.config import PVREnvConfig
+
+    trained = PVREnvConfig(render_profile="fast", camera="corner4", image_size=224)
+
+    class Stop(Exception):
+        pass
+
+    def stop(*a, **k):
+        raise Stop
+
+    monkeypatch.setattr("pvr_gym.env.encoder_cache.encoder_for", stop)
+    with pytest.warns(UserWarning, match="another scene than the policy's: camera: trained on 'corner4'"):
+        with pytest.raises(Stop):
+            ev.evaluate(object(), trained.replace(camera="corner3"), [0], meta={"env": trained.to_dict()})
+    with pytest.warns(UserWarning, match="records no scene"):
+        with pytest.raises(Stop):
+            ev.evaluate(object(), trained, [0], meta={})

@@ -87,16 +87,22 @@ def attention_maps(
     return out
 
 
-def policy_env(policy_dir: str | Path, task: str, **env_options):
+def policy_env(policy_dir: str | Path, task: str, allow_unrecorded_scene: bool = False, **env_options):
     """The saved AFA policy in ``policy_dir`` and the env config it runs in on ``task``: its saved scene
     (PVR, dtype, runtime, camera, size, render profile) unless ``env_options`` override it (with a warning
-    when that is another scene than it was trained in)."""
+    when that is another scene than it was trained in). A policy that recorded no scene is refused unless
+    ``allow_unrecorded_scene``: nothing would say which PVR and camera its features came from."""
     import warnings
 
     from pvr_gym.baselines import load_policy
-    from pvr_gym.baselines.bc import scene_mismatch
+    from pvr_gym.baselines.bc import UNRECORDED_SCENE, scene_mismatch
 
     policy, train_cfg, meta = load_policy(policy_dir)
+    if not meta.get("env") and not allow_unrecorded_scene:
+        raise ValueError(
+            f"{policy_dir}: {UNRECORDED_SCENE}, so its PVR and scene are unknown; pass "
+            "allow_unrecorded_scene=True (--allow-unrecorded-scene) to run it in the scene you give"
+        )
     if train_cfg.head != "afa":
         raise ValueError(f"attention needs an 'afa' policy; {policy_dir} has the {train_cfg.head!r} head")
     if train_cfg.token_layout != "cells":
@@ -108,7 +114,7 @@ def policy_env(policy_dir: str | Path, task: str, **env_options):
     keep = ("pvr", "dtype", "runtime", "render_profile", "camera", "image_size")
     base = {k: saved_env[k] for k in keep if k in saved_env}
     cfg = train_cfg.env_config(task=task, **{**base, **env_options})
-    mismatch = scene_mismatch(meta, cfg)
+    mismatch = scene_mismatch(meta, cfg, allow_unrecorded=True)
     if mismatch:
         warnings.warn(f"{policy_dir} runs in another scene than it was trained in: {'; '.join(mismatch)}", stacklevel=2)
     return policy, cfg

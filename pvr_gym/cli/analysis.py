@@ -43,7 +43,9 @@ def _attention(args: argparse.Namespace) -> None:
         return _attention_of_results(args)
     if not args.policy:
         raise ValueError("give --policy (a saved AFA policy folder) or --results (a results folder with --metrics)")
-    options = {"image_size": args.image_size} if args.image_size else {}
+    options: dict = {"image_size": args.image_size} if args.image_size else {}
+    if args.allow_unrecorded_scene:
+        options["allow_unrecorded_scene"] = True
     if args.metrics:
         from pvr_gym.analysis.attention_metrics import format_metrics, policy_metrics
 
@@ -162,6 +164,11 @@ def register(sub) -> None:
     )
     at.add_argument("--task", default="BinPicking")
     at.add_argument("--episode-seed", type=SEED, default=0)
+    at.add_argument(
+        "--allow-unrecorded-scene",
+        action="store_true",
+        help="run a policy whose policy.json records no scene (PVR, camera, ...) in the one given here",
+    )
     at.add_argument("--perturbation", default=None, help="e.g. texture: a second row group in that scene")
     at.add_argument("--frames", type=bounded(int, 1, 64), default=6, help="evenly spaced steps to show")
     at.add_argument("--image-size", type=IMAGE_SIZE, default=None, help="default: the policy's env")
