@@ -121,3 +121,35 @@ def test_demos_from_other_physics_are_refused(demos, datasets, monkeypatch):
     monkeypatch.setattr(MetaWorldPixelEnv, "replay", lambda self, seed, actions: replay(self, seed + 1, actions))
     with pytest.raises(ValueError, match=r"episode 0 \(seed \d+\) of .* does not replay"):
         export_minari(demos, "pvr-gym/quick-refused-v0")
+
+
+def test_a_dataset_whose_env_is_not_pvr_gyms_is_never_opened(demos, datasets, tmp_path, capsys):
+    """A dataset someone sends names its env by an entry point that minari.load_dataset would run;
+    load_minari (and pvr-gym demos load) reads the metadata first and refuses it, running nothing."""
+    import json
+
+    from pvr_gym.cli import main
+    from pvr_gym.data.minari_export import UntrustedDatasetError, export_minari, load_minari
+
+    export_minari(demos, "pvr-gym/quick-trust-test-v0", pvr="efficientnet-lite2", temporal="te")
+    ds = load_minari("pvr-gym/quick-trust-test-v0")  # its own export opens
+    assert ds.total_episodes == 2
+    assert main(["demos", "load", "pvr-gym/quick-trust-test-v0"]) in (0, None)
+    assert "2 episodes" in capsys.readouterr().out
+    meta_file = datasets / "pvr-gym" / "quick-trust-test-v0" / "data" / "metadata.json"
+    meta = json.loads(meta_file.read_text())
+    marker = tmp_path / "ran"
+    spec = json.loads(meta["env_spec"])
+    for tamper, reason in [
+        (dict(entry_point="os:system", kwargs={"command": f"touch {marker}"}), "has entry point 'os:system'"),
+        (dict(id="Evil-v0", entry_point="os:system"), "is not an env pvr-gym registers"),
+        (dict(additional_wrappers=[{"name": "W", "entry_point": "os:system", "kwargs": {}}]), "adds wrappers"),
+    ]:
+        meta_file.write_text(
+            json.dumps({**meta, "observation_space": None, "env_spec": json.dumps({**spec, **tamper})})
+        )
+        with pytest.raises(UntrustedDatasetError, match=reason):
+            load_minari("pvr-gym/quick-trust-test-v0")
+        assert main(["demos", "load", "pvr-gym/quick-trust-test-v0"]) == 2
+        assert "not opened" in capsys.readouterr().err
+    assert not marker.exists()

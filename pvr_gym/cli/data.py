@@ -83,8 +83,21 @@ def _demos_export(args: argparse.Namespace) -> None:
     print(
         f"{dataset_id}: {ds.total_episodes} episodes, {ds.total_steps} steps, observations "
         f"{sorted(ds.observation_space.spaces)}, env {ds.spec.env_spec.id}, in {time.perf_counter() - start:.1f} s\n"
-        f"load it with: minari.load_dataset({dataset_id!r})  (datasets folder: $MINARI_DATASETS_PATH, "
-        "default ~/.minari/datasets)"
+        f"load it with: pvr-gym demos load {dataset_id}, or in Python pvr_gym.data.minari_export.load_minari("
+        f"{dataset_id!r}), which opens only datasets whose env pvr-gym registers (datasets folder: "
+        "$MINARI_DATASETS_PATH, default ~/.minari/datasets)"
+    )
+
+
+def _demos_load(args: argparse.Namespace) -> None:
+    from ..data.minari_export import load_minari
+
+    ds = load_minari(args.dataset_id)
+    env = ds.spec.env_spec.id if ds.spec.env_spec is not None else "none recorded"
+    print(
+        f"{args.dataset_id}: {ds.total_episodes} episodes, {ds.total_steps} steps, observations "
+        f"{sorted(ds.observation_space.spaces) if hasattr(ds.observation_space, 'spaces') else ds.observation_space}, "
+        f"env {env}"
     )
 
 
@@ -101,6 +114,11 @@ def register(sub) -> None:
         help="render processes (default: one per CPU core, at most 4)",
     )
     dc.set_defaults(func=_demos_collect)
+    dl = demos_sub.add_parser(
+        "load", help="open a Minari dataset, only if its env is one pvr-gym registers (no foreign entry point runs)"
+    )
+    dl.add_argument("dataset_id")
+    dl.set_defaults(func=_demos_load)
     dx = demos_sub.add_parser(
         "export", help="write a demo set as a Minari dataset (pixels, or a PVR env's features with TE)"
     )

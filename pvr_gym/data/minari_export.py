@@ -16,9 +16,13 @@ MuJoCo would otherwise get rewards of other physics). Each episode keeps its res
 episode metadata: ``dataset.storage.get_episode_metadata([i])``), and the dataset records the env spec, so ``dataset.recover_environment()``
 rebuilds the env the data came from (camera, size, render profile, PVR and temporal input).
 
+A Minari dataset names its env by an entry point, and ``minari.load_dataset`` builds it, so a dataset
+someone sends can run any importable function (``"entry_point": "os:system"``). :func:`load_minari` reads
+the dataset's metadata first and opens only a dataset whose env is one this package registers.
+
 Examples:
     >>> ds = export_minari(demos, "pvr-gym/BinPicking-TE-v0", pvr="efficientnet-lite2", temporal="te")
-    >>> ds = minari.load_dataset("pvr-gym/BinPicking-TE-v0")     # elsewhere; MINARI_DATASETS_PATH
+    >>> ds = load_minari("pvr-gym/BinPicking-TE-v0")     # elsewhere; MINARI_DATASETS_PATH
     >>> env = ds.recover_environment()
 """
 
@@ -35,7 +39,77 @@ from pvr_gym.env.config import PVREnvConfig
 
 from .demos import DemoSet, package_versions
 
-__all__ = ["env_spec_for", "export_minari"]
+__all__ = ["env_spec_for", "export_minari", "load_minari"]
+
+PIXEL_ENTRY_POINT = "pvr_gym.envs.pixel_env:MetaWorldPixelEnv"
+
+
+class UntrustedDatasetError(ValueError):
+    """A Minari dataset whose env is not one pvr-gym registers: opening it could run its entry point."""
+
+
+def dataset_env_problems(metadata: dict[str, Any]) -> list[str]:
+    """Why the env a dataset's metadata names is not one of pvr-gym's (empty: it is). Its id must be a
+    registered ``PVR-*`` id with that id's own entry point (or the pixel env's id and entry point), and it
+    may carry no wrappers and no vector entry point of its own."""
+    import json
+
+    from pvr_gym.env.registration import register_envs
+
+    raw = metadata.get("env_spec")
+    if raw is None:
+        return []  # no env at all: nothing to build, Minari uses the stored spaces
+    try:
+        spec = json.loads(raw) if isinstance(raw, str) else None
+    except ValueError:
+        spec = None
+    if not isinstance(spec, dict):
+        return [f"env_spec is not a JSON object: {str(raw)[:80]!r}"]
+    env_id, entry = spec.get("id"), spec.get("entry_point")
+    problems = []
+    register_envs()
+    if isinstance(env_id, str) and env_id.startswith("pvr_gym/Pixels-"):
+        if entry != PIXEL_ENTRY_POINT:
+            problems.append(f"env {env_id!r} has entry point {entry!r}, not {PIXEL_ENTRY_POINT!r}")
+    elif isinstance(env_id, str) and env_id.startswith("PVR-") and env_id in gym.registry:
+        own = gym.registry[env_id].entry_point
+        if entry != own:
+            problems.append(f"env {env_id!r} has entry point {entry!r}, but pvr-gym registers it as {own!r}")
+    else:
+        problems.append(
+            f"env {env_id!r} is not an env pvr-gym registers (PVR-<Task>...-v0 or pvr_gym/Pixels-<Task>-v0)"
+        )
+    if spec.get("additional_wrappers"):
+        problems.append(f"env {env_id!r} adds wrappers {[w.get('entry_point') for w in spec['additional_wrappers']]}")
+    if spec.get("vector_entry_point") not in (
+        None,
+        "",
+        getattr(gym.registry.get(str(env_id)), "vector_entry_point", None),
+    ):
+        problems.append(f"env {env_id!r} names its own vector entry point {spec['vector_entry_point']!r}")
+    return problems
+
+
+def load_minari(dataset_id: str):
+    """``minari.load_dataset(dataset_id)``, only after checking that the env its metadata names is one of
+    pvr-gym's (:func:`dataset_env_problems`); raises :class:`UntrustedDatasetError` naming what it found,
+    before anything of the dataset is imported or built."""
+    from pathlib import Path
+
+    import minari
+    from minari.dataset.minari_storage import MinariStorage
+    from minari.storage.local import get_dataset_path
+
+    data = Path(get_dataset_path(dataset_id)) / "data"
+    metadata = MinariStorage.read_raw_metadata(data)
+    problems = dataset_env_problems(metadata)
+    if problems:
+        raise UntrustedDatasetError(
+            f"{dataset_id}: not opened, since opening builds its env: "
+            + "; ".join(problems)
+            + ". Open it with minari.load_dataset only if you trust whoever made it"
+        )
+    return minari.load_dataset(dataset_id)
 
 
 def _pixel_kwargs(demos: DemoSet) -> dict[str, Any]:
