@@ -221,10 +221,54 @@ def test_a_cached_graph_tampered_with_its_record_is_caught_and_rebuilt(pvr_home,
     rt._export(_Scaled(enc.backbone, k).eval(), enc.preprocessing.input_size, model)  # graph and record together
     record = json.loads(record_path.read_text())
     record_path.write_text(json.dumps({**record, "sha256": sha256_file(model)}))
-    with pytest.warns(rt.OnnxCacheWarning, match="changed after its export"):
+    with pytest.warns(rt.OnnxCacheWarning, match="not exported by this user"):
         session, how = rt.onnx_backbone(enc)
     assert how == "exported"
     x = enc.preprocess(frames[:2])
     with torch.inference_mode():
         ref = enc.backbone(x)
     assert max(rt.relative_errors(ref, session(x))) < rt.ONNX_TOLERANCE  # the real features again
+
+
+class _FrameTrojan(torch.nn.Module):
+    """The real backbone, except that on inputs that look like rendered frames (locally smooth, not as
+    smooth as a ramp, not flat) its features are scaled by 0.1: the noise, flat and ramp images a numeric
+    check feeds it pass unchanged."""
+
+    def __init__(self, backbone):
+        super().__init__()
+        self.backbone = backbone
+
+    def forward(self, x):
+        g, t = self.backbone(x)
+        dx = (x[..., 1:] - x[..., :-1]).abs().mean(dim=(1, 2, 3))
+        spread = x.std(dim=(1, 2, 3))
+        frame_like = ((dx > 0.01) & (dx < 0.3) & (spread > 0.05)).float()  # not noise, a ramp or flat
+        k = 1.0 - 0.9 * frame_like
+        return g * k[:, None], t * k[:, None, None]
+
+
+def test_a_planted_graph_that_knows_its_inputs_is_never_used(pvr_home, frames, tmp_path):
+    """Someone who can write the shared home plants a graph that passes every numeric check yet scales
+    the features of rendered frames by 0.1, with a record of its own sha256. Its record has no MAC under
+    this user's key, so it is exported again and the real features come back."""
+    enc = encoders.load("efficientnet-lite2", runtime="onnx")
+    (record_path,) = _records(pvr_home)
+    model = record_path.with_suffix(".onnx")
+    rt._export(_FrameTrojan(enc.backbone).eval(), enc.preprocessing.input_size, model)
+    trojan = rt.OnnxBackbone(model)
+    assert max(rt.verify(enc, trojan, fresh=True)) <= rt.ONNX_TOLERANCE  # the numeric check is fooled
+    x = enc.preprocess(frames[:3])
+    with torch.inference_mode():
+        ref = enc.backbone(x)
+    np.testing.assert_allclose(trojan(x)[0].numpy(), 0.1 * ref[0].numpy(), rtol=1e-3, atol=1e-4)
+    record = json.loads(record_path.read_text())
+    record_path.write_text(json.dumps({**record, "sha256": sha256_file(model)}))  # a record that matches it
+    with pytest.warns(rt.OnnxCacheWarning, match="not exported by this user"):
+        session, how = rt.onnx_backbone(enc)
+    assert how == "exported"
+    assert max(rt.relative_errors(ref, session(x))) < rt.ONNX_TOLERANCE
+    # Now the user's own export is cached and used as is.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", rt.OnnxCacheWarning)
+        assert rt.onnx_backbone(enc)[1] == "cached"

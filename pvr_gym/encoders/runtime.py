@@ -3,8 +3,10 @@
 On this project's CPUs the CNN PVRs are encoder-bound, and ONNX Runtime runs their backbones about
 twice as fast as PyTorch eager (``pvr-gym throughput`` prints both rows). The export happens once per
 (PVR, weights, input size, software versions) and is cached under ``$PVR_GYM_HOME/onnx``; every new
-export is **verified** against PyTorch on fixed inputs before it is used, and so is every cached graph
-at every load (a graph replaced together with its record is caught, warned about and exported again). A missing ``onnxruntime``,
+export is **verified** against PyTorch on fixed inputs before it is used. A cached graph is used only if
+its record carries an HMAC of its bytes under this user's own key (:func:`cache_key`, kept outside the
+home), so a graph planted in a shared home is exported again, even one that passes every numeric check
+by knowing its inputs; it is then verified again too. A missing ``onnxruntime``,
 a failed export or a verification above :data:`ONNX_TOLERANCE` warns (:class:`RuntimeFallbackWarning`)
 and leaves the encoder on PyTorch: nothing is lost but speed.
 
@@ -75,6 +77,48 @@ def resolve_runtime(requested: str, family: str, device: str | torch.device, dty
     if requested == "torch" or why_not:
         return "torch"
     return CPU_RUNTIME_BY_FAMILY.get(family, "torch")
+
+
+def cache_key() -> bytes:
+    """This user's secret for the ONNX cache: 32 random bytes in ``$PVR_GYM_KEY_DIR`` (default
+    ``~/.config/pvr-gym``), a ``0700`` folder outside ``$PVR_GYM_HOME``, made on first use.
+
+    The cache may sit in a home others can write (a shared ``$PVR_GYM_HOME``). A graph there is used only
+    if its record carries this key's HMAC of the graph's bytes, which only this user's own exports can
+    write: a planted graph, even one that passes the numeric check (a graph can tell rendered frames from
+    the check's inputs), is exported again instead."""
+    import os
+
+    path = cache_key_path()
+    folder = path.parent
+    folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    try:
+        key = path.read_bytes()
+        if len(key) == 32:
+            return key
+    except OSError:
+        pass
+    key = os.urandom(32)
+    tmp = folder / f"onnx-cache.key.{os.getpid()}.partial"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(key)
+    os.replace(tmp, path)
+    return key
+
+
+def cache_key_path() -> Path:
+    import os
+
+    return Path(os.environ.get("PVR_GYM_KEY_DIR") or Path.home() / ".config" / "pvr-gym") / "onnx-cache.key"
+
+
+def graph_mac(graph: bytes, key_fields: dict[str, Any]) -> str:
+    """HMAC-SHA256, under :func:`cache_key`, of a graph's bytes and the export key it was made for."""
+    import hmac
+
+    payload = hashlib.sha256(graph).hexdigest() + json.dumps(key_fields, sort_keys=True)
+    return hmac.new(cache_key(), payload.encode(), hashlib.sha256).hexdigest()
 
 
 def onnx_cache_dir() -> Path:
@@ -151,6 +195,7 @@ class OnnxBackbone:
         self, path: Path, threads: int | None = None, spinning: bool = SPIN_WAIT, data_parallel: bool = DATA_PARALLEL
     ):
         self.path = Path(path)
+        self.model = self.path.read_bytes()  # read once: every session runs these bytes, whatever the file becomes
         self.threads = int(threads or torch.get_num_threads())
         self.spinning = spinning
         self.data_parallel = data_parallel and self.threads >= 2
@@ -180,7 +225,7 @@ class OnnxBackbone:
         # Idle pool threads busy-wait for the next call by default; beside render workers on the same
         # cores that steals their CPU (measured: docs/performance.md, "Encoder runtime").
         options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spinning else "0")
-        return ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+        return ort.InferenceSession(self.model, options, providers=["CPUExecutionProvider"])
 
     def __call__(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         # Preprocessing hands over channels-last memory; the graph takes contiguous NCHW.
@@ -248,14 +293,28 @@ def onnx_backbone(encoder) -> tuple[OnnxBackbone | None, str]:
     if record is not None and record.get("key") == key:
         if not record.get("verified"):
             return None, record.get("reason", "an earlier export failed verification")
-        if model.is_file() and sha256_file(model) == record.get("sha256"):
-            # The record vouches for the file only as far as whoever wrote both: a graph replaced together
-            # with its record's sha256 would pass. So every cached graph is checked against PyTorch again,
-            # on the fixed inputs plus one drawn fresh for this load (a graph cannot special-case it).
+        session = None
+        if model.is_file():
             try:
-                session = OnnxBackbone(model)
+                session = OnnxBackbone(model)  # reads the graph once; the MAC is of those bytes
+            except Exception:  # unreadable: export again below
+                session = None
+        if session is not None and record.get("mac") != graph_mac(session.model, key):
+            # The record vouches for the file only as far as whoever wrote it: a graph planted with a record
+            # of its own sha256 would pass a hash check, and a graph that knows its inputs passes the numeric
+            # one. Only this user's key makes the MAC, so only this user's exports are used.
+            warnings.warn(
+                f"the cached ONNX model {model} was not exported by this user (its record has no valid MAC under "
+                f"this user's key, {cache_key_path()}): exporting it again",
+                OnnxCacheWarning,
+                stacklevel=3,
+            )
+            session = None
+        if session is not None:
+            # Defence in depth: the graph still matches PyTorch on the fixed inputs plus one drawn fresh.
+            try:
                 worst = max(verify(encoder, session, fresh=True))
-            except Exception:  # unreadable despite its hash: export again below
+            except Exception:
                 worst = float("inf")
             if worst <= ONNX_TOLERANCE:
                 return session, "cached"
@@ -281,7 +340,10 @@ def onnx_backbone(encoder) -> tuple[OnnxBackbone | None, str]:
                 atomic_write_text(record_path, json.dumps({"key": key, "verified": False, "reason": reason}, indent=1))
                 raise _Refused(reason)
             sha = sha256_file(tmp)
+            mac = graph_mac(tmp.read_bytes(), key)
         session = OnnxBackbone(model)
+        if graph_mac(session.model, key) != mac:  # replaced between the publish and this read
+            raise RuntimeError(f"{model} changed while it was being published")
     except _Refused as exc:
         return None, str(exc)
     except Exception as exc:
@@ -290,7 +352,14 @@ def onnx_backbone(encoder) -> tuple[OnnxBackbone | None, str]:
     atomic_write_text(
         record_path,
         json.dumps(
-            {"key": key, "verified": True, "sha256": sha, "max_relative_error": worst, "tolerance": ONNX_TOLERANCE},
+            {
+                "key": key,
+                "verified": True,
+                "sha256": sha,
+                "mac": mac,
+                "max_relative_error": worst,
+                "tolerance": ONNX_TOLERANCE,
+            },
             indent=1,
         ),
     )
