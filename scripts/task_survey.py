@@ -192,6 +192,12 @@ def main() -> None:
         print_pvr_differences(rows, tasks, max(args.demos), args.pvrs)
     if len(conditions) > 1:
         print_conditions(rows, tasks, max(args.demos), perturbed_pvrs, [c[0] for c in conditions])
+    if len(args.pvrs) > 1:  # the across-task suite's pool: the default PVR and its floor only
+        from pvr_gym.bench.task_pool import format_pool, select_pool
+
+        print(
+            "\n".join(format_pool(select_pool(rows, pvr=args.pvrs[0], floor_pvr=args.pvrs[1], demos=max(args.demos))))
+        )
 
 
 def parse_condition(name: str) -> tuple[str, str | None, str | None]:

@@ -1,0 +1,64 @@
+"""The task pool is chosen by the survey's rules from the default PVR and its floor only."""
+
+from __future__ import annotations
+
+import pytest
+
+from pvr_gym.bench.task_pool import DEFAULT_FLOOR, format_pool, select_pool, sign_test_p
+from pvr_gym.defaults import DEFAULT_PVR
+
+
+def _bc(task: str, pvr: str, successes: list[int], keep: float = 1.0) -> dict:
+    return dict(
+        task=task,
+        kind="bc",
+        demos=25,
+        pvr=pvr,
+        condition="clean",
+        per_episode=[bool(s) for s in successes],
+        episode_seeds=list(range(len(successes))),
+        keep_rate=keep,
+        success=sum(successes) / len(successes),
+    )
+
+
+def _task(task: str, expert: float, mine: list[int], floor: list[int], keep: float = 1.0) -> list[dict]:
+    return [
+        dict(task=task, kind="expert", success=expert, starts=50),
+        _bc(task, DEFAULT_PVR, mine, keep),
+        _bc(task, DEFAULT_FLOOR, floor, keep),
+    ]
+
+
+def test_each_rule_keeps_or_leaves_out_a_task_with_its_reason() -> None:
+    half = [1, 0] * 10
+    rows = (
+        _task("Good", 1.0, half, [0] * 20)
+        + _task("Shaky", 0.8, half, [0] * 20)
+        + _task("Lossy", 1.0, half, [0] * 20, keep=0.5)
+        + _task("Floor", 1.0, [1] + [0] * 19, [0] * 20)
+        + _task("Ceiling", 1.0, [1] * 19 + [0], [0] * 20)
+        + _task("Blind", 1.0, half, half)  # the floor does as well: vision does not matter here
+        + [dict(task="Later", kind="expert", success=1.0, starts=50)]
+    )
+    pool = select_pool(rows)
+    assert pool.tasks == ["Good"]
+    assert pool.reasons["Shaky"].startswith("expert unreliable: 80%")
+    assert pool.reasons["Lossy"].startswith("demo keep rate 50%")
+    assert pool.reasons["Floor"] == "default PVR at the floor: 1/20"
+    assert pool.reasons["Ceiling"] == "default PVR at the ceiling: 19/20"
+    assert pool.reasons["Blind"].startswith("not above its random floor: 10/20 vs 10/20")
+    assert pool.pending == ["Later"]
+    assert "pool (1 tasks): Good" in format_pool(pool)[0]
+
+
+def test_other_pvrs_rows_cannot_change_the_pool() -> None:
+    rows = _task("A", 1.0, [1, 0] * 10, [0] * 20) + _task("B", 1.0, [1, 0] * 10, [1, 0] * 10)
+    with_others = rows + [_bc("A", "efficientnet-lite0", [0] * 20), _bc("B", "efficientnet-lite0", [1] * 20)]
+    assert select_pool(with_others) == select_pool(rows)
+
+
+def test_sign_test_by_hand() -> None:
+    assert sign_test_p(0, 0) == 1.0
+    assert sign_test_p(5, 0) == pytest.approx(1 / 32)
+    assert sign_test_p(3, 1) == pytest.approx(5 / 16)
