@@ -17,10 +17,7 @@ from .envs.rendering import select_gl_backend  # noqa: E402
 
 select_gl_backend()  # before anything imports mujoco's GL module
 
-from . import _moved  # noqa: E402
 from .env.registration import env_id, list_envs, parse_env_id, register_envs  # noqa: E402
-
-_moved.install()  # old import paths (pvr_gym.config, pvr_gym.leaderboard, ...) keep working, with a warning
 
 __version__ = "0.1.0"
 

@@ -96,7 +96,7 @@ MUTANTS = [
     ),
     Mutant(
         "te-two-pi",
-        "pvr_gym/wrappers/temporal.py",
+        "pvr_gym/env/temporal.py",
         "freq = (2.0**k) * np.pi / scale",
         "freq = (2.0**k) * 2 * np.pi / scale",
         (
@@ -107,7 +107,7 @@ MUTANTS = [
     ),
     Mutant(
         "flare-reset-unmasked",
-        "pvr_gym/wrappers/history.py",
+        "pvr_gym/env/history.py",
         "self._buf[mask] = features[mask][:, None]",
         "self._buf[:] = features[:, None]",
         (f"{CORE}::test_flare_after_staggered_partial_resets_is_each_rows_own_window",),
@@ -202,12 +202,20 @@ MUTANTS = [
         "the hash and the load read two opens of the file: a swap in between is loaded, trusted",
     ),
     Mutant(
+        "onnx-cache-trusted-without-its-mac",
+        "pvr_gym/encoders/runtime.py",
+        'if session is not None and record.get("mac") != graph_mac(session.model, key):',
+        "if False:",
+        ("tests/test_runtime.py::test_a_planted_graph_that_knows_its_inputs_is_never_used",),
+        "a graph planted in a shared home that fools the numeric check is used (features of frames x0.1)",
+    ),
+    Mutant(
         "onnx-cache-trusted-on-its-record",
         "pvr_gym/encoders/runtime.py",
         '            if worst <= ONNX_TOLERANCE:\n                return session, "cached"',
         '            if True:\n                return session, "cached"',
-        ("tests/test_runtime.py::test_a_cached_graph_tampered_with_its_record_is_caught_and_rebuilt",),
-        "a cached ONNX graph replaced together with its record is used silently",
+        ("tests/test_runtime.py::test_a_cached_numerically_wrong_graph_with_a_valid_mac_is_exported_again",),
+        "a cached ONNX graph that no longer matches PyTorch is used silently",
     ),
     Mutant(
         "verification-draw-unchecked",

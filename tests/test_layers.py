@@ -1,11 +1,11 @@
 """The package is layered, and no import runs back up a layer (lazy imports inside functions included).
 
-    utilities (atomic, files, seeds, perf.omp, lockfile) -> envs -> defaults, encoders -> env, wrappers and the
+    utilities (atomic, files, seeds, perf.omp, lockfile) -> envs -> defaults, encoders -> env and the
     package root (``import pvr_gym`` registers the ids) -> data, baselines, perf, demo -> bench, analysis
     -> board -> cli
 
 A module may import its own layer and any layer below; an import of a higher layer fails here, naming
-both modules. Old import paths (:mod:`pvr_gym._moved`) are aliases resolved at import time, not edges.
+both modules.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import pytest
 from test_import_graph import import_graph
 
 LAYERS: list[tuple[str, ...]] = [
-    ("pvr_gym.atomic", "pvr_gym.files", "pvr_gym.seeds", "pvr_gym._moved", "pvr_gym.perf.omp", "pvr_gym.lockfile"),
+    ("pvr_gym.atomic", "pvr_gym.files", "pvr_gym.seeds", "pvr_gym.perf.omp", "pvr_gym.lockfile"),
     ("pvr_gym.envs",),
     ("pvr_gym.defaults", "pvr_gym.encoders"),
-    ("pvr_gym.env", "pvr_gym.wrappers", "pvr_gym"),
+    ("pvr_gym.env", "pvr_gym"),
     ("pvr_gym.data", "pvr_gym.baselines", "pvr_gym.perf", "pvr_gym.demo"),
     ("pvr_gym.bench", "pvr_gym.analysis"),
     ("pvr_gym.board",),
@@ -68,23 +68,11 @@ def test_an_added_upward_import_fails(module, target):
     assert any(f"{module} (layer" in line and target in line for line in upward_imports(graph))
 
 
-def test_old_import_paths_still_work_with_one_warning_each():
-    import subprocess
-    import sys
+def test_no_compatibility_layer_is_left_in_an_unreleased_package():
+    """pvr-gym 0.1 was never released: the old module paths and the deprecated wrappers are gone, not
+    aliased (one way in for each thing)."""
+    import importlib
 
-    code = (
-        "import warnings; warnings.simplefilter('always')\n"
-        "import pvr_gym\n"
-        "from pvr_gym.config import PVREnvConfig\n"
-        "from pvr_gym.config import PVREnvConfig as again\n"
-        "import pvr_gym.env.config, pvr_gym.leaderboard, pvr_gym.board.leaderboard\n"
-        "from pvr_gym.bench.verify import verify\n"
-        "assert PVREnvConfig is again is pvr_gym.env.config.PVREnvConfig\n"
-        "assert pvr_gym.leaderboard is pvr_gym.board.leaderboard\n"
-        "assert verify.__module__ == 'pvr_gym.board.verify'\n"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    warned = [ln for ln in done.stderr.splitlines() if "DeprecationWarning" in ln]
-    assert len(warned) == 3, warned  # config once (the second import is cached), leaderboard, bench.verify
-    assert "pvr_gym.config moved to pvr_gym.env.config" in done.stderr
+    for old in ("pvr_gym.config", "pvr_gym.leaderboard", "pvr_gym.bench.verify", "pvr_gym.wrappers", "pvr_gym._moved"):
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(old)

@@ -89,16 +89,15 @@ def test_bad_options_fail_at_once_with_choices(kwargs, exc, match):
         gym.make("PVR-BinPicking-TE-v0", **kwargs)
 
 
-def test_the_pvr_features_wrapper_gives_the_envs_own_features():
-    """``PVRFeatures`` (deprecated, still shipped for 0.2) over a bare pixel env and the ``PVR-*`` env share
-    one frames -> features step."""
-    from pvr_gym.env.encoder_cache import encoder_for
+def test_the_one_wrapper_over_a_pixel_env_of_your_own_is_the_registered_env():
+    """``PVRObservation`` over a bare pixel env (what the docs show for an env of your own) gives exactly
+    the ``PVR-*`` env's observations: one frames -> features step."""
+    from pvr_gym.env.observation import PVRObservation
     from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
-    from pvr_gym.wrappers.features import PVRFeatures
 
     env = gym.make("PVR-DrawerOpen-v0", tokens=True, **FAST)
     cfg = env.get_wrapper_attr("cfg")
-    wrapped = PVRFeatures(MetaWorldPixelEnv(**cfg.pixel_kwargs()), encoder_for(cfg), tokens=True)
+    wrapped = PVRObservation(MetaWorldPixelEnv(**cfg.pixel_kwargs()), cfg)
     pairs = [(env.reset(seed=3)[0], wrapped.reset(seed=3)[0])]
     action = np.full(4, 0.3, np.float32)
     pairs += [(env.step(action)[0], wrapped.step(action)[0]) for _ in range(2)]

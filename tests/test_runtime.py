@@ -272,3 +272,18 @@ def test_a_planted_graph_that_knows_its_inputs_is_never_used(pvr_home, frames, t
     with warnings.catch_warnings():
         warnings.simplefilter("error", rt.OnnxCacheWarning)
         assert rt.onnx_backbone(enc)[1] == "cached"
+
+
+def test_a_cached_numerically_wrong_graph_with_a_valid_mac_is_exported_again(pvr_home, frames):
+    """Defence in depth: even a graph whose record carries a valid MAC (say, this user's own file, damaged
+    or replaced by a process of theirs) is checked against PyTorch at load and exported again if off."""
+    enc = encoders.load("efficientnet-lite2", runtime="onnx")
+    (record_path,) = _records(pvr_home)
+    model = record_path.with_suffix(".onnx")
+    rt._export(_Scaled(enc.backbone, 0.5).eval(), enc.preprocessing.input_size, model)
+    record = json.loads(record_path.read_text())
+    mac = rt.graph_mac(model.read_bytes(), record["key"])
+    record_path.write_text(json.dumps({**record, "sha256": sha256_file(model), "mac": mac}))
+    with pytest.warns(rt.OnnxCacheWarning, match="changed after its export"):
+        session, how = rt.onnx_backbone(enc)
+    assert how == "exported"

@@ -1,14 +1,22 @@
+"""TE, progress and the FLARE / stack history, by hand, through the observation builder every PVR env uses."""
+
 import math
 import warnings
 
-import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium import spaces
 
-from pvr_gym.wrappers import FeatureHistory, progress, temporal_encoding
-from pvr_gym.wrappers.flare import FLARE, FeatureStack  # deprecated at the package level (0.2)
-from pvr_gym.wrappers.temporal import TemporalEncoding
+from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.env.history import FeatureHistory
+from pvr_gym.env.observation import ObservationBuilder
+from pvr_gym.env.temporal import progress, temporal_encoding
+
+
+def _episode(steps: int = 5, dim: int = 1, **cfg) -> dict[str, np.ndarray]:
+    """The observations of one episode whose global feature at step t is t^2 (every channel)."""
+    builder = ObservationBuilder(PVREnvConfig(**cfg), dim)
+    feats = np.repeat((np.arange(steps, dtype=np.float32) ** 2)[:, None], dim, axis=1)
+    return builder.episode(feats, np.zeros((steps, 4), np.float32))
 
 
 def test_te_matches_the_papers_formula_by_hand():
@@ -40,7 +48,7 @@ def test_degenerate_cases():
     np.testing.assert_allclose(te[:, 1], (-1.0) ** ts, atol=1e-9)  # cos(pi t) = parity
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        TemporalEncoding(_DictEnv(), num_frequencies=4, scale=2.0, mode="paper")
+        temporal_encoding_check(num_frequencies=4, scale=2.0, mode="paper")
     assert any("parity" in str(w.message) for w in caught)
     te2 = temporal_encoding(ts, 4, 2.0, mode="paper")
     for k in range(4):  # s = 2: every pair is the parity bit
@@ -54,7 +62,7 @@ def test_degenerate_cases():
 
 
 def temporal_encoding_check(num_frequencies=8, scale=4.0, mode="paper"):
-    from pvr_gym.wrappers.temporal import check_te_params
+    from pvr_gym.env.temporal import check_te_params
 
     check_te_params(num_frequencies, scale, mode)
 
@@ -73,61 +81,24 @@ def test_defaults_give_a_unique_code_for_every_step_of_the_horizon():
     assert np.abs(np.diff(paper, axis=0)).max() == pytest.approx(2.0)  # the parity bit flips every step
 
 
-class _DictEnv(gym.Env):
-    """A tiny env with a Dict obs whose 'pvr' is the step count (to check wrappers by hand)."""
-
-    def __init__(self, dim=2, horizon=10):
-        self.observation_space = spaces.Dict({"pvr": spaces.Box(-np.inf, np.inf, (dim,), np.float32)})
-        self.action_space = spaces.Box(-1, 1, (1,), np.float32)
-        self.horizon = horizon
-        self.dim = dim
-
-    def _obs(self):
-        return {"pvr": np.full(self.dim, self.t**2, np.float32)}
-
-    def reset(self, *, seed=None, options=None):
-        self.t = 0
-        return self._obs(), {}
-
-    def step(self, action):
-        self.t += 1
-        return self._obs(), 0.0, False, self.t >= self.horizon, {}
-
-
-def test_te_wrapper_counts_steps_since_reset():
-    env = TemporalEncoding(_DictEnv(), num_frequencies=3, scale=4.0, include_progress=True)
-    obs, _ = env.reset()
-    np.testing.assert_allclose(obs["te"], temporal_encoding(0, 3, 4.0))
-    for _ in range(4):
-        obs, *_ = env.step(np.zeros(1))
-    np.testing.assert_allclose(obs["te"], temporal_encoding(4, 3, 4.0))
-    np.testing.assert_allclose(obs["progress"], [0.4])
-    assert env.observation_space.contains(obs)
-    obs, _ = env.reset()
-    np.testing.assert_allclose(obs["te"], temporal_encoding(0, 3, 4.0))
+def test_te_counts_steps_since_reset():
+    obs = _episode(5, temporal="te", te_frequencies=3, te_scale=4.0, te_mode="paper", progress=True, horizon=10)
+    for t in range(5):
+        np.testing.assert_allclose(obs["te"][t], temporal_encoding(t, 3, 4.0, mode="paper"))
+    np.testing.assert_allclose(obs["progress"][:, 0], np.arange(5) / 10)
     np.testing.assert_allclose(progress(np.array([0, 5, 20]), 10)[:, 0], [0, 0.5, 1.0])
 
 
 def test_flare_by_hand():
-    env = FLARE(_DictEnv(dim=1), history=3)
-    obs, _ = env.reset()
-    np.testing.assert_allclose(obs["pvr"], [0, 0, 0])  # window [0, 0, 0]: deltas 0, newest 0
-    env.step(0)
-    obs, *_ = env.step(0)  # window z = [0, 1, 4]
-    np.testing.assert_allclose(obs["pvr"], [1 - 0, 4 - 1, 4])
-    obs, *_ = env.step(0)  # window [1, 4, 9]
-    np.testing.assert_allclose(obs["pvr"], [3, 5, 9])
-    assert env.observation_space["pvr"].shape == (3,)
-    obs, _ = env.reset()
-    np.testing.assert_allclose(obs["pvr"], [0, 0, 0])
+    obs = _episode(4, temporal="flare", history=3)  # z_t = t^2
+    np.testing.assert_allclose(obs["pvr"][0], [0, 0, 0])  # window [0, 0, 0]: deltas 0, newest 0
+    np.testing.assert_allclose(obs["pvr"][2], [1 - 0, 4 - 1, 4])  # window [0, 1, 4]
+    np.testing.assert_allclose(obs["pvr"][3], [3, 5, 9])  # window [1, 4, 9]
 
 
 def test_stack_by_hand():
-    env = FeatureStack(_DictEnv(dim=1), history=2)
-    env.reset()
-    env.step(0)
-    obs, *_ = env.step(0)
-    np.testing.assert_allclose(obs["pvr"], [1, 4])
+    obs = _episode(3, temporal="stack", history=2)
+    np.testing.assert_allclose(obs["pvr"][2], [1, 4])
 
 
 def test_history_masks_only_touch_selected_envs():
@@ -137,14 +108,3 @@ def test_history_masks_only_touch_selected_envs():
     np.testing.assert_allclose(h.fused(), [[1, 2], [5, 5]])
     with pytest.raises(ValueError, match="history"):
         FeatureHistory(1, 1, 1)
-
-
-@pytest.mark.parametrize("name", ["PVRFeatures", "TemporalEncoding", "FeatureFusion", "FLARE", "FeatureStack"])
-def test_the_duplicate_wrappers_still_import_with_a_warning_naming_the_one_wrapper(name):
-    import pvr_gym.wrappers as wrappers
-
-    with pytest.warns(DeprecationWarning, match=rf"pvr_gym.wrappers.{name} is deprecated .*PVRObservation"):
-        cls = getattr(wrappers, name)
-    assert callable(cls) and name not in wrappers.__all__
-    with pytest.raises(AttributeError, match="has no attribute 'Nope'"):
-        wrappers.Nope  # noqa: B018

@@ -1,7 +1,7 @@
 """The one place a PVR observation is assembled: from features, the step since reset and the history.
 
 :class:`ObservationBuilder` is derived from a :class:`~pvr_gym.env.config.PVREnvConfig` and owns the
-observation space. The single env (:class:`~pvr_gym.wrappers.PVRObservation`), the batched vector env,
+observation space. The single env (:class:`~pvr_gym.env.observation.PVRObservation`), the batched vector env,
 BC's training data and the causal transformer all build their observations through it, so a policy
 trained on cached features sees exactly what the env gives it at evaluation time.
 
@@ -28,8 +28,8 @@ from gymnasium import spaces
 
 from pvr_gym.env.config import PVREnvConfig
 from pvr_gym.env.frames import FrameEncoder
-from pvr_gym.wrappers.history import FeatureHistory
-from pvr_gym.wrappers.temporal import progress, progress_space, te_space, temporal_encoding
+from pvr_gym.env.history import FeatureHistory
+from pvr_gym.env.temporal import progress, progress_space, te_space, temporal_encoding
 
 UNBOUNDED_PROPRIO = {"proprio": spaces.Box(-np.inf, np.inf, (4,), np.float32)}
 

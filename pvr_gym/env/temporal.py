@@ -29,7 +29,6 @@ from __future__ import annotations
 import numbers
 import warnings
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
@@ -98,61 +97,3 @@ def progress_space() -> spaces.Box:
 def progress(t: int | np.ndarray, horizon: int) -> np.ndarray:
     """Normalised task progress ``t / horizon`` (clipped to [0, 1]) as float32 ``[..., 1]``."""
     return np.clip(np.asarray(t, dtype=np.float32) / float(horizon), 0.0, 1.0)[..., None]
-
-
-class TemporalEncoding(gym.ObservationWrapper):
-    """Add ``te`` = gamma(t) and/or ``progress`` = t / horizon to a Dict observation.
-
-    t counts steps since the last reset (0 at reset).
-
-    Examples:
-        >>> env = TemporalEncoding(PVRFeatures(MetaWorldPixelEnv("bin-picking"), enc), num_frequencies=8, scale=4)
-        >>> obs, _ = env.reset(seed=0); obs["te"].shape
-        (16,)
-    """
-
-    def __init__(
-        self,
-        env: gym.Env,
-        num_frequencies: int = DEFAULT_TE_FREQUENCIES,
-        scale: float = DEFAULT_TE_SCALE,
-        mode: str = DEFAULT_TE_MODE,
-        include_progress: bool = False,
-        horizon: int | None = None,
-        include_te: bool = True,
-    ):
-        super().__init__(env)
-        check_te_params(num_frequencies, scale, mode)
-        if not isinstance(env.observation_space, spaces.Dict):
-            raise TypeError("TemporalEncoding needs a Dict observation space")
-        self.num_frequencies = int(num_frequencies)
-        self.scale = float(scale)
-        self.mode = mode
-        self.include_progress = include_progress
-        self.horizon = int(horizon or getattr(env.unwrapped, "horizon", 0) or 0)
-        if include_progress and self.horizon < 1:
-            raise ValueError("include_progress needs a horizon (the env has none; pass horizon=)")
-        new = dict(env.observation_space.spaces)
-        self.include_te = include_te
-        if include_te:
-            new["te"] = te_space(self.num_frequencies)
-        if include_progress:
-            new["progress"] = progress_space()
-        self.observation_space = spaces.Dict(new)
-        self._t = 0
-
-    def reset(self, **kwargs):
-        self._t = 0
-        return super().reset(**kwargs)
-
-    def step(self, action):
-        self._t += 1
-        return super().step(action)
-
-    def observation(self, observation):
-        obs = dict(observation)
-        if self.include_te:
-            obs["te"] = temporal_encoding(self._t, self.num_frequencies, self.scale, self.mode)
-        if self.include_progress:
-            obs["progress"] = progress(self._t, self.horizon)
-        return obs

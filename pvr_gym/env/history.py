@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 FUSIONS = ("flare", "stack")
+DEFAULT_HISTORY = 3  # the paper's FLARE window
 
 
 class FeatureHistory:
