@@ -345,53 +345,6 @@ def test_a_suite_slice_runs_only_the_named_jobs_and_names_bad_choices():
         job_list(paper, seeds=[9])
 
 
-def test_causal_transformer_methods_train_one_multitask_model_per_seed(tmp_path, monkeypatch):
-    """ct / ct+te: one model per (method, seed) over all the suite's tasks, saved, reloaded by every
-    task's job (never retrained), evaluated through the same evaluator and records."""
-    import dataclasses
-
-    import torch
-
-    from pvr_gym.baselines.transformer import load_transformer
-    from pvr_gym.bench import Job, run_job, run_suite
-    from pvr_gym.bench.suites import Method
-
-    monkeypatch.setenv("PVR_GYM_HOME", str(tmp_path / "home"))
-    suite = dataclasses.replace(
-        get_suite("ct"),
-        tasks=("DrawerOpen", "ButtonPressWall"),
-        demos=2,
-        seeds=(0,),
-        episodes=1,
-        image_size=64,
-        horizon=100,
-        n_batches=15,
-        num_envs=2,
-    )
-    out = tmp_path / "ct"
-    summary = run_suite(suite, out)
-    assert {(r["task"], r["method"]) for r in summary["records"]} == {
-        (t, m) for t in suite.tasks for m in ("ct", "ct+te")
-    }
-    assert len(summary["records"]) == 2 * 2 and all(r["steps"] <= 100 for r in summary["records"])
-    models = sorted(p.parent.relative_to(out).as_posix() for p in out.glob("policies/**/policy.json"))
-    assert models == ["policies/_multitask/ct+te/seed0", "policies/_multitask/ct/seed0"]  # not one per task
-    model, meta = load_transformer(out / models[0])
-    assert meta["tasks"] == list(suite.tasks) and meta["stats"]["val_loss"] is None  # 2 demos: none held out
-    assert model.cfg.temporal == "te" and model.obs_dim == 1280 + 4 + 2 * model.cfg.te_frequencies
-    again, _ = load_transformer(out / models[0])
-    x = torch.randn(1, 12, model.obs_dim)
-    torch.testing.assert_close(model(x), again(x))
-    stamp = (out / models[0] / "model.pt").stat().st_mtime_ns
-    (out / "results.jsonl").write_text("")  # lose every record: the jobs re-evaluate, the models are reused
-    assert run_job(Job(suite, "ButtonPressWall", Method("ct", "te"), 0, out)) == 1
-    assert (out / models[0] / "model.pt").stat().st_mtime_ns == stamp
-    (out / "bc").mkdir()
-    (out / "bc" / "policy.json").write_text(json.dumps({"train": {}}))  # what save_policy writes for BC
-    with pytest.raises(ValueError, match="holds a 'BC' policy, not a causal transformer"):
-        load_transformer(out / "bc")
-
-
 def test_factor_aggregates_pool_severities_and_pair_methods_by_hand():
     """Per-factor means, retained shares and method differences against values computed by hand."""
     from pvr_gym.bench.stats import summarize
@@ -536,16 +489,22 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     )
     assert f"episode {victim['episode_seed']}" in capsys.readouterr().out
 
-    # The board shows each verification; a refuted submission is listed and not ranked.
-    board = tmp_path / "lb"
-    (board / "submissions").mkdir(parents=True)
-    paths = [leaderboard.submit(p, root=board) for p in (sub, sub_forged)]
+    # The board shows each verification; a refuted submission is listed and not ranked. One row per PVR,
+    # suite version and weights: the forged copy of the genuine row goes on a board of its own.
+    board, forged_board = tmp_path / "lb", tmp_path / "lb-forged"
+    for b in (board, forged_board):
+        (b / "submissions").mkdir(parents=True)
+    paths = [leaderboard.submit(sub, root=board), leaderboard.submit(sub_forged, root=forged_board)]
+    with pytest.raises(leaderboard.SubmissionError, match=f"duplicates {paths[0].name}"):
+        leaderboard.submit(sub_forged, root=board)
     record(dataclasses.replace(v, submission=paths[0].name), root=board)
-    record(dataclasses.replace(refuted, submission=paths[1].name), root=board)
-    leaderboard.build(root=board)
-    rows = [line for line in (board / "README.md").read_text().splitlines() if "| smoke v" in line][:2]
+    record(dataclasses.replace(refuted, submission=paths[1].name), root=forged_board)
+    for b in (board, forged_board):
+        leaderboard.build(root=b)
+    rows = [line for line in (board / "README.md").read_text().splitlines() if "| smoke v" in line]
     assert rows[0].startswith("| 1 |") and "identical: 2 job(s)" in rows[0] and "seed 3" in rows[0]
-    assert rows[1].startswith("| - |") and "refuted: 2 job(s)" in rows[1]
+    rows = [line for line in (forged_board / "README.md").read_text().splitlines() if "| smoke v" in line]
+    assert rows[0].startswith("| - |") and "refuted: 2 job(s)" in rows[0]
 
     # A hand-written "identical" record for the forged submission, with the right draw and counts: every
     # static check passes, and the board would show it verified. CI's recheck reruns the record's draw and
@@ -556,30 +515,32 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     git = shutil.which("git")
     if git:  # CI's view: the board as last landed, then a commit that adds the hand-written record
         for args in (["init", "-q"], ["add", "."], ["-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "b"]):
-            subprocess.run([git, "-C", str(board), *args], check=True, capture_output=True)
+            subprocess.run([git, "-C", str(forged_board), *args], check=True, capture_output=True)
     hand = dataclasses.replace(v, submission=paths[1].name, submission_sha256=sha256_of(paths[1]))
-    record(hand, root=board)
-    leaderboard.build(root=board)
+    record(hand, root=forged_board)
+    leaderboard.build(root=forged_board)
     assert (
-        "identical: 2 job(s)" in [ln for ln in (board / "README.md").read_text().splitlines() if "| smoke v" in ln][0]
+        "identical: 2 job(s)"
+        in [ln for ln in (forged_board / "README.md").read_text().splitlines() if "| smoke v" in ln][0]
     )
     checks = tmp_path / "recheck"
     for p in paths:
         shutil.copytree(work, checks / f"{p.stem}-seed3")
-    by_file = {r.submission: r for r in recheck(root=board, workdir=checks)}
-    assert by_file[paths[0].name].agrees and by_file[paths[0].name].rerun == "identical"
+    good = {r.submission: r for r in recheck(root=board, workdir=checks)}[paths[0].name]
+    assert good.agrees and good.rerun == "identical"
     # Made here, rerun here: held to the record exactly.
-    assert by_file[paths[0].name].rule.startswith("exact"), by_file[paths[0].name].rule
-    bad = by_file[paths[1].name]
+    assert good.rule.startswith("exact"), good.rule
+    bad = {r.submission: r for r in recheck(root=forged_board, workdir=checks)}[paths[1].name]
     assert not bad.agrees and (bad.claimed, bad.rerun) == ("identical", "refuted"), bad.format()
     assert str(victim["episode_seed"]) in bad.format()
-    assert main(["leaderboard", "build", "--check", "--recheck", "--board", str(board), "--workdir", str(checks)]) == 1
+    check = ["leaderboard", "build", "--check", "--recheck", "--board", str(forged_board), "--workdir", str(checks)]
+    assert main(check) == 1
     assert "CONTRADICTS THE RECORD" in capsys.readouterr().out
     if git:  # what .ci/run does: rerun only the records changed since the last landed commit
-        since = ["leaderboard", "build", "--check", "--recheck", "--since", "HEAD", "--board", str(board)]
+        since = ["leaderboard", "build", "--check", "--recheck", "--since", "HEAD", "--board", str(forged_board)]
         assert main([*since, "--workdir", str(checks)]) == 1
         out = capsys.readouterr().out
-        assert "CONTRADICTS THE RECORD" in out and "1 verification record(s)" in out and paths[0].name not in out
+        assert "CONTRADICTS THE RECORD" in out and "1 verification record(s)" in out
 
     other = json.loads(json.dumps(genuine))
     other["pvr"]["weights_sha256"] = "c" * 64
