@@ -1,4 +1,4 @@
-"""The main job until the benchmark lands: a scripted-expert rollout in a PVR env, reported."""
+"""`pvr-gym demo`: a scripted-expert rollout in a PVR env, reported (the quick look before `pvr-gym bench`)."""
 
 from __future__ import annotations
 

@@ -61,7 +61,7 @@ def check_te_params(num_frequencies: int, scale: float, mode: str) -> None:
     if mode == "paper" and scale <= 2:
         warnings.warn(
             f"te_scale={scale} <= 2 with the paper's formula: every channel pair is the parity of t or "
-            "oscillates faster; use s > 2 (default 4) for slow channels",
+            "oscillates faster; use s > 2 for slow channels (the paper-mode setting is te_frequencies=8, te_scale=4)",
             stacklevel=3,
         )
 

@@ -13,7 +13,7 @@ Examples:
     >>> vec = gym.make_vec("PVR-BinPicking-TE-v0", num_envs=4)
     >>> obs, info = vec.reset(seed=0)
     >>> obs["pvr"].shape, obs["te"].shape
-    ((4, 1280), (4, 16))
+    ((4, 1280), (4, 8))
 """
 
 from __future__ import annotations
