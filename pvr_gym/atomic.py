@@ -13,6 +13,7 @@ Examples:
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import shutil
 from collections.abc import Iterator
@@ -48,7 +49,7 @@ def atomic_path(path: str | Path, suffix: str = "") -> Iterator[Path]:
 def _remove_orphans(path: Path, suffix: str) -> None:
     """Remove the temporary files of ``path`` left by killed processes (a killed ONNX export leaves a
     16 MB one); a live process's are left alone."""
-    for tmp in path.parent.glob(f"{glob_escape(path.name)}.*.partial{glob_escape(suffix)}"):
+    for tmp in path.parent.glob(f"{glob.escape(path.name)}.*.partial{glob.escape(suffix)}"):
         pid_text = tmp.name[len(path.name) + 1 : -len(f".partial{suffix}")]
         if not pid_text.isdigit() or int(pid_text) == os.getpid():
             continue
@@ -58,12 +59,6 @@ def _remove_orphans(path: Path, suffix: str) -> None:
             _remove(tmp)
         except PermissionError:  # alive, another user's
             pass
-
-
-def glob_escape(text: str) -> str:
-    import glob
-
-    return glob.escape(text)
 
 
 def _remove(p: Path) -> None:

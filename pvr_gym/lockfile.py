@@ -190,10 +190,10 @@ def _installed() -> dict[str, str]:
     return out
 
 
-def _differences(path: Path, installed: dict[str, str], skip: re.Pattern | None = None) -> list[tuple]:
+def _differences(path: Path, installed: dict[str, str]) -> list[tuple]:
     out = []
     for p in read_pins(path):
-        if not p.applies() or (skip is not None and skip.match(p.name)):
+        if not p.applies():
             continue
         have = installed.get(p.name)
         if have is None or Version(have).public != Version(p.version).public:

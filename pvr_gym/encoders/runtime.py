@@ -30,7 +30,6 @@ import numpy as np
 import torch
 
 from ..atomic import atomic_path, atomic_write_text
-from .weights import sha256_file
 
 RUNTIMES = ("auto", "torch", "onnx")
 # What "auto" picks on a CPU in fp32, by PVR family (measured: `pvr-gym throughput`, docs/performance.md): CNN
@@ -339,8 +338,8 @@ def onnx_backbone(encoder) -> tuple[OnnxBackbone | None, str]:
                 )
                 atomic_write_text(record_path, json.dumps({"key": key, "verified": False, "reason": reason}, indent=1))
                 raise _Refused(reason)
-            sha = sha256_file(tmp)
-            mac = graph_mac(tmp.read_bytes(), key)
+            sha = hashlib.sha256(session.model).hexdigest()  # the bytes just verified, not another read
+            mac = graph_mac(session.model, key)
         session = OnnxBackbone(model)
         if graph_mac(session.model, key) != mac:  # replaced between the publish and this read
             raise RuntimeError(f"{model} changed while it was being published")
