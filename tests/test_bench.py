@@ -401,7 +401,6 @@ def test_factor_aggregates_pool_severities_and_pair_methods_by_hand():
 
 def test_a_second_writer_is_refused_and_a_killed_ones_lock_does_not_block(tmp_path, capsys):
     import signal
-    import subprocess
     import sys
 
     from pvr_gym.bench.lock import FolderInUseError, writer_lock
@@ -438,7 +437,8 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
 ):
     from pvr_gym.bench import summarize
     from pvr_gym.board import leaderboard
-    from pvr_gym.board.verify import VerificationRefused, draw, record, verify
+    from pvr_gym.board.verification_record import canonical_sha256, derive_seed
+    from pvr_gym.board.verify import NotRecordable, VerificationRefused, audit, draw, record, verify
     from pvr_gym.cli import main
 
     out, _, _ = smoke_run
@@ -449,8 +449,9 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     # The draw depends only on the seed (printed by the verifier, so anyone can repeat it).
     assert draw(genuine["records"], 1, 1, seed=5) == draw(genuine["records"], 1, 1, seed=5)
     assert len({json.dumps(draw(genuine["records"], 1, 1, seed=s)) for s in range(8)}) > 1
-    v = verify(sub, jobs=2, episodes=2, seed=3, workdir=work)  # smoke: 2 jobs x 2 episodes = every episode
+    v = verify(sub, jobs=2, episodes=2, workdir=work)  # smoke: 2 jobs x 2 episodes = every episode
     assert v.verdict == "identical" and v.episodes == len(genuine["records"]) and not v.differing, v.format()
+    assert v.fresh and len(v.nonce) == 32 and v.seed == derive_seed(canonical_sha256(genuine), v.nonce)
 
     # One episode's outcome flipped, the aggregates recomputed to match: validation cannot tell, a rerun can.
     forged = json.loads(json.dumps(genuine))
@@ -460,8 +461,12 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     sub_forged = tmp_path / "forged.json"
     sub_forged.write_text(json.dumps(forged))
     assert leaderboard.validate(sub_forged) == []
-    refuted = verify(sub_forged, jobs=2, episodes=2, seed=3, workdir=work)  # reuses the rerun: no retraining
+    refuted = verify(sub_forged, jobs=2, episodes=2, workdir=work)  # reuses the rerun: no retraining
     assert refuted.verdict == "refuted"
+    # A given seed repeats a draw and is never a record the board counts.
+    repeat = verify(sub_forged, jobs=2, episodes=2, seed=3, workdir=work)
+    with pytest.raises(NotRecordable, match="--seed or --nonce"):
+        record(repeat, root=tmp_path / "lb-none")
     (d,) = refuted.differing
     assert (d["method"], d["condition"], d["episode_seed"]) == (
         victim["method"],
@@ -502,30 +507,36 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     for b in (board, forged_board):
         leaderboard.build(root=b)
     rows = [line for line in (board / "README.md").read_text().splitlines() if "| smoke v" in line]
-    assert rows[0].startswith("| 1 |") and "identical: 2 job(s)" in rows[0] and "seed 3" in rows[0]
+    assert rows[0].startswith("| 1 |") and "identical: 2 job(s)" in rows[0] and f"nonce {v.nonce[:8]}" in rows[0]
     rows = [line for line in (forged_board / "README.md").read_text().splitlines() if "| smoke v" in line]
     assert rows[0].startswith("| - |") and "refuted: 2 job(s)" in rows[0]
 
-    # A hand-written "identical" record for the forged submission, with the right draw and counts: every
-    # static check passes, and the board would show it verified. CI's recheck reruns the record's draw and
-    # refuses it. (The reruns reuse `work`, a real rerun of these episodes, so nothing is retrained here.)
+    # A hand-written "identical" record for the forged submission, bound to its content, with the derived
+    # seed, the right draw and counts: every static check passes, and the board would show it verified.
+    # The recheck reruns the record's draw and CI's audit a fresh one; both refuse it. (The reruns reuse
+    # `work`, a real rerun of these episodes, so nothing is retrained here.)
     from pvr_gym.board.files import sha256_of
     from pvr_gym.board.verify import recheck
 
-    git = shutil.which("git")
-    if git:  # CI's view: the board as last landed, then a commit that adds the hand-written record
-        for args in (["init", "-q"], ["add", "."], ["-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "b"]):
-            subprocess.run([git, "-C", str(forged_board), *args], check=True, capture_output=True)
-    hand = dataclasses.replace(v, submission=paths[1].name, submission_sha256=sha256_of(paths[1]))
+    canonical = canonical_sha256(json.loads(paths[1].read_text()))
+    hand = dataclasses.replace(
+        v,
+        submission=paths[1].name,
+        submission_sha256=sha256_of(paths[1]),
+        submission_canonical_sha256=canonical,
+        seed=derive_seed(canonical, v.nonce),
+    )
     record(hand, root=forged_board)
     leaderboard.build(root=forged_board)
     assert (
         "identical: 2 job(s)"
         in [ln for ln in (forged_board / "README.md").read_text().splitlines() if "| smoke v" in ln][0]
     )
-    checks = tmp_path / "recheck"
+    checks, audits = tmp_path / "recheck", tmp_path / "audit"
+    shutil.copytree(work, checks / f"{paths[0].stem}-seed{v.seed}")
+    shutil.copytree(work, checks / f"{paths[1].stem}-seed{hand.seed}")
     for p in paths:
-        shutil.copytree(work, checks / f"{p.stem}-seed3")
+        shutil.copytree(work, audits / p.stem)
     good = {r.submission: r for r in recheck(root=board, workdir=checks)}[paths[0].name]
     assert good.agrees and good.rerun == "identical"
     # Made here, rerun here: held to the record exactly.
@@ -536,11 +547,28 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     check = ["leaderboard", "build", "--check", "--recheck", "--board", str(forged_board), "--workdir", str(checks)]
     assert main(check) == 1
     assert "CONTRADICTS THE RECORD" in capsys.readouterr().out
-    if git:  # what .ci/run does: rerun only the records changed since the last landed commit
-        since = ["leaderboard", "build", "--check", "--recheck", "--since", "HEAD", "--board", str(forged_board)]
-        assert main([*since, "--workdir", str(checks)]) == 1
-        out = capsys.readouterr().out
-        assert "CONTRADICTS THE RECORD" in out and "1 verification record(s)" in out
+    # What .ci/run does: a fresh draw of every verified row, from a nonce nobody knew.
+    (good_audit,) = audit(root=board, jobs=2, episodes=2, workdir=audits)
+    assert good_audit.passed and good_audit.verification.nonce not in (v.nonce, refuted.nonce)
+    assert (
+        main(
+            [
+                "leaderboard",
+                "audit",
+                "--jobs",
+                "2",
+                "--episodes",
+                "2",
+                "--board",
+                str(forged_board),
+                "--workdir",
+                str(audits),
+            ]
+        )
+        == 1
+    )
+    out = capsys.readouterr().out
+    assert "REFUTED" in out and "0 of 1 verified submission(s) stand" in out and "--nonce " in out
 
     other = json.loads(json.dumps(genuine))
     other["pvr"]["weights_sha256"] = "c" * 64

@@ -266,16 +266,21 @@ def test_relabelled_or_unregistered_submissions_are_refused(tmp_path, pvr, sha, 
 def _verified_board(tmp_path, board):
     """A board with one submission and a verification record as `leaderboard verify` would write it."""
     from pvr_gym.board.files import sha256_of
-    from pvr_gym.board.verification_record import draw
+    from pvr_gym.board.verification_record import canonical_sha256, derive_seed, draw
 
     path = leaderboard.submit(_write(tmp_path, _submission()), root=board)
     data = json.loads(path.read_text())
-    jobs = draw(data["records"], 1, 1, seed=5)
+    nonce = "5" * 32
+    seed = derive_seed(canonical_sha256(data), nonce)
+    jobs = draw(data["records"], 1, 1, seed=seed)
     record = {
         "submission": path.name,
         "submission_sha256": sha256_of(path),
+        "scheme": 2,
+        "nonce": nonce,
+        "submission_canonical_sha256": canonical_sha256(data),
         "verdict": "identical",
-        "seed": 5,
+        "seed": seed,
         "jobs": jobs,
         "episodes": 2,  # one episode seed in the smoke suite's two conditions
         "identical": 2,
@@ -296,7 +301,7 @@ def test_a_hand_written_verification_record_fails_the_build(tmp_path, board):
     other = [s for s in range(20) if s != record["jobs"][0]["episode_seeds"][0]][0]
     forged = {**record, "jobs": [{**record["jobs"][0], "episode_seeds": [other]}]}  # a hand-picked sample
     for bad, reason in [
-        (forged, "not what seed 5 draws"),
+        (forged, f"not what seed {record['seed']} draws"),
         ({**record, "identical": 1}, "counts do not add up"),
         ({**record, "verdict": "verified!"}, "not one of identical"),
         ({k: v for k, v in record.items() if k != "seed"}, "field 'seed' missing"),
@@ -337,27 +342,61 @@ def test_pvr_names_that_are_not_names_are_refused(tmp_path, name):
     assert any("is not a PVR name" in p or "schema" in p for p in problems), problems
 
 
-def test_ci_base_names_a_landed_ancestor_of_this_checkout():
-    """`.ci/run` reruns the verification records changed since leaderboard/ci-base: a typo there, or a
-    commit that is not in this history, must fail here rather than make CI recheck nothing."""
-    import shutil
-    import subprocess
+def test_a_chosen_seed_is_refused(tmp_path, board):
+    """Item 1 of issue 44: a seed searched for a draw that misses the altered episodes. The seed must be
+    the one the record's nonce derives from the content; any other is refused, whatever it draws."""
+    from pvr_gym.board.verification_record import draw
 
+    path, record, vfile = _verified_board(tmp_path, board)
+    data = json.loads(path.read_text())
+    chosen = record["seed"] + 1
+    vfile.write_text(json.dumps([{**record, "seed": chosen, "jobs": draw(data["records"], 1, 1, seed=chosen)}]))
+    with pytest.raises(leaderboard.SubmissionError, match=f"seed {chosen} is not the one nonce 5{{32}} derives"):
+        leaderboard.build(board)
+
+
+def test_a_record_of_other_content_is_stale_and_the_row_not_verified(tmp_path, board, capsys):
+    """Item 2 of issue 44: outcomes changed outside the drawn episodes, the file's new hash written into
+    the record. The draw is derived from the canonical content, so the record no longer stands for it."""
+    from pvr_gym.bench import summarize
+    from pvr_gym.board.files import sha256_of
+    from pvr_gym.cli import main
+
+    path, record, vfile = _verified_board(tmp_path, board)
+    vfile.write_text(json.dumps([record]))
+    leaderboard.build(board)
+    leaderboard.build(board, check=True)
+    data = json.loads(path.read_text())
+    drawn = {(j["task"], j["method"], j["seed"], e) for j in record["jobs"] for e in j["episode_seeds"]}
+    victim = next(r for r in data["records"] if (r["task"], r["method"], r["seed"], r["episode_seed"]) not in drawn)
+    victim["success"] = not victim["success"]
+    data.update(json.loads(json.dumps(summarize(data["records"]))))
+    path.write_text(json.dumps(data, indent=1))
+    assert leaderboard.validate(path) == []
+    vfile.write_text(json.dumps([{**record, "submission_sha256": sha256_of(path)}]))  # re-pointed
+    leaderboard.build(board)
+    row = next(ln for ln in (board / "README.md").read_text().splitlines() if "| smoke v" in ln)
+    assert "not verified (its record is stale)" in row and "identical" not in row
+    assert main(["leaderboard", "build", "--check", "--board", str(board)]) == 2
+    assert "stale, made for other content" in capsys.readouterr().err
+    # A record of the old scheme (the verifier's free seed) is history, not a verification.
+    old = {k: v for k, v in record.items() if k not in ("scheme", "nonce", "submission_canonical_sha256")}
+    vfile.write_text(json.dumps([old]))
+    with pytest.raises(leaderboard.SubmissionError, match="made under the old scheme"):
+        leaderboard.build(board, check=True)
+
+
+def test_ci_audits_every_verified_row_from_entropy_no_file_of_the_change_sets():
+    """Item 3 of issue 44: `.ci/run` once took its recheck scope from leaderboard/ci-base, a file any change
+    can edit. Now it audits every verified submission on a fresh nonce and reads no scope from the tree."""
     from pvr_gym.board.files import ROOT
 
-    lines = [ln for ln in (ROOT / "ci-base").read_text().splitlines() if ln and not ln.startswith("#")]
-    assert len(lines) == 1 and len(lines[0]) == 40, lines
-    if shutil.which("git") is None or not (ROOT.parent / ".git").exists():
-        pytest.skip("not a git checkout")
-    if (
-        subprocess.run(
-            ["git", "-C", str(ROOT), "rev-parse", "--is-shallow-repository"], capture_output=True, text=True
-        ).stdout.strip()
-        == "true"
-    ):
-        pytest.skip("shallow clone: the base may be outside it")
-    ok = subprocess.run(["git", "-C", str(ROOT), "merge-base", "--is-ancestor", lines[0], "HEAD"])
-    assert ok.returncode == 0, f"leaderboard/ci-base {lines[0]} is not an ancestor of HEAD"
+    ci = (ROOT.parent / ".ci" / "run").read_text()
+    commands = [ln.strip() for ln in ci.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    assert ".venv/bin/pvr-gym leaderboard build --check" in commands
+    assert ".venv/bin/pvr-gym leaderboard audit" in commands
+    assert not any("--since" in c or "ci-base" in c or "RECHECK" in c or "--nonce" in c for c in commands)
+    assert not (ROOT / "ci-base").exists()
 
 
 def _paper(tmp_path, mutate):

@@ -3,10 +3,6 @@ and CI's selection of the records a change brings."""
 
 from __future__ import annotations
 
-import json
-import shutil
-import subprocess
-
 import pytest
 from scipy.stats import binom
 
@@ -20,7 +16,7 @@ from pvr_gym.bench.machine import (
     same_kind,
 )
 from pvr_gym.board.verification_record import record_problems
-from pvr_gym.board.verify import GitError, changed_records, judge
+from pvr_gym.board.verify import judge
 
 HERE = machine_info("cpu", "fp32", "onnx")
 OLD = {"platform": "Linux-6.18.44-fc-v2771-x86_64-with-glibc2.36", "cpus": 2, "device": "cpu", "runtime": "onnx"}
@@ -94,46 +90,3 @@ def test_a_within_tolerance_record_with_more_flips_than_allowed_is_refused():
     bad = dict(base, verdict="within tolerance", identical=0, differing=flips)
     (problem,) = record_problems(bad, {"records": records})
     assert "4 success flips of 4" in problem and f"allows {allowed_flips(4)}" in problem
-
-
-@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
-def test_changed_records_names_what_a_change_adds_or_edits(tmp_path):
-    board = tmp_path / "lb"
-    (board / "verifications").mkdir(parents=True)
-
-    def git(*args):
-        subprocess.run(["git", "-C", str(board), *args], check=True, capture_output=True)
-
-    git("init", "-q")
-    git("config", "user.email", "t@t")
-    git("config", "user.name", "t")
-    (board / "verifications" / "a.json").write_text("[]\n")
-    (board / "verifications" / "b.json").write_text("[]\n")
-    git("add", ".")
-    git("commit", "-qm", "base")
-    assert changed_records("HEAD", board) == set()
-    (board / "verifications" / "b.json").write_text(json.dumps([{"verdict": "identical"}]))
-    (board / "verifications" / "c.json").write_text("[]\n")  # new, not committed yet
-    assert changed_records("HEAD", board) == {"b.json", "c.json"}
-    git("add", ".")
-    git("commit", "-qm", "records")
-    assert changed_records("HEAD~1", board) == {"b.json", "c.json"}
-    assert changed_records("HEAD", board) == set()
-    with pytest.raises(GitError, match="nope"):
-        changed_records("nope", board)
-
-
-@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
-def test_recheck_since_reruns_nothing_when_no_record_changed_and_names_a_bad_commit(tmp_path, capsys):
-    from pvr_gym.cli import main
-
-    board = tmp_path / "lb"
-    (board / "submissions").mkdir(parents=True)
-    (board / "verifications").mkdir()
-    (board / "verifications" / "a.json").write_text("[]\n")
-    for args in (["init", "-q"], ["add", "."], ["-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "b"]):
-        subprocess.run(["git", "-C", str(board), *args], check=True, capture_output=True)
-    assert main(["leaderboard", "recheck", "--board", str(board), "--since", "HEAD"]) == 0
-    assert "no verification record changed since HEAD" in capsys.readouterr().out
-    assert main(["leaderboard", "recheck", "--board", str(board), "--since", "no-such-commit"]) == 1
-    assert "--since no-such-commit: git rev-parse" in capsys.readouterr().err

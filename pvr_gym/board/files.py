@@ -50,7 +50,8 @@ def verifications_file(submission_stem: str, root: Path | None = None) -> Path:
 
 
 def verifications_of(submission: Path, root: Path) -> list[dict[str, Any]]:
-    """The recorded verifications of this exact submission file (matched by its sha256), oldest first.
+    """The recorded verifications of this submission, oldest first, whatever content each was made for
+    (a record of other content is stale: :func:`~pvr_gym.board.verification_record.binding_problem`).
     A file that is not a JSON list of objects raises ``ValueError`` naming it (one line)."""
     path = verifications_file(submission.stem, root)
     if not path.exists():
@@ -61,8 +62,7 @@ def verifications_of(submission: Path, root: Path) -> list[dict[str, Any]]:
         raise ValueError(f"{path}: not a readable JSON verification file ({exc})") from None
     if not isinstance(history, list) or not all(isinstance(v, dict) for v in history):
         raise ValueError(f"{path}: a verification file must be a JSON list of records (objects)")
-    digest = sha256_of(submission)
-    return [v for v in history if v.get("submission_sha256") == digest]
+    return history
 
 
 def find_reference(suite_name: str, suite_hash: str, pvr: str, root: Path | None = None) -> Path:

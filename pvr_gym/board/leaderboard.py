@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from pvr_gym.atomic import atomic_copy, atomic_write_text
-from pvr_gym.board.files import ROOT, data_file, md_cell, verifications_file, verifications_of
+from pvr_gym.board.files import ROOT, data_file, md_cell, sha256_of, verifications_file, verifications_of
 
 MAX_BYTES = 64 * 1024 * 1024
 PVR_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,99}")
@@ -273,28 +273,36 @@ def _rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             else None,
             "methods": {"te": te, "afa": afa},
             "factors": _factor_rows(table, te, afa),
-            "verification": _latest_verification(path, data),
         }
+        row["verification"], row["stale"] = _latest_verification(path, data)
         rows.append(row)
     # A refuted submission is shown, last in its suite, and not ranked.
     return sorted(rows, key=lambda r: (r["suite"], _refuted(r), -r["clean"][0]))
 
 
-def _latest_verification(path: Path, data: dict[str, Any]) -> dict[str, Any] | None:
-    """The latest verification record of the submission at ``path``; a record that cannot be what
-    ``pvr-gym leaderboard verify`` wrote (schema, draw, counts) refuses the build with its reason."""
-    from pvr_gym.board.verification_record import record_problems
+def _latest_verification(path: Path, data: dict[str, Any]) -> tuple[dict[str, Any] | None, str]:
+    """The latest verification record of the submission at ``path`` if it stands for this content, and
+    why not when it does not (stale: the old scheme, or made for other content; the row is then not
+    verified). A record that cannot be what ``pvr-gym leaderboard verify`` wrote (schema, seed, draw,
+    counts) refuses the build with its reason."""
+    from pvr_gym.board.verification_record import binding_problem, record_problems
 
     try:
         history = verifications_of(path, path.parent.parent)
     except ValueError as exc:
         raise SubmissionError(path, [str(exc)]) from None
+    digest = sha256_of(path)
     for i, v in enumerate(history):
+        if "scheme" not in v and isinstance(v, dict) and v.get("submission_sha256") != digest:
+            continue  # an old-scheme record of an earlier file: history, and its draw is over other records
         problems = record_problems(v, data)
         if problems:
             where = verifications_file(path.stem, path.parent.parent)
             raise SubmissionError(where, [f"record {i}: {p}" for p in problems])
-    return history[-1] if history else None
+    if not history:
+        return None, ""
+    stale = binding_problem(history[-1], data)
+    return (None, stale) if stale else (history[-1], "")
 
 
 def _refuted(row: dict[str, Any]) -> bool:
@@ -305,13 +313,13 @@ def _verified(row: dict[str, Any]) -> str:
     """How the submission was verified: outcome, sample, date, machine kind, the verifier's seed."""
     v = row["verification"]
     if not v:
-        return "not verified"
+        return "not verified (its record is stale)" if row.get("stale") else "not verified"
     from pvr_gym.bench.machine import describe
 
     m = v["machine"]
     return (
         f"{v['verdict']}: {len(v['jobs'])} job(s), {v['episodes']} episodes, {v['date'][:10]}, "
-        f"{m.get('cpus', '?')}-core {describe(m, short=True)}, seed {v['seed']}"
+        f"{m.get('cpus', '?')}-core {describe(m, short=True)}, nonce {v['nonce'][:8]}"
     )
 
 
@@ -691,9 +699,19 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
         root / "forest.svg": forest,
     }
     if check:
-        stale = [p for p, text in outputs.items() if not p.exists() or p.read_text() != text]
-        if stale:
-            raise SubmissionError(root, [f"{p} is out of date; run `pvr-gym leaderboard build`" for p in stale])
+        problems = [
+            f"{verifications_file(Path(r['file']).stem, root)}: stale, {r['stale']} (or remove the record: the row "
+            "then shows as not verified)"
+            for r in rows
+            if r["stale"]
+        ]
+        problems += [
+            f"{p} is out of date; run `pvr-gym leaderboard build`"
+            for p, text in outputs.items()
+            if not p.exists() or p.read_text() != text
+        ]
+        if problems:
+            raise SubmissionError(root, problems)
         return list(outputs)
     for p, text in outputs.items():
         atomic_write_text(p, text)

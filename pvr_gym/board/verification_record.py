@@ -1,21 +1,67 @@
-"""What a verification record is: the verifier's draw from its seed, and the checks a recorded
-verification must pass (:func:`record_problems`) before the board shows it.
+"""What a verification record is: the verifier's draw, the checks a recorded verification must pass
+(:func:`record_problems`) and whether it still stands for the submission (:func:`binding_problem`).
 
-A leaf of the verifier (numpy only), so the board can check records without importing the verifier,
-which imports the board to validate what it verifies.
+The draw's seed is nobody's choice (scheme 2): it is derived from the submission's canonical content
+hash and a fresh random nonce drawn when the verification runs (:func:`derive_seed`). So
+
+* the record is bound to what it verifies: change one record of the submission, or its protocol, and
+  the canonical hash changes, the draw the board re-derives is another, and the record is stale;
+* a seed picked to miss altered episodes is refused: the seed must be the one the nonce derives.
+
+A record's nonce is still drawn on the verifier's machine, so a record is a claim; CI's audit draws a
+nonce of its own at every run (:func:`pvr_gym.board.verify.audit`), which nobody knows in advance.
+
+A leaf of the verifier (numpy and hashlib), so the board can check records without importing the
+verifier, which imports the board to validate what it verifies.
 
 Examples:
-    >>> jobs = draw(submission["records"], jobs=1, episodes=4, seed=20261218)
+    >>> seed = derive_seed(canonical_sha256(submission), nonce)
+    >>> jobs = draw(submission["records"], jobs=1, episodes=4, seed=seed)
     >>> record_problems(recorded, submission)      # [] for what `pvr-gym leaderboard verify` wrote
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import re
+import secrets
 from typing import Any
 
 import numpy as np
 
 VERDICTS = ("identical", "within tolerance", "refuted")
+SCHEME = 2  # 1: the verifier's free seed (records made before 2026-12-22); 2: derived from content and a nonce
+_NONCE = re.compile(r"[0-9a-f]{32}")
+
+
+def canonical_sha256(submission: dict[str, Any]) -> str:
+    """The sha256 of a submission's content in canonical JSON (sorted keys, no spaces, ASCII): the same
+    for any formatting of the file, different for any change to a value.
+
+    >>> canonical_sha256({"b": 1, "a": [1, 2]}) == canonical_sha256({"a": [1, 2], "b": 1})
+    True
+    """
+    text = json.dumps(submission, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def new_nonce() -> str:
+    """A fresh 128-bit nonce from the operating system's random source (hex)."""
+    return secrets.token_hex(16)
+
+
+def derive_seed(canonical: str, nonce: str) -> int:
+    """The draw's seed for the submission with canonical hash ``canonical`` and the verifier's ``nonce``:
+    the first 8 bytes of ``sha256("pvr-gym verify v2" | canonical | nonce)``, so neither alone sets it.
+
+    >>> derive_seed("ab" * 32, "00" * 16) == derive_seed("ab" * 32, "00" * 16)
+    True
+    """
+    if not _NONCE.fullmatch(nonce):
+        raise ValueError(f"nonce {nonce!r} is not 32 lowercase hex digits (what `verify` draws)")
+    digest = hashlib.sha256(f"pvr-gym verify v2\0{canonical}\0{nonce}".encode()).digest()
+    return int.from_bytes(digest[:8], "big")
 
 
 def draw(records: list[dict[str, Any]], jobs: int, episodes: int, seed: int) -> list[dict[str, Any]]:
@@ -68,12 +114,28 @@ _RECORD_FIELDS: dict[str, type | tuple[type, ...]] = {
 }
 
 
+def binding_problem(v: dict[str, Any], submission: dict[str, Any]) -> str | None:
+    """Why a (possible) record no longer stands for ``submission``, or None when it does: a record of the
+    old scheme (a seed its verifier chose), or one made for other content (the submission was changed
+    after it was verified, or the record was re-pointed at another file)."""
+    if v.get("scheme") != SCHEME:
+        return "made under the old scheme (a seed its verifier chose); re-verify with `pvr-gym leaderboard verify`"
+    if v.get("submission_canonical_sha256") != canonical_sha256(submission):
+        return (
+            f"made for other content (canonical sha256 {str(v.get('submission_canonical_sha256'))[:12]}, the "
+            f"submission's is now {canonical_sha256(submission)[:12]}): re-verify it"
+        )
+    return None
+
+
 def record_problems(v: Any, submission: dict[str, Any]) -> list[str]:
     """Why a verification record cannot be what :func:`verify` wrote for ``submission`` (empty: it can).
 
-    The schema (fields and types, a known verdict), the draw (``jobs`` must be exactly what the record's
-    ``seed`` draws from the submission's records: a hand-picked sample is refused), and the counts (the
-    verdict follows from ``identical`` of ``episodes``, the differing episodes are the rest)."""
+    The schema (fields and types, a known verdict), the seed (scheme 2: the one its nonce derives from
+    the content it names), the draw (``jobs`` must be exactly what the seed draws from the submission's
+    records: a hand-picked sample is refused), and the counts (the verdict follows from ``identical`` of
+    ``episodes``, the differing episodes are the rest). A record made for other content is not checked
+    against this content's records: it is stale (:func:`binding_problem`), not impossible."""
     if not isinstance(v, dict):
         return [f"a verification record must be an object, got {type(v).__name__}"]
     problems = [
@@ -85,6 +147,19 @@ def record_problems(v: Any, submission: dict[str, Any]) -> list[str]:
         return problems
     if v["verdict"] not in VERDICTS:
         return [f"verdict {v['verdict']!r} is not one of {', '.join(VERDICTS)}"]
+    if "scheme" in v:
+        if v["scheme"] != SCHEME:
+            return [f"scheme {v['scheme']!r} is not {SCHEME}"]
+        canonical, nonce = v.get("submission_canonical_sha256"), v.get("nonce")
+        if not isinstance(canonical, str) or not isinstance(nonce, str) or not _NONCE.fullmatch(nonce):
+            return ["a scheme-2 record needs submission_canonical_sha256 and a 32-hex-digit nonce"]
+        if v["seed"] != derive_seed(canonical, nonce):
+            return [
+                f"seed {v['seed']} is not the one nonce {nonce} derives from the content it names "
+                f"({derive_seed(canonical, nonce)}): a chosen seed"
+            ]
+        if canonical != canonical_sha256(submission):
+            return []  # stale, not impossible: binding_problem says so
     jobs = v["jobs"]
     if not jobs or not all(isinstance(j, dict) and isinstance(j.get("episode_seeds"), list) for j in jobs):
         return ["jobs: not a list of drawn jobs with their episode_seeds"]

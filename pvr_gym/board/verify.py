@@ -1,12 +1,12 @@
-"""``pvr-gym leaderboard verify``: rerun a random sample of a submission's jobs and episodes.
+"""``pvr-gym leaderboard verify`` and ``audit``: rerun a random sample of a submission's jobs and episodes.
 
 A submission's records are self-reported; validation only checks that they are complete and that the
-aggregates follow from them. Verification checks the records themselves: with a seed of the
-verifier's (printed, so anyone can repeat the draw, and unknown to the submitter in advance) it draws
-``jobs`` (task, method, seed) jobs and ``episodes`` of each drawn job's episode seeds (the same ones in
-every condition), reruns them from the submission's provenance through the library path
-``pvr-gym bench`` uses (demos, features, training, evaluation; caches reused), and compares episode
-by episode:
+aggregates follow from them. Verification checks the records themselves. It draws ``jobs`` (task,
+method, seed) jobs and ``episodes`` of each drawn job's episode seeds (the same ones in every condition)
+from a seed nobody chooses: :func:`~pvr_gym.board.verification_record.derive_seed` of the submission's
+canonical content hash and a fresh nonce (printed, so anyone can repeat the draw). It reruns them from
+the submission's provenance through the library path ``pvr-gym bench`` uses (demos, features,
+training, evaluation; caches reused), and compares episode by episode:
 
 * ``identical``: every drawn episode has the submitted success and step count (expected on the same
   software and machine kind: the benchmark is deterministic);
@@ -16,20 +16,24 @@ by episode:
 * ``refuted``: beyond that, or any difference on the submission's own machine kind and versions; the
   episodes whose outcome differs are named. :func:`judge` decides, and the record says which rule.
 
+:func:`verify` with a fresh nonce makes a record the board shows (:func:`record`). ``--nonce`` or
+``--seed`` repeats a draw (a record's, or a CI audit's) and is never recorded. :func:`audit` is what CI
+runs at every landing: a fresh nonce of its own for every verified submission, so no one who writes a
+file of the board knows the draw in advance (docs/leaderboard.md, "Threat model").
+
 An episode's outcome must not depend on the schedule (which episodes share its steps), or a sample
 rerun alone would differ from the submitted run for no fault of the submitter: see
 :func:`replays_a_subset` for when only the drawn episodes are rerun and when their whole jobs are.
 
 What it proves: that this install, given the submission's suite, PVR weights (same sha256), dtype and
 runtime, produces the drawn episodes' outcomes. What it does not: that the submitted code is the code
-that ran beyond what the package versions say, or anything about the episodes not drawn (a sample of
-k of n episodes catches a submission with a share f of altered episodes with probability about
-1 - (1 - f)^k).
+that ran beyond what the package versions say, or anything about the episodes not drawn
+(:func:`miss_probability`: the chance a draw misses every altered episode).
 
 Examples:
-    >>> v = verify("leaderboard/submissions/efficientnet-lite2-quick-....json", jobs=1, episodes=4, seed=7)
-    >>> v.verdict
-    'identical'
+    >>> v = verify("leaderboard/submissions/efficientnet-lite2-quick-....json", jobs=1, episodes=4)
+    >>> v.verdict, v.nonce
+    ('identical', '3f9c...')
 """
 
 from __future__ import annotations
@@ -37,7 +41,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import json
-import secrets
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -51,16 +54,26 @@ from pvr_gym.bench.machine import (
     same_kind,
 )
 from pvr_gym.board.files import sha256_of, verifications_of
-from pvr_gym.board.verification_record import draw, success_flips
+from pvr_gym.board.verification_record import (
+    SCHEME,
+    binding_problem,
+    canonical_sha256,
+    derive_seed,
+    draw,
+    new_nonce,
+    record_problems,
+    success_flips,
+)
 
 __all__ = [
-    "GitError",
+    "Audit",
     "Recheck",
     "Verification",
     "VerificationRefused",
-    "changed_records",
+    "audit",
     "draw",
     "judge",
+    "miss_probability",
     "recheck",
     "record",
     "verifications_of",
@@ -90,14 +103,23 @@ class Verification:
     version_differences: dict[str, list]
     seconds: float
     rule: str = ""  # how the verdict was reached: exact (same machine kind) or the cross-kind allowance
+    scheme: int = SCHEME
+    nonce: str = ""  # "" when the draw's seed was given (a reproduction: never recorded)
+    submission_canonical_sha256: str = ""
+    fresh: bool = dataclasses.field(default=False, repr=False)  # the nonce was drawn here, now: recordable
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        del d["fresh"]
+        if not self.nonce:
+            d.pop("nonce")
+            d["scheme"] = 1
+        return d
 
     def format(self) -> str:
         lines = [
             f"verification of {self.submission}: {self.verdict.upper()} ({self.identical}/{self.episodes} episodes "
-            f"identical; verifier's seed {self.seed}; {self.seconds:.0f} s)",
+            f"identical; {f'nonce {self.nonce}, ' if self.nonce else ''}seed {self.seed}; {self.seconds:.0f} s)",
             "drawn: "
             + "; ".join(f"{j['task']} {j['method']} s{j['seed']} episodes {j['episode_seeds']}" for j in self.jobs),
         ]
@@ -218,12 +240,17 @@ def verify(
     seed: int | None = None,
     workdir: str | Path | None = None,
     progress: Callable[[str], None] | None = None,
+    nonce: str | None = None,
 ) -> Verification:
     """Rerun a random sample of the submission at ``path`` and compare (see module docstring).
 
+    The draw's seed is derived from the submission's canonical hash and ``nonce`` (default: a fresh
+    one, which makes the result recordable). A given ``nonce`` or ``seed`` repeats an earlier draw.
     ``workdir`` holds the rerun's results folder (default: under ``PVR_GYM_HOME/verify``): an
     interrupted verification resumes, and a second one of the same submission reuses what is done.
     """
+    if seed is not None and nonce is not None:
+        raise ValueError("give a nonce (the scheme's draw) or a seed (a raw draw), not both")
     from pvr_gym.bench.jobs import Job, _record_key, all_records, run_job
     from pvr_gym.bench.machine import machine_info
     from pvr_gym.bench.reference import compare
@@ -239,12 +266,16 @@ def verify(
         )
     data = json.loads(path.read_text())
     digest = sha256_of(path)
+    canonical = canonical_sha256(data)
     suite, enc, device, machine = _check_provenance(data)
-    seed = secrets.randbelow(2**31) if seed is None else int(seed)
+    fresh = seed is None and nonce is None
+    if seed is None:
+        nonce = new_nonce() if nonce is None else nonce
+        seed = derive_seed(canonical, nonce)
     say = progress or (lambda _m: None)
-    sample = draw(data["records"], jobs, episodes, seed)
+    sample = draw(data["records"], jobs, episodes, int(seed))
     say(
-        f"verifier's seed {seed}: "
+        (f"nonce {nonce} -> seed {seed}: " if nonce else f"given seed {seed} (a reproduction; not recordable): ")
         + "; ".join(f"{j['task']} {j['method']} s{j['seed']} {j['episode_seeds']}" for j in sample)
     )
     out = (
@@ -316,14 +347,29 @@ def verify(
         version_differences=version_differences,
         seconds=time.perf_counter() - start,
         rule=rule,
+        nonce=nonce or "",
+        submission_canonical_sha256=canonical,
+        fresh=fresh,
     )
 
 
+class NotRecordable(ValueError):
+    """A verification whose draw was given (a seed or nonce) cannot become a board record."""
+
+
 def record(v: Verification, root: Path | None = None) -> Path:
-    """Add ``v`` to ``<leaderboard>/verifications/<submission stem>.json`` (a list, oldest first)."""
+    """Add ``v`` to ``<leaderboard>/verifications/<submission stem>.json`` (a list, oldest first).
+
+    Only a verification with a nonce drawn when it ran is recorded: a draw someone could choose (a
+    given ``--seed`` or ``--nonce``) reproduces a record and never makes one."""
     from pvr_gym.atomic import atomic_write_text
     from pvr_gym.board.files import verifications_file
 
+    if not v.fresh:
+        raise NotRecordable(
+            "this verification's draw was given (--seed or --nonce): it reproduces a draw and is not recorded; "
+            "run `pvr-gym leaderboard verify` without them for a record the board counts"
+        )
     path = verifications_file(Path(v.submission).stem, root)
     history = json.loads(path.read_text()) if path.exists() else []
     history.append(v.to_dict())
@@ -363,48 +409,13 @@ def _outcome(verdict: str, identical: int, episodes: int, differing: list[dict[s
     return verdict, identical, episodes, keys
 
 
-class GitError(RuntimeError):
-    """``--since`` needs git and a commit it knows."""
-
-
-def changed_records(since: str, root: Path | None = None) -> set[str]:
-    """Names of the verification files that differ from commit ``since`` (added, changed, or new and not
-    yet committed): the records a change brings, which CI reruns.
-
-    >>> changed_records("HEAD")  # doctest: +SKIP
-    set()
-    """
-    import subprocess
-
-    from pvr_gym.board.files import ROOT, verifications_dir
-
-    folder = verifications_dir(root or ROOT)
-
-    def git(*args: str) -> str:
-        try:
-            return subprocess.run(
-                ["git", "-C", str(folder.parent), *args], check=True, capture_output=True, text=True
-            ).stdout
-        except FileNotFoundError:
-            raise GitError("--since needs git, and git is not installed") from None
-        except subprocess.CalledProcessError as exc:
-            raise GitError(f"git {' '.join(args)} failed: {exc.stderr.strip() or exc}") from None
-
-    git("rev-parse", "--verify", "--quiet", f"{since}^{{commit}}")
-    tracked = git("diff", "--name-only", "--relative", since, "--", folder.name).split()
-    new = git("ls-files", "--others", "--exclude-standard", "--", folder.name).split()
-    return {Path(p).name for p in tracked + new if p.endswith(".json")}
-
-
 def recheck(
     root: Path | None = None,
     workdir: str | Path | None = None,
     progress: Callable[[str], None] | None = None,
-    since: str | None = None,
 ) -> list[Recheck]:
-    """Rerun the latest recorded verification of every submission on the board (with ``since``, a git
-    commit: only of those whose verification file changed since it), from the record's own seed (so the
-    same draw), and compare the rerun's outcome with the record's.
+    """Rerun the latest recorded verification of every submission on the board from the record's own
+    draw (its nonce, or an old record's seed), and compare the rerun's outcome with the record's.
 
     A verification record is otherwise only checked for being *possible* (schema, draw, counts:
     :func:`~pvr_gym.board.verification_record.record_problems`): a hand-written "identical" with the
@@ -430,24 +441,29 @@ def recheck(
     root = root or ROOT
     base = Path(workdir) if workdir else pvr_gym_home() / "recheck"
     say = progress or (lambda _m: None)
-    wanted = changed_records(since, root) if since else None
     out = []
     for sub in sorted(submissions_dir(root).glob("*.json")):
         history = verifications_of(sub, root)
-        if not history or (wanted is not None and verifications_file(sub.stem, root).name not in wanted):
+        if not history:
             continue
         v = history[-1]
         where = str(verifications_file(sub.stem, root))
+        stale = binding_problem(v, json.loads(sub.read_text())) if v.get("scheme") == SCHEME else None
+        if stale:
+            out.append(Recheck(where, sub.name, v["verdict"], None, False, f"stale: {stale}", 0.0))
+            continue
         claimed = _outcome(v["verdict"], v["identical"], v["episodes"], v["differing"])
         per_job = max(len(j["episode_seeds"]) for j in v["jobs"])
         say(f"recheck {sub.name}: the record's seed {v['seed']}, {len(v['jobs'])} job(s) x {per_job} episode(s)")
         start = time.perf_counter()
+        nonce = v.get("nonce") if v.get("scheme") == SCHEME else None
         try:
             r = verify(
                 sub,
                 jobs=len(v["jobs"]),
                 episodes=per_job,
-                seed=v["seed"],
+                seed=None if nonce else v["seed"],
+                nonce=nonce,
                 workdir=base / f"{sub.stem}-seed{v['seed']}",
                 progress=say,
             )
@@ -471,3 +487,96 @@ def recheck(
             rule = f"same side: recorded on {describe(v['machine'])}, rerun on {describe(r.machine)}"
         out.append(Recheck(where, sub.name, v["verdict"], r.verdict, agrees, reason, time.perf_counter() - start, rule))
     return out
+
+
+@dataclasses.dataclass
+class Audit:
+    """One submission audited from a fresh draw: nobody knew it before this run."""
+
+    submission: str
+    verification: Verification | None  # None: this machine cannot rerun it (``reason`` says why)
+    reason: str = ""
+
+    @property
+    def passed(self) -> bool:
+        return self.verification is not None and self.verification.verdict != "refuted"
+
+    def format(self) -> str:
+        if self.verification is None:
+            return f"{self.submission}: NOT AUDITED ({self.reason})"
+        v = self.verification
+        return (
+            f"{self.submission}: {v.verdict.upper()} ({v.identical}/{v.episodes} identical; {v.seconds:.0f} s); "
+            f"repeat with `pvr-gym leaderboard verify leaderboard/submissions/{self.submission} --jobs "
+            f"{len(v.jobs)} --episodes {max(len(j['episode_seeds']) for j in v.jobs)} --nonce {v.nonce} --no-record`"
+            + (f"\n{v.format()}" if v.verdict == "refuted" else "")
+        )
+
+
+def audit(
+    root: Path | None = None,
+    jobs: int = 1,
+    episodes: int = 4,
+    workdir: str | Path | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> list[Audit]:
+    """Rerun a fresh draw of every submission the board shows as verified (its latest record possible
+    and bound to its content): what ``.ci/run`` does at every landing.
+
+    Each submission's draw comes from a nonce drawn here and now (printed), so the draw is unknown to
+    whoever wrote the submission and its record, and a change to the board cannot narrow what is
+    audited: every verified row is, every run. Unverified rows are skipped (the board says they are
+    not verified). Reruns go to ``workdir`` (default ``$PVR_GYM_HOME/audit``), one folder per
+    submission, so reruns of earlier audits are reused where the draws overlap.
+    """
+    from pvr_gym.board.files import ROOT, submissions_dir
+    from pvr_gym.files import pvr_gym_home
+
+    root = root or ROOT
+    base = Path(workdir) if workdir else pvr_gym_home() / "audit"
+    say = progress or (lambda _m: None)
+    out = []
+    for sub in sorted(submissions_dir(root).glob("*.json")):
+        history = verifications_of(sub, root)
+        data = json.loads(sub.read_text())
+        if not history or record_problems(history[-1], data) or binding_problem(history[-1], data):
+            continue
+        say(f"audit {sub.name}: a fresh draw of {jobs} job(s) x {episodes} episode(s)")
+        try:
+            v = verify(sub, jobs=jobs, episodes=episodes, workdir=base / sub.stem, progress=say)
+        except VerificationRefused as exc:
+            out.append(Audit(sub.name, None, str(exc)))
+            continue
+        out.append(Audit(sub.name, v))
+    return out
+
+
+def miss_probability(records: list[dict[str, Any]], altered: set[tuple], jobs: int, episodes: int) -> float:
+    """The chance that one draw of ``jobs`` x ``episodes`` from ``records`` contains none of the
+    ``altered`` episodes (keys ``(task, method, seed, condition, episode_seed)``), exactly: the draw picks
+    jobs uniformly without replacement, then episode seeds uniformly without replacement within each job,
+    and an episode seed is drawn in every condition. It is what a forger who cannot know the draw wins
+    per try, and a verified board's false assurance per audit.
+
+    >>> recs = [{"task": "T", "method": "m", "seed": 0, "condition": "c", "episode_seed": e} for e in range(4)]
+    >>> miss_probability(recs, {("T", "m", 0, "c", 0)}, jobs=1, episodes=2)
+    0.5
+    """
+    import itertools
+    import math
+    from collections import defaultdict
+
+    seeds: dict[tuple, set[int]] = defaultdict(set)
+    bad: dict[tuple, set[int]] = defaultdict(set)
+    for r in records:
+        seeds[(r["task"], r["method"], int(r["seed"]))].add(int(r["episode_seed"]))
+    for task, method, s, _condition, e in altered:
+        bad[(task, method, int(s))].add(int(e))
+    all_jobs = sorted(seeds)
+
+    def clean(job: tuple) -> float:
+        n, k = len(seeds[job]), min(episodes, len(seeds[job]))
+        return math.comb(n - len(bad[job]), k) / math.comb(n, k)
+
+    picks = list(itertools.combinations(all_jobs, min(jobs, len(all_jobs))))
+    return sum(math.prod(clean(j) for j in pick) for pick in picks) / len(picks)

@@ -1,4 +1,4 @@
-"""``pvr-gym leaderboard validate | submit | verify | build``."""
+"""``pvr-gym leaderboard validate | submit | verify | audit | recheck | build``."""
 
 from __future__ import annotations
 
@@ -24,6 +24,12 @@ def _lb_validate(args: argparse.Namespace) -> None:
         raise ValueError(f"{bad} of {len(args.files)} submission(s) refused")
 
 
+def _nonce(text: str) -> str:
+    if len(text) != 32 or any(c not in "0123456789abcdef" for c in text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a nonce: 32 lowercase hex digits, as verify prints")
+    return text
+
+
 def _board(args: argparse.Namespace) -> Path | None:
     """``--board DIR``: a board folder of one's own (``submissions/``, ``verifications/``, the built pages)."""
     if args.board is None:
@@ -43,31 +49,54 @@ def _lb_submit(args: argparse.Namespace) -> None:
 def _lb_verify(args: argparse.Namespace) -> int:
     from pvr_gym.board.verify import EXIT_CODES, VerificationRefused, record, verify
 
+    if args.seed is not None and args.nonce is not None:
+        raise ValueError("give --nonce (repeat a record's or an audit's draw) or --seed (a raw draw), not both")
     try:
         v = verify(
-            args.file, jobs=args.jobs, episodes=args.episodes, seed=args.seed, workdir=args.workdir, progress=say
+            args.file,
+            jobs=args.jobs,
+            episodes=args.episodes,
+            seed=args.seed,
+            nonce=args.nonce,
+            workdir=args.workdir,
+            progress=say,
         )
     except VerificationRefused as exc:
         print(f"pvr-gym: cannot verify: {exc}", file=sys.stderr)
         return 2
     print(v.format())
-    if not args.no_record:
+    if not v.fresh:
+        print("not recorded: a given --seed or --nonce repeats a draw; a record the board counts draws a fresh nonce")
+    elif not args.no_record:
         print(f"recorded in {record(v, root=_board(args))}; run `pvr-gym leaderboard build` to show it on the board")
     return EXIT_CODES[v.verdict]
+
+
+def _audit(args: argparse.Namespace) -> int:
+    """A fresh draw of every verified submission; 1 if any is refuted or cannot be rerun here."""
+    from pvr_gym.board.verify import audit
+
+    results = audit(root=_board(args), jobs=args.jobs, episodes=args.episodes, workdir=args.workdir, progress=say)
+    for a in results:
+        print(a.format())
+    bad = [a for a in results if not a.passed]
+    print(f"audit: {len(results) - len(bad)} of {len(results)} verified submission(s) stand on a fresh draw")
+    if bad:
+        print(
+            "pvr-gym: a verified submission that a fresh draw refutes (or that this machine cannot rerun) cannot "
+            "land: see the episodes above",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
 
 
 def _recheck(args: argparse.Namespace) -> int:
     """Rerun every submission's latest verification from its seed; 1 if any contradicts its record or
     cannot be rerun here."""
-    from pvr_gym.board.verify import GitError, recheck
+    from pvr_gym.board.verify import recheck
 
-    try:
-        results = recheck(root=_board(args), workdir=args.workdir, progress=say, since=args.since)
-    except GitError as exc:
-        print(f"pvr-gym: --since {args.since}: {exc}", file=sys.stderr)
-        return 1
-    if args.since and not results:
-        print(f"recheck: no verification record changed since {args.since}; nothing to rerun")
+    results = recheck(root=_board(args), workdir=args.workdir, progress=say)
     for r in results:
         print(r.format())
     bad = [r for r in results if not r.agrees]
@@ -95,10 +124,6 @@ def _lb_build(args: argparse.Namespace) -> int:
     return 0
 
 
-SINCE_HELP = (
-    "only the records whose verification file differs from git COMMIT (added, changed or uncommitted): "
-    "what a change brings; CI passes the last landed commit"
-)
 BOARD_HELP = "board folder (default: the checkout's leaderboard/): submissions/, verifications/, the built pages"
 
 
@@ -128,7 +153,13 @@ def register(sub) -> None:
         default=4,
         help="episode seeds per drawn job, in every condition (default 4)",
     )
-    ver.add_argument("--seed", type=SEED, default=None, help="the verifier's seed (default: random, printed)")
+    ver.add_argument(
+        "--nonce",
+        type=_nonce,
+        default=None,
+        help="repeat the draw of a record or an audit (its printed nonce); not recorded",
+    )
+    ver.add_argument("--seed", type=SEED, default=None, help="repeat a raw draw from this seed; not recorded")
     ver.add_argument(
         "--workdir", type=folder, default=None, help="results folder of the rerun (default $PVR_GYM_HOME/verify/...)"
     )
@@ -141,20 +172,27 @@ def register(sub) -> None:
     b.add_argument(
         "--recheck",
         action="store_true",
-        help="with --check: first rerun every submission's latest verification from its recorded seed and "
+        help="with --check: first rerun every submission's latest verification from its recorded draw and "
         "fail if a rerun contradicts its record (exactly on the record's machine kind, on the same side elsewhere; "
         "a few minutes per record on 2 cores)",
     )
     b.add_argument(
         "--workdir", default=None, help="with --recheck: where the reruns go (default $PVR_GYM_HOME/recheck)"
     )
-    b.add_argument("--since", default=None, metavar="COMMIT", help=SINCE_HELP)
     b.set_defaults(func=_lb_build)
     rc = lb_sub.add_parser(
         "recheck",
-        help="rerun every submission's latest verification from its recorded seed and compare with the record",
+        help="rerun every submission's latest verification from its recorded draw and compare with the record",
     )
     rc.add_argument("--board", type=folder, default=None, help=BOARD_HELP)
     rc.add_argument("--workdir", type=folder, default=None, help="where the reruns go (default $PVR_GYM_HOME/recheck)")
-    rc.add_argument("--since", default=None, metavar="COMMIT", help=SINCE_HELP)
     rc.set_defaults(func=_recheck)
+    au = lb_sub.add_parser(
+        "audit",
+        help="rerun a fresh draw (a nonce drawn now) of every verified submission: what CI runs at every landing",
+    )
+    au.add_argument("--jobs", type=bounded(int, 1, 10_000), default=1, help="jobs per submission (default 1)")
+    au.add_argument("--episodes", type=bounded(int, 1, 10_000), default=4, help="episode seeds per job (default 4)")
+    au.add_argument("--board", type=folder, default=None, help=BOARD_HELP)
+    au.add_argument("--workdir", type=folder, default=None, help="where the reruns go (default $PVR_GYM_HOME/audit)")
+    au.set_defaults(func=_audit)
