@@ -226,6 +226,22 @@ MUTANTS = [
         "a hand-picked verification sample shows as verified on the board",
     ),
     Mutant(
+        "verification-seed-chosen",
+        "pvr_gym/board/verification_record.py",
+        '        if v["seed"] != derive_seed(canonical, nonce):',
+        "        if False:",
+        ("tests/test_leaderboard.py::test_a_chosen_seed_is_refused",),
+        "a seed searched for a draw that misses the altered episodes is accepted",
+    ),
+    Mutant(
+        "verification-unbound",
+        "pvr_gym/board/verification_record.py",
+        '    if v.get("submission_canonical_sha256") != canonical_sha256(submission):',
+        "    if False:",
+        ("tests/test_leaderboard.py::test_a_record_of_other_content_is_stale_and_the_row_not_verified",),
+        "a record re-pointed at an edited submission still shows it verified",
+    ),
+    Mutant(
         "verify-tolerant-on-own-kind",
         "pvr_gym/board/verify.py",
         "    if own_kind and not version_differences:",

@@ -310,7 +310,7 @@ def _refuted(row: dict[str, Any]) -> bool:
 
 
 def _verified(row: dict[str, Any]) -> str:
-    """How the submission was verified: outcome, sample, date, machine kind, the verifier's seed."""
+    """How the submission was verified: outcome, sample, date, machine kind, the record's nonce."""
     v = row["verification"]
     if not v:
         return "not verified (its record is stale)" if row.get("stale") else "not verified"
@@ -446,7 +446,8 @@ def render_markdown(
         "perturbed, and AFA gain = `afa+te` minus `global+te` (perturbed, paired). `-`: not in the suite.",
         "",
         "Verified: the latest `pvr-gym leaderboard verify` of the file (a rerun of a random sample of its",
-        "episodes); a refuted submission is listed last and not ranked.",
+        "episodes, drawn from its content and a fresh nonce), and CI reruns a fresh draw of every verified row",
+        "at every landing; a refuted submission is listed last and not ranked.",
         "",
         "| rank | PVR | suite | global+te clean | global+te perturbed | global+te drop | TE gain (clean) "
         "| afa+te perturbed | AFA gain (perturbed) | episodes | weights | device, runtime | verified |",

@@ -380,7 +380,7 @@ def record(v: Verification, root: Path | None = None) -> Path:
 
 @dataclasses.dataclass
 class Recheck:
-    """One recorded verification rerun from its own seed: does this machine get what the record says?"""
+    """One recorded verification rerun from its own draw: does this machine get what the record says?"""
 
     record_file: str
     submission: str
