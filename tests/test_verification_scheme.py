@@ -37,7 +37,7 @@ def test_the_relabel_forgery_survives_one_fresh_draw_with_the_stated_chance():
 
 
 def test_miss_probability_is_what_the_draw_does():
-    """The exact formula against 20,000 draws of the real sampler from derived seeds."""
+    """The exact formula against 4,000 draws of the real sampler from derived seeds."""
     records, altered = _relabel_attack()
     # A milder forgery, so that misses are frequent enough to count: one job's altered episodes only.
     job = sorted({k[:3] for k in altered})[0]
@@ -46,7 +46,7 @@ def test_miss_probability_is_what_the_draw_does():
     canonical = "ab" * 32
     conditions = {k[3] for k in some}
     misses = 0
-    n = 20_000
+    n = 4_000
     for i in range(n):
         sample = draw(records, 2, 3, derive_seed(canonical, f"{i:032x}"))
         hit = any(

@@ -265,3 +265,13 @@ def test_benchmark_runs_a_video_pvr_and_records_its_inference_time(tiny_video_pv
     assert summary["pvr"]["name"] == tiny_video_pvr.name and summary["inference_ms_per_step"] > 0
     assert "ms per step (batch 1, cpu)" in tables(summary)
     assert get_suite("video").hash != get_suite("paper").hash
+
+
+def test_a_video_pvr_on_an_onnx_suite_falls_back_to_torch(tiny_video_pvr):
+    """`rank` prefers ONNX Runtime, which runs image PVRs only: its jobs load a video PVR on PyTorch."""
+    from pvr_gym.bench import get_suite
+    from pvr_gym.bench.jobs import load_suite_encoder
+
+    assert get_suite("rank").runtime == "onnx"
+    enc = load_suite_encoder(get_suite("rank"), tiny_video_pvr.name, "cpu")
+    assert enc.runtime == "torch" and enc.frames == 3

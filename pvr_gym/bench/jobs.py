@@ -181,13 +181,13 @@ class ResultsFolder:
 
 def load_suite_encoder(suite: Suite, pvr: str, device: str, dtype: str | None = None, runtime: str | None = None):
     """The encoder a suite's jobs use: its dtype and runtime unless overridden (``runtime`` falls back to
-    ``torch`` on a GPU or in bf16/fp16, where ONNX Runtime does not run)."""
+    ``torch`` on a GPU, in bf16/fp16 and for a video PVR, where ONNX Runtime does not run)."""
     from .. import encoders
     from ..encoders.runtime import onnx_unsupported
 
     dtype = dtype or suite.dtype
     runtime = runtime or suite.runtime
-    if runtime == "onnx" and onnx_unsupported(device, dtype):
+    if runtime == "onnx" and onnx_unsupported(device, dtype, encoders.get_spec(pvr).frames):
         runtime = "torch"  # a suite's preference, not a request: where ONNX Runtime cannot run, PyTorch does
     return encoders.load(pvr, device=device, dtype=dtype, runtime=runtime)
 
