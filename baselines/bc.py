@@ -262,9 +262,12 @@ def train_bc(
     if cfg.standardize:
         set_input_stats(policy, data.input_stats())
     from imitation.util import logger as imit_logger
+    from stable_baselines3.common import logger as sb_logger
 
     trainer = bc.BC(
-        custom_logger=imit_logger.configure(folder=None, format_strs=[]),
+        # A logger with no folder and no outputs: imitation's `configure(folder=None)` makes an empty
+        # `imitation-<date>` folder in the system temp folder at every fit.
+        custom_logger=imit_logger.HierarchicalLogger(sb_logger.Logger(None, []), []),
         observation_space=space,
         action_space=policy.action_space,
         policy=policy,

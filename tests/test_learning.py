@@ -257,11 +257,15 @@ class _FakeDemos:
         return iter([{k: ep[k] for k in (keys or ep)} for ep in self._episodes])
 
 
-def test_bc_learns_a_synthetic_task_to_near_zero_loss():
+def test_bc_learns_a_synthetic_task_to_near_zero_loss_and_leaves_no_temp_folder(tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where imitation's default logger writes
     demos, cache = _fake_data()
     cfg = TrainConfig(head="global", loss="mse", n_batches=600, batch_size=64, lr=1e-3, net_arch=(64, 64))
     policy, stats = train_bc(demos, cache, cfg)
     assert stats["loss_last"] < 0.1 * stats["loss_first"] and stats["loss_last"] < 0.01
+    assert not list(tmp_path.glob("imitation-*"))  # no empty `imitation-<date>` folder per fit
 
 
 def test_bc_reports_train_and_validation_loss_on_held_out_episodes():
