@@ -68,6 +68,10 @@ def test_judge_is_exact_on_the_submissions_kind_and_sized_elsewhere():
     assert verdict == "within tolerance" and f"at most {k} of 8" in rule and "CPU not recorded" in rule
     assert judge(8 - k - 1, 8, [*flips, _flip(False, True, episode=9)], OLD, HERE, {})[0] == "refuted"
     assert judge(8, 8, [], OLD, HERE, {}) == ("identical", "every drawn episode identical")
+    # CI's audit of n rows shares the 1% among them (each draw is a new chance to refute an honest row).
+    more = [*flips, _flip(False, True, episode=9)]
+    assert allowed_flips(8, alpha=0.01 / 9) == k + 1
+    assert judge(8 - k - 1, 8, more, OLD, HERE, {}, alpha=0.01 / 9)[0] == "within tolerance"
 
 
 def test_a_within_tolerance_record_with_more_flips_than_allowed_is_refused():

@@ -169,6 +169,7 @@ def judge(
     submitted_on: dict[str, Any],
     here: dict[str, Any],
     version_differences: dict[str, list],
+    alpha: float = FALSE_REFUTATION_RATE,
 ) -> tuple[str, str]:
     """The verdict on a rerun of ``episodes`` drawn episodes, and the rule that gave it.
 
@@ -186,11 +187,11 @@ def judge(
             "deterministic there, so every drawn episode must be identical"
         )
     flips = success_flips(differing)
-    allowed = allowed_flips(episodes)
+    allowed = allowed_flips(episodes, alpha=alpha)
     why = "other package versions" if own_kind else "another machine kind"
     rule = (
         f"{why} than the submission's ({describe(submitted_on)} -> {describe(here)}): at most {allowed} of "
-        f"{episodes} success flips (P <= {FALSE_REFUTATION_RATE:.0%} for an honest run at the measured "
+        f"{episodes} success flips (P <= {alpha:.2g} for an honest run at the measured "
         f"cross-kind flip rate {CROSS_KIND_FLIP_RATE:.1%}); {flips} flipped"
     )
     return ("within tolerance" if flips <= allowed else "refuted"), rule
@@ -241,11 +242,13 @@ def verify(
     workdir: str | Path | None = None,
     progress: Callable[[str], None] | None = None,
     nonce: str | None = None,
+    alpha: float = FALSE_REFUTATION_RATE,
 ) -> Verification:
     """Rerun a random sample of the submission at ``path`` and compare (see module docstring).
 
     The draw's seed is derived from the submission's canonical hash and ``nonce`` (default: a fresh
     one, which makes the result recordable). A given ``nonce`` or ``seed`` repeats an earlier draw.
+    ``alpha`` is the chance an honest submission is refuted on another machine kind (the tolerance).
     ``workdir`` holds the rerun's results folder (default: under ``PVR_GYM_HOME/verify``): an
     interrupted verification resumes, and a second one of the same submission reuses what is done.
     """
@@ -331,7 +334,7 @@ def verify(
         k: [v, local.get(k)] for k, v in sorted(data.get("versions", {}).items()) if local.get(k) != v
     }
     here = machine_info(device, enc.dtype_name, enc.runtime)
-    verdict, rule = judge(report.identical, report.episodes, differing, machine, here, version_differences)
+    verdict, rule = judge(report.identical, report.episodes, differing, machine, here, version_differences, alpha)
     return Verification(
         submission=path.name,
         submission_sha256=digest,
@@ -528,6 +531,10 @@ def audit(
     audited: every verified row is, every run. Unverified rows are skipped (the board says they are
     not verified). Reruns go to ``workdir`` (default ``$PVR_GYM_HOME/audit``), one folder per
     submission, so reruns of earlier audits are reused where the draws overlap.
+
+    Every run draws afresh, so on another machine kind each audit is a new chance to refute an honest
+    submission: the tolerance of each is set for a chance of ``FALSE_REFUTATION_RATE / n`` over the ``n``
+    audited (Bonferroni), so a whole honest board fails CI with chance at most ``FALSE_REFUTATION_RATE``.
     """
     from pvr_gym.board.files import ROOT, submissions_dir
     from pvr_gym.files import pvr_gym_home
@@ -535,15 +542,18 @@ def audit(
     root = root or ROOT
     base = Path(workdir) if workdir else pvr_gym_home() / "audit"
     say = progress or (lambda _m: None)
-    out = []
+    verified = []
     for sub in sorted(submissions_dir(root).glob("*.json")):
         history = verifications_of(sub, root)
         data = json.loads(sub.read_text())
-        if not history or record_problems(history[-1], data) or binding_problem(history[-1], data):
-            continue
+        if history and not record_problems(history[-1], data) and not binding_problem(history[-1], data):
+            verified.append(sub)
+    alpha = FALSE_REFUTATION_RATE / max(1, len(verified))
+    out = []
+    for sub in verified:
         say(f"audit {sub.name}: a fresh draw of {jobs} job(s) x {episodes} episode(s)")
         try:
-            v = verify(sub, jobs=jobs, episodes=episodes, workdir=base / sub.stem, progress=say)
+            v = verify(sub, jobs=jobs, episodes=episodes, workdir=base / sub.stem, progress=say, alpha=alpha)
         except VerificationRefused as exc:
             out.append(Audit(sub.name, None, str(exc)))
             continue
