@@ -12,12 +12,12 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 from typing import Any
 
 from ..defaults import DEFAULT_RENDER_PROFILE
 from ..envs.tasks import PAPER_TASKS, get_task
+from ..hashing import content_key
 from ..seeds import DEV_SEED_BASE as DEV_SEED_BASE  # re-exported for older scripts
 from ..seeds import dev_seeds, test_seeds
 
@@ -175,7 +175,7 @@ def protocol_of(definition: dict) -> dict:
 
 
 def _digest(d: dict) -> str:
-    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
+    return content_key(d)
 
 
 CLEAN = Condition("clean")

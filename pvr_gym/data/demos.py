@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import hashlib
 import itertools
 import json
 import os
@@ -37,6 +36,7 @@ import numpy as np
 
 from ..atomic import atomic_path, atomic_write_text
 from ..defaults import DEFAULT_RENDER_PROFILE
+from ..hashing import content_key
 from ..seeds import DEMO_SEED_BASE
 
 MANIFEST_VERSION = 1
@@ -117,8 +117,7 @@ class DemoSet:
     @property
     def content_hash(self) -> str:
         """A hash of the config and every episode file: the feature cache is keyed by it."""
-        payload = json.dumps([self.config, [e["sha256"] for e in self.manifest["episodes"]]], sort_keys=True)
-        return hashlib.sha256(payload.encode()).hexdigest()
+        return content_key([self.config, [e["sha256"] for e in self.manifest["episodes"]]])
 
     def episode(self, i: int, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
         """Episode ``i``'s arrays; ``keys`` reads only those (training needs no frames, and

@@ -21,32 +21,36 @@ Examples:
 
 from __future__ import annotations
 
-import hashlib
 import json
 import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..atomic import atomic_path
+from ..hashing import content_key
 from .demos import DemoSet
 
 CACHE_VERSION = 1
 
 
 def cache_key(demos: DemoSet, encoder, tokens: bool) -> str:
-    payload = {
+    return content_key({**_identity(encoder, tokens), "demos": demos.content_hash}, length=24)
+
+
+def _identity(encoder, tokens: bool) -> dict[str, Any]:
+    """What makes two encoders' features different: the cache key's fields and the index's first ones."""
+    return {
         "version": CACHE_VERSION,
         "pvr": encoder.name,
         "weights_sha256": encoder.weights_sha256,
         "dtype": encoder.dtype_name,
         "runtime": getattr(encoder, "runtime", "torch"),
         "tokens": bool(tokens),
-        "demos": demos.content_hash,
     }
-    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:24]
 
 
 def _file_sha256(path: Path) -> str:
@@ -169,12 +173,7 @@ def _write_cache(tmp: Path, demos, encoder, tokens: bool, batch: int, say) -> di
         path = tmp / name
         files[name] = {"bytes": path.stat().st_size, "sha256": _file_sha256(path)}
     index = {
-        "version": CACHE_VERSION,
-        "pvr": encoder.name,
-        "weights_sha256": encoder.weights_sha256,
-        "dtype": encoder.dtype_name,
-        "runtime": getattr(encoder, "runtime", "torch"),
-        "tokens": bool(tokens),
+        **_identity(encoder, tokens),
         "clip_frames": clip,
         "demos": str(demos.folder),
         "demos_hash": demos.content_hash,

@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from ..atomic import atomic_path, atomic_write_text
+from ..hashing import content_key
 
 RUNTIMES = ("auto", "torch", "onnx")
 # What "auto" picks on a CPU in fp32, by PVR family (measured: `pvr-gym throughput`, docs/performance.md): CNN
@@ -284,7 +285,7 @@ def onnx_backbone(encoder) -> tuple[OnnxBackbone | None, str]:
         key = export_key(encoder)
     except Exception as exc:  # pragma: no cover - a backbone whose state cannot be read
         return None, f"cannot identify the backbone for export ({type(exc).__name__}: {exc})"
-    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:24]
+    digest = content_key(key, length=24)
     folder = onnx_cache_dir()
     model = folder / f"{encoder.name}-{digest}.onnx"
     record_path = model.with_suffix(".json")
