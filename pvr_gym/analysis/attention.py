@@ -13,7 +13,9 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -38,37 +40,54 @@ def afa_extractor(policy):
     return None
 
 
-def rollout_attention(policy, env_cfg, episode_seed: int, n_frames: int = 6) -> AttentionRollout:
-    """One deterministic episode of ``policy`` in the env ``env_cfg`` describes; ``n_frames`` evenly spaced steps."""
+def attended_episode(
+    policy, env_cfg, episode_seed: int, on_step: Callable[[int, Any, np.ndarray], None], need: str = "attention"
+) -> bool:
+    """Roll ``policy`` (an ``afa``-head policy) out for one deterministic episode of the env ``env_cfg``
+    describes, calling ``on_step(t, pixel_env, attention)`` at every step before the action is taken
+    (``attention``: ``[heads, N]``, the mean over queries; ``pixel_env`` still shows the frame the policy
+    saw). Actions come from the evaluator's fixed-size batch (``predict_rows``), so the episode is the
+    one evaluation scores. Returns whether it succeeded."""
+    from pvr_gym.baselines.evaluate import predict_rows
     from pvr_gym.env.factory import encoder_for, wrap_features
     from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
 
     extractor = afa_extractor(policy)
     if extractor is None:
-        raise ValueError("attention maps need a policy with the 'afa' head")
+        raise ValueError(f"{need} needs a policy with the 'afa' head")
     cfg = env_cfg.replace(terminate_on_success=True)
-    env = wrap_features(MetaWorldPixelEnv(**cfg.pixel_kwargs()), cfg, encoder_for(cfg))
-    horizon = cfg.resolved_horizon
-    wanted = set(np.linspace(0, horizon - 1, n_frames).round().astype(int).tolist())
-    frames, maps, steps, success = [], [], [], False
+    pixel = MetaWorldPixelEnv(**cfg.pixel_kwargs())
+    env = wrap_features(pixel, cfg, encoder_for(cfg))
     try:
         obs, _ = env.reset(seed=episode_seed)
-        for t in range(horizon):
-            batch = {k: v[None] for k, v in obs.items()}
-            action, _ = policy.predict(batch, deterministic=True)
-            if t in wanted:
-                att = extractor.last_attention[0].mean(1).cpu().numpy()  # [heads, N] (mean over queries)
-                side = int(round(np.sqrt(att.shape[-1])))
-                frames.append(env.unwrapped.render().copy())
-                maps.append(att.reshape(att.shape[0], side, side))
-                steps.append(t)
+        for t in range(cfg.resolved_horizon):
+            action = predict_rows(
+                lambda o: policy.predict(o, deterministic=True)[0], {k: v[None] for k, v in obs.items()}
+            )
+            on_step(t, pixel, extractor.last_attention[0].mean(1).cpu().numpy())
             obs, _, terminated, truncated, _ = env.step(np.clip(action[0], -1, 1))
             if terminated or truncated:
-                success = bool(terminated)
-                break
+                return bool(terminated)
+        return False
     finally:
         env.close()
-    return AttentionRollout(cfg.perturbation or "clean", steps, frames, maps, success)
+
+
+def rollout_attention(policy, env_cfg, episode_seed: int, n_frames: int = 6) -> AttentionRollout:
+    """One deterministic episode of ``policy`` in the env ``env_cfg`` describes; ``n_frames`` evenly spaced steps."""
+    horizon = env_cfg.resolved_horizon
+    wanted = set(np.linspace(0, horizon - 1, n_frames).round().astype(int).tolist())
+    frames, maps, steps = [], [], []
+
+    def keep(t: int, pixel, att: np.ndarray) -> None:
+        if t in wanted:
+            side = int(round(np.sqrt(att.shape[-1])))
+            frames.append(pixel.render().copy())
+            maps.append(att.reshape(att.shape[0], side, side))
+            steps.append(t)
+
+    success = attended_episode(policy, env_cfg, episode_seed, keep, need="attention maps")
+    return AttentionRollout(env_cfg.perturbation or "clean", steps, frames, maps, success)
 
 
 def attention_maps(

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .attention import afa_extractor, policy_env
+from .attention import policy_env
 
 # MetaWorld's scene bodies (direct children of the world body) and its robot: the arm hangs from
 # ``right_arm_base_link`` under ``base``, whose other children are the fixed pedestal, torso and controller box.
@@ -128,52 +128,37 @@ def measure_episode(policy, env_cfg, episode_seed: int) -> dict:
     """Roll ``policy`` out for one episode of ``env_cfg`` and measure every step's attention against the
     segmentation of the frame it saw. Returns per-step ``mass`` / ``entropy`` ``[T, heads]``, group masses,
     ``uniform`` ``[T]`` and ``success``."""
-    from pvr_gym.baselines.evaluate import predict_rows
-    from pvr_gym.env.factory import encoder_for, wrap_features
-    from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
+    from pvr_gym.env.factory import encoder_for
 
-    extractor = afa_extractor(policy)
-    if extractor is None:
-        raise ValueError("attention metrics need a policy with the 'afa' head")
+    from .attention import attended_episode
+
     if env_cfg.token_layout != "cells":
         raise ValueError(
             f"attention over {env_cfg.token_layout} tokens has no place in the frame: needs token_layout='cells'"
         )
-    cfg = env_cfg.replace(terminate_on_success=True)
-    encoder = encoder_for(cfg)
-    pixel = MetaWorldPixelEnv(**cfg.pixel_kwargs())
-    env = wrap_features(pixel, cfg, encoder)
+    preprocessing = encoder_for(env_cfg).preprocessing  # the shared copy the episode's env encodes with
     out: dict[str, list] = {"mass": [], "entropy": [], "uniform": [], "arm": [], "objects": []}
-    success = False
-    try:
-        obs, _ = env.reset(seed=episode_seed)
-        groups = task_relevant_geoms(pixel.unwrapped_metaworld.model)
+    groups: dict[str, np.ndarray] = {}
+
+    def measure(_t: int, pixel, att: np.ndarray) -> None:
+        if not groups:
+            groups.update(task_relevant_geoms(pixel.unwrapped_metaworld.model))
         relevant = np.concatenate([groups["arm"], groups["objects"]])
-        for _ in range(cfg.resolved_horizon):
-            seg = pixel.renderer.segmentation(pixel.unwrapped_metaworld.data)  # the frame ``obs`` was made from
-            # The evaluator's fixed-size policy batch (predict_rows), so the actions, and so the episode, are its.
-            action = predict_rows(
-                lambda o: policy.predict(o, deterministic=True)[0], {k: v[None] for k, v in obs.items()}
-            )
-            att = extractor.last_attention[0].mean(1).cpu().numpy()  # [heads, N] (mean over queries)
-            grid = int(round(np.sqrt(att.shape[-1])))
-            if grid * grid != att.shape[-1]:
-                raise ValueError(f"{att.shape[-1]} tokens are not a square grid: attention has no place in the frame")
-            cover = {
-                name: token_coverage(np.isin(seg, ids), grid, encoder.preprocessing)
-                for name, ids in (("all", relevant), *groups.items())
-            }
-            out["mass"].append(attention_mass(att, cover["all"]))
-            out["arm"].append(attention_mass(att, cover["arm"]))
-            out["objects"].append(attention_mass(att, cover["objects"]))
-            out["entropy"].append(relative_entropy(att))
-            out["uniform"].append(float(cover["all"].mean()))
-            obs, _, terminated, truncated, _ = env.step(np.clip(action[0], -1, 1))
-            if terminated or truncated:
-                success = bool(terminated)
-                break
-    finally:
-        env.close()
+        seg = pixel.renderer.segmentation(pixel.unwrapped_metaworld.data)  # the frame the policy acted on
+        grid = int(round(np.sqrt(att.shape[-1])))
+        if grid * grid != att.shape[-1]:
+            raise ValueError(f"{att.shape[-1]} tokens are not a square grid: attention has no place in the frame")
+        cover = {
+            name: token_coverage(np.isin(seg, ids), grid, preprocessing)
+            for name, ids in (("all", relevant), *groups.items())
+        }
+        out["mass"].append(attention_mass(att, cover["all"]))
+        out["arm"].append(attention_mass(att, cover["arm"]))
+        out["objects"].append(attention_mass(att, cover["objects"]))
+        out["entropy"].append(relative_entropy(att))
+        out["uniform"].append(float(cover["all"].mean()))
+
+    success = attended_episode(policy, env_cfg, episode_seed, measure, need="attention metrics")
     return {**{k: np.array(v) for k, v in out.items()}, "success": success}
 
 
