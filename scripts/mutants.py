@@ -155,7 +155,7 @@ MUTANTS = [
     ),
     Mutant(
         "validation-skips-drops-and-differences",
-        "pvr_gym/board/leaderboard.py",
+        "pvr_gym/board/validate.py",
         '("tasks", "seeds", "episodes_per_run", "aggregates", "drops", "differences")',
         '("tasks", "seeds", "episodes_per_run", "aggregates")',
         (f"{CORE}::test_tampered_drops_differences_and_factors_are_refused",),
@@ -163,7 +163,7 @@ MUTANTS = [
     ),
     Mutant(
         "validation-skips-factors",
-        "pvr_gym/board/leaderboard.py",
+        "pvr_gym/board/validate.py",
         '_compare(data["factors"], recomputed["factors"], "$.factors", problems)',
         "pass",
         (f"{CORE}::test_tampered_drops_differences_and_factors_are_refused",),
@@ -171,7 +171,7 @@ MUTANTS = [
     ),
     Mutant(
         "board-te-gain-sign",
-        "pvr_gym/board/leaderboard.py",
+        "pvr_gym/board/rows.py",
         'table.difference((te, "clean"), ("global", "clean"))',
         'table.difference(("global", "clean"), (te, "clean"))',
         (f"{CORE}::test_summary_and_board_columns_equal_values_computed_by_hand",),
@@ -259,7 +259,7 @@ MUTANTS = [
     ),
     Mutant(
         "submission-provenance-unchecked",
-        "pvr_gym/board/leaderboard.py",
+        "pvr_gym/board/validate.py",
         "    problems = _protocol_problems(data) + _provenance_problems(data)",
         "    problems = _protocol_problems(data)",
         ("tests/test_leaderboard.py::test_relabelled_or_unregistered_submissions_are_refused",),

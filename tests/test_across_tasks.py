@@ -89,7 +89,7 @@ def _records(rates: dict[str, float], episodes: int = 20) -> list[dict]:
 
 def test_the_board_reports_each_pair_on_these_tasks_and_across_tasks() -> None:
     from pvr_gym.bench.ranking import rank_pvrs
-    from pvr_gym.board.leaderboard import render_rankings_markdown
+    from pvr_gym.board.render import render_rankings_markdown
 
     entries = [
         ("A", _records({"t1": 1.0, "t2": 0.5, "t3": 0.5})),

@@ -174,7 +174,7 @@ def _hand_submission() -> dict:
 
 def test_summary_and_board_columns_equal_values_computed_by_hand(tmp_path):
     from pvr_gym.bench import get_suite, summarize
-    from pvr_gym.board import leaderboard
+    from pvr_gym.board.rows import board_rows
 
     suite = get_suite("smoke")
     records = _hand_submission()["records"]
@@ -191,7 +191,7 @@ def test_summary_and_board_columns_equal_values_computed_by_hand(tmp_path):
         "machine": {"device": "cpu"},
         "records": records,
     }
-    (row,) = leaderboard._rows([(tmp_path / "hand.json", data)])
+    (row,) = board_rows([(tmp_path / "hand.json", data)])
     assert row["clean"][0] == pytest.approx(1.0)  # the TE method's
     assert row["perturbed"][0] == pytest.approx(even)
     assert row["drop"][0] == pytest.approx(1.0 - even)

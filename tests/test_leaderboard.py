@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from pvr_gym.bench import summarize
-from pvr_gym.board import leaderboard
+from pvr_gym.board import leaderboard, render
+from pvr_gym.board import validate as validate_mod
 
 from conftest import smoke_submission
 
@@ -74,7 +75,7 @@ def test_truncated_huge_and_non_json_files(tmp_path, monkeypatch):
     assert "not UTF-8" in leaderboard.validate(tmp_path / "junk.json")[0]
     (tmp_path / "text.json").write_text("hello")
     assert "not valid JSON" in leaderboard.validate(tmp_path / "text.json")[0]
-    monkeypatch.setattr(leaderboard, "MAX_BYTES", 100)
+    monkeypatch.setattr(validate_mod, "MAX_BYTES", 100)
     assert "limited to" in leaderboard.validate(_write(tmp_path, _submission()))[0]
     assert "no such file" in leaderboard.validate(tmp_path / "missing.json")[0]
 
@@ -413,9 +414,9 @@ def test_paper_rows_are_escaped_and_malformed_ones_refused(tmp_path):
     def hostile_name(p):
         p["rows"][0]["pvr"] = '<img src=x onerror="alert(1)">'
 
-    paper = leaderboard.load_paper_reported(_paper(tmp_path, hostile_name))
-    page = leaderboard.render_html([], paper, [], "")
-    md = leaderboard.render_markdown([], paper, [], [])
+    paper = render.load_paper_reported(_paper(tmp_path, hostile_name))
+    page = render.render_html([], paper, [], "")
+    md = render.render_markdown([], paper, [], [])
     assert "<img src=x" not in page and "&lt;img src=x" in page
     assert "<img src=x" not in md and "&lt;img src=x" in md
     cases = [
@@ -428,7 +429,7 @@ def test_paper_rows_are_escaped_and_malformed_ones_refused(tmp_path):
     ]
     for mutate, reason in cases:
         with pytest.raises(leaderboard.SubmissionError, match=re.escape(reason)):
-            leaderboard.load_paper_reported(_paper(tmp_path, mutate))
+            render.load_paper_reported(_paper(tmp_path, mutate))
 
 
 def test_one_row_per_pvr_suite_version_and_weights(tmp_path, board):
@@ -439,6 +440,6 @@ def test_one_row_per_pvr_suite_version_and_weights(tmp_path, board):
         leaderboard.submit(_write(tmp_path, copy, "b.json"), root=board)
     # A copy placed by hand is refused by the build too, naming the row it duplicates.
     raw = json.dumps(copy).encode()
-    (board / "submissions" / leaderboard.submission_name(copy, raw)).write_bytes(raw)
+    (board / "submissions" / validate_mod.submission_name(copy, raw)).write_bytes(raw)
     with pytest.raises(leaderboard.SubmissionError, match="duplicates"):
         leaderboard.build(board)

@@ -257,7 +257,7 @@ def verify(
     from pvr_gym.bench.jobs import Job, _record_key, all_records, run_job
     from pvr_gym.bench.machine import machine_info
     from pvr_gym.bench.reference import compare
-    from pvr_gym.board.leaderboard import validate
+    from pvr_gym.board.validate import validate
     from pvr_gym.data.demos import package_versions
     from pvr_gym.files import pvr_gym_home
 

@@ -1,0 +1,338 @@
+"""The board's pages: Markdown (``leaderboard/README.md``) and a sortable HTML table
+(``leaderboard/index.html``), every string escaped; and the paper's reported numbers, checked before
+they are rendered.
+
+Example:
+    >>> text = render_markdown(rows, load_paper_reported(data_file("paper_reported.json")), pairs, rankings)
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from pvr_gym.board.files import md_cell
+from pvr_gym.board.rows import is_refuted
+from pvr_gym.board.validate import SubmissionError
+
+
+def _verified(row: dict[str, Any]) -> str:
+    """How the submission was verified: outcome, sample, date, machine kind, the record's nonce."""
+    v = row["verification"]
+    if not v:
+        return "not verified (its record is stale)" if row.get("stale") else "not verified"
+    from pvr_gym.bench.machine import describe
+
+    m = v["machine"]
+    return (
+        f"{v['verdict']}: {len(v['jobs'])} job(s), {v['episodes']} episodes, {v['date'][:10]}, "
+        f"{m.get('cpus', '?')}-core {describe(m, short=True)}, nonce {v['nonce'][:8]}"
+    )
+
+
+def _pct(ci) -> str:
+    return "-" if ci is None else f"{100 * ci[0]:.1f}% [{100 * ci[1]:.1f}, {100 * ci[2]:.1f}]"
+
+
+_md = md_cell
+
+
+def _points(ci) -> str:
+    return f"{100 * ci[0]:+.1f} [{100 * ci[1]:+.1f}, {100 * ci[2]:+.1f}]"
+
+
+CONDITION_LABELS = {"all": "pooled (every condition)", "clean": "clean", "perturbed": "perturbed"}
+
+
+def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
+    """The board's ranking section: per suite version with three PVRs or more, the PVRs by pooled success
+    with group letters, and every pair's difference with its verdict."""
+    lines = [
+        "## Ranking",
+        "",
+        "Per suite version, the PVRs ordered by pooled success of the compared method (every condition of the",
+        "suite, clean and perturbed, on the same episodes). PVRs that share a letter are **not told apart**: no",
+        "interval of a pair among them excludes 0 (95% per pair, hierarchical bootstrap, not corrected for the",
+        "number of pairs). A pair is *resolved* only when its interval excludes 0. The letters and the first",
+        "interval are **on these tasks** (tasks fixed, seeds and starts resampled): a claim about the suite's",
+        "tasks. *Across tasks* treats the tasks as a sample, a claim about tasks like them: Student's t over the",
+        "per-task differences (a percentile bootstrap over so few tasks is too narrow: it excluded 0 in 22% of",
+        "simulated 3-task suites with no true difference). With 3 tasks (t = 4.30) it is wide by design.",
+        "The between-task SD is how much the difference moves from task to task (net of sampling noise).",
+        "",
+    ]
+    if not rankings:
+        return [*lines, "No suite version has three PVRs yet.", ""]
+    for ranking in rankings:
+        conds = ranking["conditions"]
+        lines += [
+            f"### {_md(ranking['suite'])} ({_md(ranking['method'])})",
+            "",
+            "| rank | PVR | groups | " + " | ".join(CONDITION_LABELS.get(c, c) for c in conds) + " | episodes |",
+            "|---:|---|---|" + "---:|" * len(conds) + "---:|",
+        ]
+        for i, r in enumerate(ranking["rows"], 1):
+            lines.append(
+                f"| {i} | {_md(r['pvr'])} | {r['letters']} | "
+                + " | ".join(_pct(r[c]) for c in conds)
+                + f" | {r['episodes']} |"
+            )
+        lines += [
+            "",
+            "| A | B | condition | A - B on these tasks (points) | resolved on these tasks | A - B across tasks "
+            "| resolved across tasks | between-task SD | tasks A / B ahead |",
+            "|---|---|---|---:|---|---:|---|---:|---:|",
+        ]
+        for d in ranking["pairs"]:
+            x = d.get("across_tasks")
+            across = (
+                f"{_points(x['mean_diff'])} | {'yes' if x['resolved'] else 'no'} | "
+                + (_points(x["between_task_sd"]).replace("+", "") if x["between_task_sd"] else "-")
+                + f" | {x['wins']['a']} / {x['wins']['b']}"
+                if x
+                else "- | - (one task) | - | -"
+            )
+            lines.append(
+                f"| {_md(d['a'])} | {_md(d['b'])} | {CONDITION_LABELS.get(d['condition'], d['condition'])} "
+                f"| {_points(d['mean_diff'])} | {'yes' if d['resolved'] else 'no'} | {across} |"
+            )
+        lines.append("")
+    return lines
+
+
+def _ranked(rows: list[dict]) -> list[tuple[str, dict]]:
+    """(rank, row) in board order: ranks restart per suite; a refuted row gets ``-``."""
+    out, rank, last_suite = [], 0, None
+    for r in rows:
+        rank = 0 if r["suite"] != last_suite else rank
+        last_suite = r["suite"]
+        if is_refuted(r):
+            out.append(("-", r))
+        else:
+            rank += 1
+            out.append((str(rank), r))
+    return out
+
+
+def render_markdown(
+    rows: list[dict], paper: dict, pairs: list[dict] | None = None, rankings: list[dict] | None = None
+) -> str:
+    lines = [
+        "# pvr-gym leaderboard",
+        "",
+        "Built by `pvr-gym leaderboard build` from the validated files in `submissions/`; every number is",
+        "recomputed from the per-episode records (95% stratified bootstrap intervals). Do not edit by hand.",
+        "Each column names its method. `global+te`: clean scenes, the suite's perturbed scenes, and the drop",
+        "(its own clean minus perturbed); TE gain = `global+te` minus `global` (clean, paired); `afa+te`",
+        "perturbed, and AFA gain = `afa+te` minus `global+te` (perturbed, paired). `-`: not in the suite.",
+        "",
+        "Verified: the latest `pvr-gym leaderboard verify` of the file (a rerun of a random sample of its",
+        "episodes, drawn from its content and a fresh nonce), and CI reruns a fresh draw of every verified row",
+        "at every landing; a refuted submission is listed last and not ranked.",
+        "",
+        "| rank | PVR | suite | global+te clean | global+te perturbed | global+te drop | TE gain (clean) "
+        "| afa+te perturbed | AFA gain (perturbed) | episodes | weights | device, runtime | verified |",
+        "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|---|",
+    ]
+    if not rows:
+        lines.append("| - | no submissions yet | | | | | | | | | | | |")
+    for rank, r in _ranked(rows):
+        lines.append(
+            f"| {rank} | {_md(r['pvr'])} | {_md(r['suite'])} | {_pct(r['clean'])} | {_pct(r['perturbed'])} "
+            f"| {_pct(r['drop'])} | {_pct(r['te_gain'])} | {_pct(r['afa_perturbed'])} | {_pct(r['afa_gain'])} "
+            f"| {r['episodes']} | `{_md(r['weights'])}` | {_md(r['device'])} | {_md(_verified(r))} |"
+        )
+    factor_rows = [(r, f) for r in rows for f in r["factors"]]
+    if factor_rows:
+        lines += [
+            "",
+            "## Per perturbation factor",
+            "",
+            "Each factor's severities pooled (the suite's conditions named); retained = perturbed / clean success of",
+            "the same method; AFA gain = `afa+te` minus `global+te` on the same episodes.",
+            "",
+            "| PVR | suite | factor (conditions) | global+te | global+te retained | afa+te | AFA gain |",
+            "|---|---|---|---:|---:|---:|---:|",
+        ]
+        for r, f in factor_rows:
+            lines.append(
+                f"| {_md(r['pvr'])} | {_md(r['suite'])} | {_md(f['factor'])} ({_md(', '.join(f['conditions']))}) | {_pct(f['te'])} "
+                f"| {_pct(f['te_retained'])} | {_pct(f['afa'])} | {_pct(f['afa_gain'])} |"
+            )
+    lines += ["", *render_rankings_markdown(rankings or [])]
+    lines += [
+        "## Paired PVR differences",
+        "",
+        "Each PVR minus its random-weight floor (`random-<pvr>` where the suite has it, else the first",
+        "`random-*`) and minus the default (`efficientnet-lite2`), on the same episodes of the same suite",
+        "version (`global+te`; perturbed = the suite's perturbed conditions pooled), with the hierarchical",
+        "bootstrap; *resolved* = the interval excludes 0. The forest plot (`forest.svg`) draws the same rows.",
+        "",
+        "![PVR differences, forest plot](forest.svg)",
+        "",
+    ]
+    if pairs:
+        from pvr_gym.bench.compare_pvrs import format_pairs
+
+        lines += format_pairs(pairs)
+    else:
+        lines.append("No suite version has two PVRs with one of them a reference yet.")
+    lines += [
+        "",
+        "## Reported by the paper (not reproduced here)",
+        "",
+        " ".join(html.escape(paper["note"]).split()),
+        "",
+        "| PVR | clean, plain | clean, FLARE | clean, TE | perturbed, TE | perturbed, TE + AFA |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for p in paper["rows"]:
+        lines.append(f"| {_md(p['pvr'])} | " + " | ".join(f"{p[k]}%" for k in PAPER_COLUMNS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+PAPER_COLUMNS = ("clean_plain", "clean_flare", "clean_te", "perturbed_te", "perturbed_te_afa")
+
+
+def load_paper_reported(path: Path) -> dict[str, Any]:
+    """``paper_reported.json``, checked before any of it is rendered: a note, the five column labels, and
+    rows of a PVR name (one line of printable text) with a success rate in [0, 100] per column. Anything
+    else is refused, naming the row and field (it is someone's edit, rendered into the board's pages)."""
+
+    where = path.name
+    try:
+        paper = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise SubmissionError(path, [f"{where}: not readable JSON: {exc}"]) from None
+    problems = []
+    if not isinstance(paper, dict) or set(paper) != {"note", "columns", "rows"}:
+        keys = sorted(paper) if isinstance(paper, dict) else type(paper).__name__
+        raise SubmissionError(path, [f"{where}: needs exactly the keys note, columns, rows; got {keys}"])
+    if not isinstance(paper["note"], str):
+        problems.append(f"{where}: note must be text")
+    columns = paper["columns"]
+    if (
+        not isinstance(columns, dict)
+        or tuple(columns) != PAPER_COLUMNS
+        or not all(isinstance(v, str) for v in columns.values())
+    ):
+        problems.append(f"{where}: columns must label exactly {', '.join(PAPER_COLUMNS)}, in that order")
+    rows = paper["rows"] if isinstance(paper["rows"], list) else []
+    if not isinstance(paper["rows"], list):
+        problems.append(f"{where}: rows must be a list")
+    for i, row in enumerate(rows):
+        if not isinstance(row, dict) or set(row) != {"pvr", *PAPER_COLUMNS}:
+            problems.append(f"{where}: row {i} needs exactly the keys pvr, {', '.join(PAPER_COLUMNS)}")
+            continue
+        name = row["pvr"]
+        if not isinstance(name, str) or not name.strip() or not name.isprintable() or len(name) > 80:
+            problems.append(
+                f"{where}: row {i}: pvr must be one line of printable text (<= 80 characters), got {name!r}"
+            )
+        for k in PAPER_COLUMNS:
+            v = row[k]
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not 0 <= v <= 100:
+                problems.append(f"{where}: row {i} ({name!r}): {k} must be a success rate in [0, 100], got {v!r}")
+    if problems:
+        raise SubmissionError(path, problems)
+    return paper
+
+
+def render_rankings_html(rankings: list[dict[str, Any]]) -> str:
+    """The ranking tables of :func:`render_rankings_markdown` as HTML."""
+    parts = []
+    for ranking in rankings:
+        conds = ranking["conditions"]
+        head = "".join(f"<th>{html.escape(CONDITION_LABELS.get(c, c))}</th>" for c in conds)
+        body = "".join(
+            f"<tr><td>{i}</td><td>{html.escape(r['pvr'])}</td><td>{html.escape(r['letters'])}</td>"
+            + "".join(f"<td>{html.escape(_pct(r[c]))}</td>" for c in conds)
+            + f"<td>{r['episodes']}</td></tr>"
+            for i, r in enumerate(ranking["rows"], 1)
+        )
+        parts.append(
+            f"<h3>{html.escape(ranking['suite'])} ({html.escape(ranking['method'])})</h3>"
+            f'<table class="ranking"><thead><tr><th>rank</th><th>PVR</th><th>groups</th>{head}<th>episodes</th>'
+            f"</tr></thead><tbody>{body}</tbody></table>"
+        )
+    return "".join(parts) or "<p>No suite version has three PVRs yet.</p>"
+
+
+def render_html(rows: list[dict], paper: dict, rankings: list[dict] | None = None, forest: str = "") -> str:
+    def cell(ci):
+        if ci is None:
+            return '<td data-v="-1">-</td>'
+        return f'<td data-v="{ci[0]:.6f}">{html.escape(_pct(ci))}</td>'
+
+    body = []
+    for i, (rank, r) in enumerate(_ranked(rows), 1):
+        body.append(
+            "<tr>"
+            f'<td data-v="{i}">{rank}</td><td>{html.escape(r["pvr"])}</td><td>{html.escape(r["suite"])}</td>'
+            + cell(r["clean"])
+            + cell(r["perturbed"])
+            + cell(r["drop"])
+            + cell(r["te_gain"])
+            + cell(r["afa_perturbed"])
+            + cell(r["afa_gain"])
+            + f'<td data-v="{r["episodes"]}">{r["episodes"]}</td><td><code>{html.escape(r["weights"])}</code></td>'
+            f"<td>{html.escape(r['device'])}</td><td>{html.escape(_verified(r))}</td></tr>"
+        )
+    paper_rows = "".join(
+        f"<tr><td>{html.escape(p['pvr'])}</td>"
+        + "".join(f"<td>{html.escape(str(p[k]))}%</td>" for k in PAPER_COLUMNS)
+        + "</tr>"
+        for p in paper["rows"]
+    )
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>pvr-gym leaderboard</title>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 2em; color: #222; }}
+table {{ border-collapse: collapse; margin: 1em 0; }}
+th, td {{ border: 1px solid #ccc; padding: 4px 8px; text-align: right; }}
+th {{ background: #eee; cursor: pointer; }}
+#board td:nth-child(2), #board td:nth-child(3), .ranking td:nth-child(2), #paper td:first-child {{ text-align: left; }}
+.note {{ color: #666; max-width: 60em; }}
+</style></head><body>
+<h1>pvr-gym leaderboard</h1>
+<p class="note">Every number is recomputed from the submitted per-episode records (95% stratified bootstrap
+intervals). Click a column header to sort.</p>
+<table id="board"><thead><tr><th>rank</th><th>PVR</th><th>suite</th><th>global+te clean</th>
+<th>global+te perturbed</th><th>global+te drop</th><th>TE gain (clean)</th><th>afa+te perturbed</th>
+<th>AFA gain (perturbed)</th><th>episodes</th><th>weights</th><th>device, runtime</th><th>verified</th></tr></thead>
+<tbody>{"".join(body) or '<tr><td colspan="13">no submissions yet</td></tr>'}</tbody></table>
+<h2>Ranking</h2>
+<p class="note">PVRs ordered by pooled success (every condition of the suite); PVRs that share a letter are not
+told apart (no pair among them has a 95% interval that excludes 0).</p>
+{render_rankings_html(rankings or [])}
+<h2>Paired PVR differences</h2>
+<p class="note">Each PVR minus its random-weight floor and minus the default PVR; blue: resolved (the interval
+excludes 0).</p>
+<div id="forest">{forest}</div>
+<h2>Reported by the paper (not reproduced here)</h2>
+<p class="note">{html.escape(paper["note"])}</p>
+<table id="paper"><thead><tr><th>PVR</th>{"".join(f"<th>{html.escape(v)}</th>" for v in paper["columns"].values())}</tr></thead>
+<tbody>{paper_rows}</tbody></table>
+<script>
+document.querySelectorAll("table#board th").forEach((th, col) => {{
+  let asc = false;
+  th.addEventListener("click", () => {{
+    const tbody = th.closest("table").querySelector("tbody");
+    const rows = Array.from(tbody.querySelectorAll("tr"));
+    asc = !asc;
+    rows.sort((a, b) => {{
+      const x = a.children[col], y = b.children[col];
+      const vx = x.dataset.v !== undefined ? parseFloat(x.dataset.v) : x.textContent;
+      const vy = y.dataset.v !== undefined ? parseFloat(y.dataset.v) : y.textContent;
+      return (vx > vy ? 1 : vx < vy ? -1 : 0) * (asc ? 1 : -1);
+    }});
+    rows.forEach(r => tbody.appendChild(r));
+  }});
+}});
+document.body.dataset.rows = document.querySelectorAll("table#board tbody tr").length;
+</script>
+</body></html>
+"""
