@@ -53,13 +53,11 @@ def test_example_plugin_from_install_to_a_verified_board_row(tmp_path):
         "1",
         "--episodes",
         "1",
-        "--seed",
-        "7",
         "--board",
         str(board),
     )
-    assert "identical" in verified.stdout
-    assert (board / "verifications" / f"{submission.stem}.json").exists()
+    assert "identical" in verified.stdout and "nonce " in verified.stdout
+    assert (board / "verifications" / f"{submission.stem}.json").exists()  # a fresh nonce: recorded
 
     _cli(site, home, "leaderboard", "build", "--board", str(board))
     page = (board / "README.md").read_text()
