@@ -102,6 +102,20 @@ def smoke_run(tmp_path_factory):
     mp.undo()
 
 
+@pytest.fixture(scope="module")
+def smoke_rerun(smoke_run, tmp_path_factory):
+    """The smoke suite run again from scratch (retrained, re-evaluated), as a sweep on a local Ray instance
+    where Ray is installed: the reproducibility test checks it, the verification test reuses it as its rerun."""
+    from pvr_gym.bench import run_suite
+
+    base = tmp_path_factory.mktemp("rerun")
+    try:
+        import ray  # noqa: F401
+    except ImportError:  # no Ray: the rerun is local
+        return base / "local", run_suite(get_suite("smoke"), base / "local"), False
+    return base / "ray", run_suite(get_suite("smoke"), base / "ray", ray_address="local"), True
+
+
 def test_smoke_suite_runs_end_to_end(smoke_run):
     out, summary, _ = smoke_run
     suite = get_suite("smoke")
@@ -206,22 +220,17 @@ def test_bad_names_fail_before_any_work(tmp_path):
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
-def test_a_second_run_on_ray_reproduces_the_first_and_the_check_says_so(smoke_run, tmp_path):
+def test_a_second_run_on_ray_reproduces_the_first_and_the_check_says_so(smoke_run, smoke_rerun):
     """The suite run again from scratch (retrained, re-evaluated), here as a sweep on a local Ray instance
     (one rerun serves both checks: the distributed path and reproducibility), gives identical records."""
-    from pvr_gym.bench import run_suite
     from pvr_gym.bench.reference import compare
 
-    try:
-        import ray  # noqa: F401
-
-        again = run_suite(get_suite("smoke"), tmp_path / "ray", ray_address="local")
-        assert sorted(p.name for p in (tmp_path / "ray" / "jobs").glob("*.jsonl")) == [
+    folder, again, on_ray = smoke_rerun
+    if on_ray:
+        assert sorted(p.name for p in (folder / "jobs").glob("*.jsonl")) == [
             "DrawerOpen-global+te-s0.jsonl",
             "DrawerOpen-global-s0.jsonl",
         ]
-    except ImportError:  # no Ray: the rerun is local
-        again = run_suite(get_suite("smoke"), tmp_path / "again")
     first = smoke_run[1]["records"]
     outcome = lambda rs: sorted((r["method"], r["condition"], r["episode_seed"], r["success"], r["steps"]) for r in rs)  # noqa: E731
     assert outcome(again["records"]) == outcome(first)  # retrained and re-evaluated: identical
@@ -433,7 +442,7 @@ def test_a_second_writer_is_refused_and_a_killed_ones_lock_does_not_block(tmp_pa
 
 
 def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_refuses_other_weights(
-    smoke_run, tmp_path, capsys
+    smoke_run, smoke_rerun, tmp_path, capsys
 ):
     from pvr_gym.bench import summarize
     from pvr_gym.board import leaderboard
@@ -445,7 +454,10 @@ def test_verify_reruns_a_drawn_sample_identical_refutes_a_flipped_episode_and_re
     genuine = json.loads((out / "summary.json").read_text())
     sub = tmp_path / "genuine.json"
     sub.write_text(json.dumps(genuine))
+    # The rerun folder: the smoke suite retrained and re-evaluated from scratch (the fixture), so verify
+    # compares a real rerun without training it a third time. (The plugin journey verifies from scratch.)
     work = tmp_path / "rerun"
+    shutil.copytree(smoke_rerun[0], work)
     # The draw depends only on the seed (printed by the verifier, so anyone can repeat it).
     assert draw(genuine["records"], 1, 1, seed=5) == draw(genuine["records"], 1, 1, seed=5)
     assert len({json.dumps(draw(genuine["records"], 1, 1, seed=s)) for s in range(8)}) > 1
