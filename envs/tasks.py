@@ -1,4 +1,5 @@
-"""The task table: the paper's 10 MetaWorld v3 tasks, and name lookup for every other v3 task.
+"""The task table: the paper's 10 MetaWorld v3 tasks with their horizons, every other v3 task with a horizon
+measured on dev starts, and name lookup.
 
 Examples:
     >>> from pvr_gym.envs.tasks import get_task
@@ -25,7 +26,8 @@ class TaskSpec:
     Attributes:
         display_name: CamelCase name used in env ids (``PVR-<display_name>-v0``).
         env_name: MetaWorld v3 name, e.g. ``bin-picking-v3``.
-        horizon: steps per episode (the paper's horizons, inferred from its videos).
+        horizon: steps per episode (the paper's horizons, inferred from its videos; for the other tasks
+            :data:`MEASURED_HORIZONS`).
         camera: default camera; ``corner*`` cameras are turned upright by the pixel env.
         resolution: default square image size in pixels.
         paper: whether the task is one of the paper's 10.
@@ -51,6 +53,54 @@ PAPER_TASKS: tuple[TaskSpec, ...] = (
     TaskSpec("Disassemble", "disassemble-v3", 175, paper=True),
     TaskSpec("BoxClose", "box-close-v3", 175, paper=True),
 )
+
+
+# Horizons of the 40 tasks the paper's table does not cover, chosen on dev starts (scripts/task_horizons.py;
+# every start's steps in docs/task-horizons.json, 2026-12-22): the scripted expert's 95th-percentile steps to
+# success at MetaWorld's own limit (500) times 1.47, the paper's median horizon / p95 ratio on its 10 tasks
+# (0.95-2.06), rounded up to a multiple of 25, at least 100 and at most 500. The camera stays DEFAULT_CAMERA.
+MEASURED_HORIZONS: dict[str, int] = {
+    "Basketball": 175,
+    "ButtonPress": 100,
+    "ButtonPressTopdown": 125,
+    "ButtonPressTopdownWall": 100,
+    "CoffeeButton": 100,
+    "CoffeePush": 100,
+    "DialTurn": 125,
+    "DoorClose": 125,
+    "DoorLock": 200,
+    "DoorOpen": 200,
+    "DoorUnlock": 100,
+    "DrawerClose": 125,
+    "FaucetClose": 100,
+    "FaucetOpen": 100,
+    "Hammer": 125,
+    "HandInsert": 125,
+    "HandlePress": 100,
+    "HandlePressSide": 100,
+    "HandlePull": 200,
+    "HandlePullSide": 175,
+    "LeverPull": 150,
+    "PegUnplugSide": 225,
+    "PickOutOfHole": 200,
+    "PickPlace": 100,
+    "PlateSlide": 100,
+    "PlateSlideBack": 125,
+    "PlateSlideBackSide": 100,
+    "PlateSlideSide": 100,
+    "Push": 125,
+    "PushBack": 500,
+    "PushWall": 150,
+    "Reach": 100,
+    "ReachWall": 100,
+    "Soccer": 175,
+    "StickPull": 225,
+    "StickPush": 125,
+    "Sweep": 150,
+    "SweepInto": 100,
+    "WindowClose": 150,
+    "WindowOpen": 150,
+}
 
 
 # MetaWorld 3.1.1's v3 task names (metaworld.env_dict.ALL_V3_ENVIRONMENTS; a test keeps them in sync),
@@ -124,7 +174,8 @@ def all_tasks() -> dict[str, TaskSpec]:
     """Every MetaWorld v3 task, keyed by display name; the paper's 10 carry their own defaults."""
     tasks = {t.display_name: t for t in PAPER_TASKS}
     for env_name in METAWORLD_V3_TASKS:
-        spec = TaskSpec(camel_case(env_name), env_name, horizon=175)
+        name = camel_case(env_name)
+        spec = TaskSpec(name, env_name, horizon=MEASURED_HORIZONS.get(name, 175))
         tasks.setdefault(spec.display_name, spec)
     return tasks
 
