@@ -95,6 +95,7 @@ def main() -> None:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = json.loads(out.read_text()) if out.exists() else []
+    rows = _at_table_horizons(rows, out)
     done = {(r["task"], r["kind"], r.get("demos"), r.get("pvr", DEFAULT), r.get("condition", "clean")) for r in rows}
 
     def save(row: dict) -> None:
@@ -112,7 +113,18 @@ def main() -> None:
     for task in tasks:
         if (task, "expert", None, DEFAULT, "clean") not in done:
             rate, secs = expert_success(task, expert_seeds)
-            save(dict(task=task, kind="expert", demos=None, success=rate, starts=len(expert_seeds), seconds=secs))
+            horizon = get_task(task).horizon
+            save(
+                dict(
+                    task=task,
+                    kind="expert",
+                    demos=None,
+                    success=rate,
+                    starts=len(expert_seeds),
+                    seconds=secs,
+                    horizon=horizon,
+                )
+            )
             print(f"{task}: expert {rate:.0%} of {len(expert_seeds)} dev starts ({secs:.0f} s)", flush=True)
     for task in tasks:
         horizon = get_task(task).horizon
@@ -162,6 +174,7 @@ def main() -> None:
                     kind="bc",
                     demos=d,
                     pvr=pvr,
+                    horizon=horizon,
                     condition=condition,
                     method=args.method,
                     success=float(np.mean(succ)),
@@ -198,6 +211,33 @@ def main() -> None:
         print(
             "\n".join(format_pool(select_pool(rows, pvr=args.pvrs[0], floor_pvr=args.pvrs[1], demos=max(args.demos))))
         )
+
+
+def _at_table_horizons(rows: list[dict], out: Path) -> list[dict]:
+    """The rows as they read at the task table's horizons (``at_horizon``): a row made at another horizon
+    is derived exactly where it can be and dropped (measured again) where not; the file as it was is kept
+    beside it first."""
+    from pvr_gym.bench.task_pool import at_horizon
+    from pvr_gym.envs.tasks import get_task
+
+    kept, derived, dropped = [], 0, []
+    for r in rows:
+        new = at_horizon(r, get_task(r["task"]).horizon)
+        if new is None:
+            dropped.append(f"{r['task']} {r['kind']} {r.get('pvr', '')}".strip())
+            continue
+        derived += "derived_from_horizon" in new and "derived_from_horizon" not in r
+        kept.append(new)
+    if derived or dropped:
+        backup = out.with_name(f"{out.stem}.before-horizons-{time.strftime('%Y%m%dT%H%M%S')}.json")
+        backup.write_text(json.dumps(rows, indent=1))
+        out.write_text(json.dumps(kept, indent=1))
+        print(
+            f"task horizons changed: {derived} row(s) derived at the shorter horizon, {len(dropped)} to measure "
+            f"again ({', '.join(dropped)}); the rows as they were: {backup}",
+            flush=True,
+        )
+    return kept
 
 
 def parse_condition(name: str) -> tuple[str, str | None, str | None]:

@@ -62,3 +62,22 @@ def test_sign_test_by_hand() -> None:
     assert sign_test_p(0, 0) == 1.0
     assert sign_test_p(5, 0) == pytest.approx(1 / 32)
     assert sign_test_p(3, 1) == pytest.approx(5 / 16)
+
+
+def test_a_survey_row_reads_at_a_shorter_horizon_only_when_its_demos_fit():
+    from pvr_gym.bench.task_pool import at_horizon
+
+    row = {
+        "kind": "bc",
+        "success": 2 / 3,
+        "per_episode": [True, True, False],
+        "steps": [60, 150, 175],
+        "demo_steps": [70, 80],
+    }
+    short = at_horizon(row, 100)
+    assert short["per_episode"] == [True, False, False] and short["steps"] == [60, 100, 100]
+    assert short["success"] == 1 / 3 and short["horizon"] == 100 and short["derived_from_horizon"] == 175
+    assert at_horizon(row, 175) == {**row, "horizon": 175}  # unchanged: made at the table's horizon
+    assert at_horizon(row, 225) is None  # longer: episodes cut at 175 may succeed later
+    assert at_horizon({**row, "demo_steps": [70, 120]}, 100) is None  # a demo the collector would drop
+    assert at_horizon({"kind": "expert", "success": 1.0}, 100) is None  # physics only: measured again

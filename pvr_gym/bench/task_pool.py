@@ -122,3 +122,35 @@ def format_pool(pool: Pool) -> list[str]:
     if pool.pending:
         lines.append(f"not surveyed yet ({len(pool.pending)}): {', '.join(pool.pending)}")
     return lines
+
+
+SURVEY_HORIZON_BEFORE_2026_12_22 = 175  # every non-paper task's horizon when rows carried none
+
+
+def at_horizon(row: dict[str, Any], horizon: int) -> dict[str, Any] | None:
+    """A survey row as it would read at ``horizon`` (the task table's horizon now), or None when it must
+    be measured again. A row made at a longer horizon reads exactly at a shorter one when its demos all
+    ended within it: the demos, so the policy, are the same; every episode runs identically up to
+    ``horizon`` (outcomes do not depend on the schedule: the fixed-size policy batch), so an episode
+    succeeds there iff it succeeded by step ``horizon``, and one that did not is cut there. Expert rows
+    are measured again (physics only, seconds); a longer horizon is measured again.
+
+    >>> row = {"kind": "bc", "per_episode": [True, True, False], "steps": [60, 150, 175], "demo_steps": [70, 80]}
+    >>> at_horizon(row, 100)["per_episode"], at_horizon(row, 100)["steps"]
+    ([True, False, False], [60, 100, 100])
+    """
+    made_at = row.get("horizon", SURVEY_HORIZON_BEFORE_2026_12_22)
+    if made_at == horizon:
+        return {**row, "horizon": horizon}
+    if row["kind"] != "bc" or horizon > made_at or max(row["demo_steps"]) > horizon:
+        return None
+    success = [bool(ok and steps <= horizon) for ok, steps in zip(row["per_episode"], row["steps"], strict=True)]
+    steps = [s if ok else horizon for ok, s in zip(success, row["steps"], strict=True)]
+    return {
+        **row,
+        "per_episode": success,
+        "steps": steps,
+        "success": sum(success) / len(success),
+        "horizon": horizon,
+        "derived_from_horizon": made_at,
+    }
