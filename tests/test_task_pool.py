@@ -81,3 +81,6 @@ def test_a_survey_row_reads_at_a_shorter_horizon_only_when_its_demos_fit():
     assert at_horizon(row, 225) is None  # longer: episodes cut at 175 may succeed later
     assert at_horizon({**row, "demo_steps": [70, 120]}, 100) is None  # a demo the collector would drop
     assert at_horizon({"kind": "expert", "success": 1.0}, 100) is None  # physics only: measured again
+    # A paper task's row without a horizon was made at the paper's (DrawerOpen: 125), not at 175.
+    expert = {"task": "DrawerOpen", "kind": "expert", "success": 1.0}
+    assert at_horizon(expert, 125) == {**expert, "horizon": 125}

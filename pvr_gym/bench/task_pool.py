@@ -127,6 +127,16 @@ def format_pool(pool: Pool) -> list[str]:
 SURVEY_HORIZON_BEFORE_2026_12_22 = 175  # every non-paper task's horizon when rows carried none
 
 
+def _made_at(row: dict[str, Any]) -> int:
+    """The horizon a survey row was measured at: its own record, else the task table's before 2026-12-22
+    (the paper's horizon for its 10 tasks, 175 for every other)."""
+    if "horizon" in row:
+        return int(row["horizon"])
+    from ..envs.tasks import PAPER_TASKS
+
+    return next((t.horizon for t in PAPER_TASKS if t.display_name == row.get("task")), SURVEY_HORIZON_BEFORE_2026_12_22)
+
+
 def at_horizon(row: dict[str, Any], horizon: int) -> dict[str, Any] | None:
     """A survey row as it would read at ``horizon`` (the task table's horizon now), or None when it must
     be measured again. A row made at a longer horizon reads exactly at a shorter one when its demos all
@@ -139,7 +149,7 @@ def at_horizon(row: dict[str, Any], horizon: int) -> dict[str, Any] | None:
     >>> at_horizon(row, 100)["per_episode"], at_horizon(row, 100)["steps"]
     ([True, False, False], [60, 100, 100])
     """
-    made_at = row.get("horizon", SURVEY_HORIZON_BEFORE_2026_12_22)
+    made_at = _made_at(row)
     if made_at == horizon:
         return {**row, "horizon": horizon}
     if row["kind"] != "bc" or horizon > made_at or max(row["demo_steps"]) > horizon:
