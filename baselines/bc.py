@@ -20,7 +20,7 @@ import json
 import time
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -32,6 +32,7 @@ from pvr_gym.env.config import TEMPORAL_MODES, ObservationFields, PVREnvConfig
 from pvr_gym.env.observation import ObservationBuilder
 
 from .heads import get_head, needs_tokens
+from .learner import OptimisationFields
 
 LOSSES = ("mse", "nll")
 POLICY_FILE = "policy.json"  # a policy folder's configs; written last, so its presence means complete
@@ -39,33 +40,44 @@ TOKENS_IN_RAM_BYTES = 2 << 30  # above this, training reads tokens from the memo
 
 
 @dataclasses.dataclass(frozen=True)
-class TrainConfig(ObservationFields):
-    """BC settings. ``temporal``/``te_*``/``progress``/``history`` must match the evaluation env."""
+class TrainConfig(ObservationFields, OptimisationFields):
+    """BC settings: the observation's time inputs (:class:`~pvr_gym.env.config.ObservationFields`, which must
+    match the evaluation env), the optimisation (:class:`~pvr_gym.baselines.learner.OptimisationFields`) and:
+
+    Attributes:
+        head: the policy head (``pvr_gym.baselines.HEADS``): global, afa, spatial-softmax, tokenlearner.
+        horizon: the task's episode length (TE's and progress's t runs over it).
+        loss: mse (the paper's L2 on the mean action) or nll (imitation's likelihood loss).
+        net_arch: the MLP's hidden widths after the head.
+        head_kwargs: the head's constructor arguments (AFA's dropout, queries, ...).
+        standardize: per-dimension input standardisation (measured worse than the head's LayerNorm).
+        weight_decay: Adam's L2 penalty (0: none, the default recipe).
+        early_stop: keep the weights with the lowest held-out MSE (checked every 100 batches).
+    """
+
+    learner: ClassVar[str] = "bc"
+    config_section: ClassVar[str] = "train"  # where policy.json holds it
 
     head: str = "global"
     horizon: int = 175
     loss: str = "mse"
-    lr: float = 1e-4
-    batch_size: int = 256
-    n_batches: int = 2000
     net_arch: tuple[int, ...] = (512, 256, 128)
     head_kwargs: dict = dataclasses.field(default_factory=dict)
-    seed: int = 0
-    standardize: bool = False  # per-dimension input standardisation (measured worse than the LayerNorm)
-    val_fraction: float = 0.1  # demo episodes held out for the validation loss (at least 1 of >= 5)
-    weight_decay: float = 0.0  # Adam's L2 penalty (0: none, the default recipe)
-    early_stop: bool = False  # keep the weights with the lowest held-out MSE (checked every 100 batches)
+    standardize: bool = False
+    weight_decay: float = 0.0
+    early_stop: bool = False
 
     def validate(self) -> None:
         get_head(self.head)
+        self.check_optimisation()
         if self.loss not in LOSSES:
             raise ValueError(f"unknown loss {self.loss!r}; valid: {', '.join(LOSSES)}")
         if self.temporal not in TEMPORAL_MODES:
             raise ValueError(f"unknown temporal mode {self.temporal!r}; valid: {', '.join(TEMPORAL_MODES)}")
-        if not 0.0 <= self.val_fraction < 1.0:
-            raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction!r}")
         if not 0.0 <= self.weight_decay < 1.0:
             raise ValueError(f"weight_decay must be in [0, 1), got {self.weight_decay!r}")
+        if not self.net_arch or any(not 1 <= w <= 1 << 16 for w in self.net_arch):
+            raise ValueError(f"net_arch must be one or more widths in 1 .. 65,536, got {self.net_arch!r}")
         check_token_layout(self.token_layout)
         if self.token_layout == "channels" and self.head == "spatial-softmax":
             raise ValueError(

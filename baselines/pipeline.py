@@ -1,10 +1,10 @@
 """Train (or reuse) a policy on cached features, then evaluate it: the one path ``pvr-gym train`` and the
 benchmark's jobs both take.
 
-A BC policy (:class:`~pvr_gym.baselines.TrainConfig`) is fitted on one task's demos; the causal
-transformer (:class:`~pvr_gym.baselines.transformer.CTConfig`) on every source's demos at once. Either
-acts in the env its demos were recorded in (:func:`scene_options`), saved beside it in ``policy.json``,
-and is evaluated in batched vector envs on each :class:`Evaluation`: a task, a named condition (env
+The config names its learner (:mod:`~pvr_gym.baselines.learner`): a BC policy
+(:class:`~pvr_gym.baselines.TrainConfig`) is fitted on one task's demos, the causal transformer
+(:class:`~pvr_gym.baselines.transformer.CTConfig`) on every source's demos at once. Either acts in the env
+its demos were recorded in (:func:`scene_options`), saved beside it in ``policy.json``, and is evaluated in batched vector envs on each :class:`Evaluation`: a task, a named condition (env
 overrides such as a perturbation) and the starts.
 
 Examples:
@@ -19,15 +19,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
-import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from pvr_gym.env.config import PVREnvConfig
 
-from .bc import TrainConfig
 from .evaluate import EpisodeRecord
+from .learner import learner_for
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,96 +104,32 @@ def train_and_evaluate(
     reuse: bool = False,
     observer: Observer | None = None,
 ) -> TrainedPolicy:
-    """Fit ``cfg`` on ``sources`` (``(demos, features, horizon)`` per task; BC takes one) into ``out``, or,
-    with ``reuse``, load the policy saved there; then run each of ``evaluations``.
+    """Fit ``cfg`` (a learner's config) on ``sources`` (``(demos, features, horizon)`` per task; BC takes
+    one) into ``out``, or, with ``reuse``, load the policy saved there; then run each of ``evaluations``.
 
-    A reused BC policy must have been trained in the scene it is evaluated in (else ``ValueError``); an
-    old full-pickle ``policy.pt`` is never unpickled but retrained (same seed, same bits).
+    A reused policy must have been trained in the scene it is evaluated in (else ``ValueError``); an
+    old full-pickle BC ``policy.pt`` is never unpickled but retrained (same seed, same bits).
     """
-    from .bc import UnsafePolicyError, is_saved_policy, load_policy, scene_mismatch
-    from .fit import fit_bc, fit_transformer
-    from .transformer import ChunkingAgent, CTConfig, load_transformer
+    from .bc import is_saved_policy
 
     observer = observer or Observer()
     out = Path(out)
     seconds: dict[str, float] = {}
     if not sources:
         raise ValueError("train_and_evaluate needs at least one (demos, features, horizon) source")
-    tasks = [d.config["task"] for d, _, _ in sources]
-    if isinstance(cfg, CTConfig):
-        envs = {
-            t: cfg.env_config(**scene_options(d, encoder, device), horizon=h)
-            for t, (d, _, h) in zip(tasks, sources, strict=True)
-        }
-        model = None
-        if reuse and is_saved_policy(out):
-            model, saved = load_transformer(out)
-            mismatch = [
-                f"{t}: {problem}"
-                for t, env in envs.items()
-                for problem in scene_mismatch({"env": (saved.get("envs") or {}).get(t)}, env)
-            ]
-            if mismatch:
-                raise ValueError(
-                    f"{out} was trained in another scene than this evaluates in ({'; '.join(mismatch)}); "
-                    "use another folder"
-                )
-            observer.loaded(out)
-            stats = None
-        else:
-            observer.training(cfg.n_batches, f"{cfg.batch_size} windows")
-            t0 = time.perf_counter()
-            model, stats = fit_transformer(
-                list(sources),
-                cfg,
-                out,
-                {"tasks": tasks, "envs": {t: e.to_dict() for t, e in envs.items()}, **(meta or {})},
-                on_batch=observer.batch,
-            )
-            seconds["train"] = time.perf_counter() - t0
-            observer.trained(stats)
-        policy = model
-
-        def agent() -> Any:  # a fresh context per evaluation
-            return ChunkingAgent(model)
-
-    elif isinstance(cfg, TrainConfig):
-        if len(sources) != 1:
-            raise ValueError(f"BC trains on one task's demos; got {len(sources)} sources ({', '.join(tasks)})")
-        demos, features, horizon = sources[0]
-        if cfg.horizon != horizon:
-            raise ValueError(f"TrainConfig.horizon {cfg.horizon} is not the source's horizon {horizon}")
-        env = cfg.env_config(**scene_options(demos, encoder, device))
-        envs = {tasks[0]: env}
-        policy = None
-        if reuse and is_saved_policy(out):
-            try:
-                policy, _, saved = load_policy(out)
-            except UnsafePolicyError as exc:  # an old full-pickle file: never unpickled; retrain it (same bits)
-                warnings.warn(f"retraining {out}: {exc}", stacklevel=2)
-            else:
-                mismatch = scene_mismatch(saved, env)
-                if mismatch:
-                    raise ValueError(
-                        f"{out} was trained in another scene than this evaluates in ({'; '.join(mismatch)}); "
-                        "use another folder"
-                    )
-                observer.loaded(out)
-                stats = None
-        if policy is None:
-            observer.training(cfg.n_batches, str(cfg.batch_size))
-            t0 = time.perf_counter()
-            policy, stats = fit_bc(demos, features, cfg, out, env, device=device, on_batch=observer.batch, meta=meta)
-            seconds["train"] = time.perf_counter() - t0
-            observer.trained(stats)
-        bc_policy = policy
-
-        def agent() -> Any:  # stateless: the same policy serves every evaluation
-            return bc_policy
-
+    learner = learner_for(cfg)
+    envs = learner.env_configs(sources, cfg, lambda demos: scene_options(demos, encoder, device))
+    policy = learner.load(out, envs) if reuse and is_saved_policy(out) else None
+    stats = None
+    if policy is None:
+        observer.training(cfg.n_batches, learner.batch_label(cfg))
+        t0 = time.perf_counter()
+        policy, stats = learner.fit(sources, cfg, out, envs, device=device, meta=meta, on_batch=observer.batch)
+        seconds["train"] = time.perf_counter() - t0
+        observer.trained(stats)
     else:
-        raise TypeError(f"cfg must be a TrainConfig (BC) or a CTConfig (causal transformer), got {type(cfg).__name__}")
-    records = _evaluate_all(agent, envs, evaluations, num_envs, observer, seconds)
+        observer.loaded(out)
+    records = _evaluate_all(lambda: learner.agent(policy), envs, evaluations, num_envs, observer, seconds)
     return TrainedPolicy(policy, envs, stats, records, seconds)
 
 

@@ -25,7 +25,7 @@ import dataclasses
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -36,24 +36,51 @@ from pvr_gym.atomic import atomic_path, atomic_write_text
 from pvr_gym.env.config import ObservationFields, PVREnvConfig
 
 from .bc import POLICY_FILE, TrainConfig, episode_observations, split_episodes
+from .learner import OptimisationFields
 
 OBS_KEYS = ("pvr", "proprio", "te", "progress")
+CT_TEMPORAL_MODES = ("none", "te")  # the model builds its own history from its context
 
 
 @dataclasses.dataclass(frozen=True)
-class CTConfig(ObservationFields):
+class CTConfig(ObservationFields, OptimisationFields):
+    """The causal transformer's settings: the observation's time inputs, the optimisation (its batches are
+    context windows, 64 by default) and:
+
+    Attributes:
+        horizon: the default episode length (each source's own horizon wins).
+        context: steps of context the model attends over.
+        chunk: actions predicted (and executed) per step.
+        d_model: the width of the model.
+        depth: transformer blocks.
+        heads: attention heads per block.
+    """
+
+    learner: ClassVar[str] = "ct"
+    config_section: ClassVar[str] = "ct"  # where policy.json holds it
+
     temporal: str = "te"  # the observation fields are ObservationFields' (the env's); this default differs
+    batch_size: int = 64
     horizon: int = 175
     context: int = 12
     chunk: int = 12
     d_model: int = 256
     depth: int = 4
     heads: int = 4
-    lr: float = 1e-4
-    batch_size: int = 64
-    n_batches: int = 2000
-    val_fraction: float = 0.1  # demo episodes held out (per source) for the validation loss
-    seed: int = 0
+
+    def validate(self) -> None:
+        """Refuse a setting the model cannot be built or trained with, naming it."""
+        self.check_optimisation()
+        if self.temporal not in CT_TEMPORAL_MODES:
+            raise ValueError(
+                f"the causal transformer takes temporal {' or '.join(CT_TEMPORAL_MODES)}, got {self.temporal!r}"
+            )
+        for name in ("context", "chunk", "d_model", "depth", "heads"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or not 1 <= value <= 4096:
+                raise ValueError(f"{name} must be an integer in 1 .. 4,096, got {value!r}")
+        if self.d_model % self.heads:
+            raise ValueError(f"d_model {self.d_model} must be divisible by heads {self.heads}")
 
     def obs_config(self, horizon: int | None = None) -> TrainConfig:
         return TrainConfig(**self.observation_kwargs(), horizon=horizon or self.horizon)
@@ -200,6 +227,7 @@ def train_transformer(
     ``None`` when no episode is held out). ``on_batch(i, loss)`` is called after every batch;
     ``on_val(i, mse)`` with the held-out MSE of the weights batch ``i`` used, at batch 1 and every
     ``val_every`` batches (as in :func:`~pvr_gym.baselines.bc.train_bc`)."""
+    cfg.validate()
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     data = _Windows(sources, cfg, "train")

@@ -186,6 +186,14 @@ MUTANTS = [
         "an episode logged twice (a resumed or retried job) counts twice",
     ),
     Mutant(
+        "pipeline-never-reuses",
+        "baselines/pipeline.py",
+        "policy = learner.load(out, envs) if reuse and is_saved_policy(out) else None",
+        "policy = None",
+        ("tests/test_learners.py::test_the_pipeline_trains_then_reuses_whatever_learner_the_config_names",),
+        "a resumed benchmark retrains every policy it already saved (and a changed scene goes unnoticed)",
+    ),
+    Mutant(
         "policy-file-unpickled",
         "baselines/bc.py",
         'saved = torch.load(path, map_location="cpu", weights_only=True)',

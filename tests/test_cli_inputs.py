@@ -10,8 +10,9 @@ from pvr_gym.cli import main
 CASES = [
     (["throughput", "--seconds", "nan"], "--seconds: nan is out of range: valid 0.1 .. 3,600"),
     (["throughput", "--num-envs", "0"], "--num-envs: 0 is out of range: valid 1 .. 64"),
-    (["train", "--batches", "0"], "--batches: 0 is out of range: valid 1 .. 10,000,000"),
-    (["train", "--batch-size", "0"], "--batch-size: 0 is out of range"),
+    (["train", "--batches", "0"], "n_batches must be in 1 .. 10,000,000, got 0"),  # the config's own check
+    (["train", "--batch-size", "0"], "batch_size must be in 1 .. 1,048,576, got 0"),
+    (["train", "--head", "ct", "--lr", "0"], "lr must be in (0, 10], got 0.0"),
     (["train", "--num-envs", "-1"], "--num-envs: -1 is out of range: valid 1 .. 64"),
     (["demo", "--episodes", "-1"], "--episodes: -1 is out of range"),
     (["demo", "--env-id", "PVR-Nope-v0"], "unknown env id 'PVR-Nope-v0'"),

@@ -629,6 +629,14 @@ def test_train_cli_fits_bc_saves_it_with_curves_and_evaluates_in_the_demos_scene
     assert (env["camera"], env["image_size"], env["render_profile"]) == ("corner4", 64, "fast")  # the demos' scene
     assert (out / "progress.csv").is_file() and (out / "eval.json").is_file()
 
+    # Its policy.json is a config file: the same fit with another seed, every other field kept.
+    again = tmp_path / "bc-seed1"
+    rerun = ["train", "--task", "DrawerOpen", "--n", "2", "--size", "64", "--render-profile", "fast"]
+    rerun += ["--root", str(demo_root), "--episodes", "0", "--config", str(out / "policy.json"), "--seed", "1"]
+    assert main([*rerun, "--out", str(again)]) == 0
+    _, cfg1, _ = load_policy(again)
+    assert cfg1 == dataclasses.replace(cfg, seed=1)
+
 
 def test_attention_strip_of_an_afa_policy_clean_and_perturbed(demos, encoder, cache_root, tmp_path, capsys):
     from pvr_gym.analysis.attention import attention_maps

@@ -38,7 +38,9 @@ class ObservationFields:
 
     Attributes:
         temporal: ``none``, ``te`` (temporal encoding), ``flare`` or ``stack`` (feature history).
-        te_frequencies, te_scale, te_mode: TE's T, s and formula reading.
+        te_frequencies: TE's T, the number of (sin, cos) pairs.
+        te_scale: TE's s, the step scale of its frequencies.
+        te_mode: how TE's formula is read (``paper`` or ``normalized``).
         progress: add ``progress`` = t / horizon (with ``temporal="te"`` or alone).
         history: window length for ``flare`` / ``stack``.
         token_layout: how ``tokens`` (when the env or the head has them) are laid out: ``cells``
@@ -79,8 +81,12 @@ class PVREnvConfig(ObservationFields):
         te_frequencies, te_scale, te_mode: TE's T, s and formula reading.
         progress: add ``progress`` = t / horizon (with ``temporal="te"`` or alone).
         history: window length for ``flare`` / ``stack``.
-        perturbation, split, level, perturbation_mode, perturbation_seed: visual perturbations
-            (see :mod:`pvr_gym.envs.perturbations`).
+        perturbation: visual perturbation factors, comma-separated (``texture``, ``light``, ``camera``,
+            ...; see :mod:`pvr_gym.envs.perturbations`).
+        split: which pool of perturbation values an episode draws from (``train`` or ``eval``).
+        level: severity, ``1`` (mild) .. ``5`` (severe), or the named ``easy``, ``medium``, ``hard``.
+        perturbation_mode: ``episode`` (new values each reset) or ``fixed`` (one draw for every episode).
+        perturbation_seed: the draw's seed with ``perturbation_mode="fixed"``.
         render_mode: ``"rgb_array"`` (``env.render()`` returns the last frame) or None.
     """
 
