@@ -25,7 +25,11 @@ def leaderboard_dir() -> Path:
 
 
 def build(root: Path | None = None, check: bool = False) -> list[Path]:
-    """Write ``README.md`` and ``index.html`` from the submissions; with ``check``, only verify they are current."""
+    """Write ``README.md``, ``forest.svg`` and the HTML page ``index.html`` from the submissions; with
+    ``check``, only verify that the committed two are current and that the page renders.
+
+    ``index.html`` is generated, never committed: its one source is the template
+    ``pvr_gym/board/board.html`` filled from the same rows."""
     root = root or ROOT
     paper = load_paper_reported(data_file("paper_reported.json"))
     submissions = load_submissions(root)
@@ -37,11 +41,8 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
     pairs = pvr_pairs(submissions, refuted=refuted)
     rankings = rankings_by_suite([data for path, data in submissions if path.name not in refuted])
     forest = forest_svg(pairs)
-    outputs = {
-        root / "README.md": render_markdown(rows, paper, pairs, rankings),
-        root / "index.html": render_html(rows, paper, rankings, forest),
-        root / "forest.svg": forest,
-    }
+    committed = {root / "README.md": render_markdown(rows, paper, pairs, rankings), root / "forest.svg": forest}
+    page = {root / "index.html": render_html(rows, paper, rankings, forest)}
     if check:
         problems = [
             f"{verifications_file(Path(r['file']).stem, root)}: stale, {r['stale']} (or remove the record: the row "
@@ -51,12 +52,13 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
         ]
         problems += [
             f"{p} is out of date; run `pvr-gym leaderboard build`"
-            for p, text in outputs.items()
+            for p, text in committed.items()
             if not p.exists() or p.read_text() != text
         ]
         if problems:
             raise SubmissionError(root, problems)
-        return list(outputs)
+        return list(committed)
+    outputs = {**committed, **page}
     for p, text in outputs.items():
         atomic_write_text(p, text)
     return list(outputs)

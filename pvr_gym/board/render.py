@@ -1,5 +1,5 @@
 """The board's pages: Markdown (``leaderboard/README.md``) and a sortable HTML table
-(``leaderboard/index.html``), every string escaped; and the paper's reported numbers, checked before
+(``leaderboard/index.html``, generated from the one template ``board.html``, never committed), every string escaped; and the paper's reported numbers, checked before
 they are rendered.
 
 Example:
@@ -11,6 +11,8 @@ from __future__ import annotations
 import html
 import json
 import math
+import string
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -261,7 +263,12 @@ def render_rankings_html(rankings: list[dict[str, Any]]) -> str:
     return "".join(parts) or "<p>No suite version has three PVRs yet.</p>"
 
 
+# The page's one template (pvr_gym/board/board.html): its $fields are filled with escaped HTML only.
+BOARD_TEMPLATE = string.Template(resources.files("pvr_gym.board").joinpath("board.html").read_text(encoding="utf-8"))
+
+
 def render_html(rows: list[dict], paper: dict, rankings: list[dict] | None = None, forest: str = "") -> str:
+    """The sortable HTML board from :data:`BOARD_TEMPLATE`."""
     def cell(ci):
         if ci is None:
             return '<td data-v="-1">-</td>'
@@ -287,52 +294,11 @@ def render_html(rows: list[dict], paper: dict, rankings: list[dict] | None = Non
         + "</tr>"
         for p in paper["rows"]
     )
-    return f"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>pvr-gym leaderboard</title>
-<style>
-body {{ font-family: system-ui, sans-serif; margin: 2em; color: #222; }}
-table {{ border-collapse: collapse; margin: 1em 0; }}
-th, td {{ border: 1px solid #ccc; padding: 4px 8px; text-align: right; }}
-th {{ background: #eee; cursor: pointer; }}
-#board td:nth-child(2), #board td:nth-child(3), .ranking td:nth-child(2), #paper td:first-child {{ text-align: left; }}
-.note {{ color: #666; max-width: 60em; }}
-</style></head><body>
-<h1>pvr-gym leaderboard</h1>
-<p class="note">Every number is recomputed from the submitted per-episode records (95% stratified bootstrap
-intervals). Click a column header to sort.</p>
-<table id="board"><thead><tr><th>rank</th><th>PVR</th><th>suite</th><th>global+te clean</th>
-<th>global+te perturbed</th><th>global+te drop</th><th>TE gain (clean)</th><th>afa+te perturbed</th>
-<th>AFA gain (perturbed)</th><th>episodes</th><th>weights</th><th>device, runtime</th><th>verified</th></tr></thead>
-<tbody>{"".join(body) or '<tr><td colspan="13">no submissions yet</td></tr>'}</tbody></table>
-<h2>Ranking</h2>
-<p class="note">PVRs ordered by pooled success (every condition of the suite); PVRs that share a letter are not
-told apart (no pair among them has a 95% interval that excludes 0).</p>
-{render_rankings_html(rankings or [])}
-<h2>Paired PVR differences</h2>
-<p class="note">Each PVR minus its random-weight floor and minus the default PVR; blue: resolved (the interval
-excludes 0).</p>
-<div id="forest">{forest}</div>
-<h2>Reported by the paper (not reproduced here)</h2>
-<p class="note">{html.escape(paper["note"])}</p>
-<table id="paper"><thead><tr><th>PVR</th>{"".join(f"<th>{html.escape(v)}</th>" for v in paper["columns"].values())}</tr></thead>
-<tbody>{paper_rows}</tbody></table>
-<script>
-document.querySelectorAll("table#board th").forEach((th, col) => {{
-  let asc = false;
-  th.addEventListener("click", () => {{
-    const tbody = th.closest("table").querySelector("tbody");
-    const rows = Array.from(tbody.querySelectorAll("tr"));
-    asc = !asc;
-    rows.sort((a, b) => {{
-      const x = a.children[col], y = b.children[col];
-      const vx = x.dataset.v !== undefined ? parseFloat(x.dataset.v) : x.textContent;
-      const vy = y.dataset.v !== undefined ? parseFloat(y.dataset.v) : y.textContent;
-      return (vx > vy ? 1 : vx < vy ? -1 : 0) * (asc ? 1 : -1);
-    }});
-    rows.forEach(r => tbody.appendChild(r));
-  }});
-}});
-document.body.dataset.rows = document.querySelectorAll("table#board tbody tr").length;
-</script>
-</body></html>
-"""
+    return BOARD_TEMPLATE.substitute(
+        board_rows="".join(body) or '<tr><td colspan="13">no submissions yet</td></tr>',
+        rankings=render_rankings_html(rankings or []),
+        forest=forest,
+        paper_note=html.escape(paper["note"]),
+        paper_head="".join(f"<th>{html.escape(v)}</th>" for v in paper["columns"].values()),
+        paper_rows=paper_rows,
+    )

@@ -166,7 +166,7 @@ def register(sub) -> None:
     ver.add_argument("--board", type=folder, default=None, help=BOARD_HELP)
     ver.add_argument("--no-record", action="store_true", help="do not add the outcome to leaderboard/verifications/")
     ver.set_defaults(func=_lb_verify)
-    b = lb_sub.add_parser("build", help="write leaderboard/README.md and index.html")
+    b = lb_sub.add_parser("build", help="write leaderboard/README.md, forest.svg and the generated page index.html")
     b.add_argument("--check", action="store_true", help="only check that the built board is up to date")
     b.add_argument("--board", type=folder, default=None, help=BOARD_HELP)
     b.add_argument(
