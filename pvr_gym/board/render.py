@@ -269,6 +269,7 @@ BOARD_TEMPLATE = string.Template(resources.files("pvr_gym.board").joinpath("boar
 
 def render_html(rows: list[dict], paper: dict, rankings: list[dict] | None = None, forest: str = "") -> str:
     """The sortable HTML board from :data:`BOARD_TEMPLATE`."""
+
     def cell(ci):
         if ci is None:
             return '<td data-v="-1">-</td>'
