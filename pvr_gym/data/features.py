@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_path
+from ..env.frames import encode_images
 from ..hashing import content_key
 from .demos import DemoSet
 
@@ -154,12 +155,12 @@ def _write_cache(tmp: Path, demos, encoder, tokens: bool, batch: int, say) -> di
         for b in range(0, len(frames), batch):
             t0 = time.perf_counter()
             inputs = step_clips(frames, clip, slice(b, b + batch)) if clip > 1 else frames[b : b + batch]
-            out = encoder(inputs, tokens=tokens)
+            feats = encode_images(encoder, inputs, tokens)  # the envs' own call; tokens stored as cells
             encode_s += time.perf_counter() - t0
-            n = len(out.global_)
-            g[pos : pos + n] = out.global_.cpu().numpy()
+            n = len(feats["pvr"])
+            g[pos : pos + n] = feats["pvr"]
             if t is not None:
-                t[pos : pos + n] = out.tokens.cpu().numpy()
+                t[pos : pos + n] = feats["tokens"]
             pos += n
         say(f"episode {i + 1}/{len(demos)}: {pos} frames")
     elapsed = time.perf_counter() - start

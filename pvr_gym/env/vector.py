@@ -33,7 +33,7 @@ from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from pvr_gym.env.config import PVREnvConfig
-from pvr_gym.env.frames import FrameEncoder, encode_images
+from pvr_gym.env.frames import FrameEncoder
 from pvr_gym.env.observation import ObservationBuilder
 from pvr_gym.envs.pixel_env import make_pixel_env
 
@@ -53,37 +53,6 @@ class FeaturePipeline(FrameEncoder):
     @property
     def t(self) -> np.ndarray:
         return self.stream.t
-
-    def features_same_step(
-        self, pixel_obs: dict[str, np.ndarray], final_pixels: dict[str, np.ndarray], done: np.ndarray
-    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-        """SameStep autoreset, where ``done`` sub-envs return their reset frame and keep the final one
-        aside: ``(step features, reset features)``. The step features are each env's real next
-        observation (the final frame where done); the reset features start the done envs' new episode
-        (a refilled window for a video PVR). ``final_pixels`` holds the done rows only."""
-        idx = np.flatnonzero(done)
-        if self.frames is None:
-            feats = self.features(pixel_obs)
-            final = encode_images(self.encoder, final_pixels["image"], self.cfg.tokens, self.cfg.token_layout)
-            step = {k: v.copy() for k, v in feats.items()}
-            for key, value in final.items():
-                step[key][idx] = value
-        else:
-            images = pixel_obs["image"].copy()
-            images[idx] = final_pixels["image"]
-            self.frames.push(images)  # the final frame ends the done envs' windows
-            step = encode_images(self.encoder, self.frames.window(), self.cfg.tokens, self.cfg.token_layout)
-            self.frames.reset(pixel_obs["image"], done)
-            fresh = encode_images(self.encoder, self.frames.window()[idx], self.cfg.tokens, self.cfg.token_layout)
-            feats = {k: v.copy() for k, v in step.items()}
-            for key, value in fresh.items():
-                feats[key][idx] = value
-        for key, value in pixel_obs.items():
-            if key != "image":
-                feats[key] = np.array(value, copy=True)
-                step[key] = np.array(value, copy=True)
-                step[key][idx] = final_pixels[key]
-        return step, feats
 
     def observe(self, feats: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return self.stream.observe(feats)
