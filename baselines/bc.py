@@ -28,8 +28,8 @@ import torch
 
 from pvr_gym.atomic import atomic_write_text
 from pvr_gym.encoders.base import check_token_layout
-from pvr_gym.env.config import TEMPORAL_MODES, ObservationFields, PVREnvConfig
-from pvr_gym.env.observation import ObservationBuilder
+from pvr_gym.pvr_env.config import TEMPORAL_MODES, ObservationFields, PVREnvConfig
+from pvr_gym.pvr_env.observation import ObservationBuilder
 
 from .heads import get_head, needs_tokens
 from .learner import OptimisationFields
@@ -41,7 +41,7 @@ TOKENS_IN_RAM_BYTES = 2 << 30  # above this, training reads tokens from the memo
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig(ObservationFields, OptimisationFields):
-    """BC settings: the observation's time inputs (:class:`~pvr_gym.env.config.ObservationFields`, which must
+    """BC settings: the observation's time inputs (:class:`~pvr_gym.pvr_env.config.ObservationFields`, which must
     match the evaluation env), the optimisation (:class:`~pvr_gym.baselines.learner.OptimisationFields`) and:
 
     Attributes:
@@ -96,7 +96,7 @@ class TrainConfig(ObservationFields, OptimisationFields):
 
 
 def observation_builder(cfg: TrainConfig, global_dim: int, token_shape: tuple[int, int] | None = None):
-    """The :class:`~pvr_gym.env.observation.ObservationBuilder` the evaluation env uses for ``cfg``."""
+    """The :class:`~pvr_gym.pvr_env.observation.ObservationBuilder` the evaluation env uses for ``cfg``."""
     env_cfg = cfg.env_config()
     if not needs_tokens(cfg.head):
         token_shape = None

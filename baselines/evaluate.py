@@ -22,7 +22,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.pvr_env.config import PVREnvConfig
 
 POLICY_BATCH = 4  # rows per policy call; the suites' num_envs, so their records are unchanged by padding
 
@@ -94,7 +94,7 @@ def evaluate(
     :class:`~pvr_gym.baselines.transformer.ChunkingAgent` built for ``num_envs`` envs; stateful agents
     get ``reset(mask)`` whenever sub-envs start a new episode).
 
-    ``env`` is the env's :class:`~pvr_gym.env.config.PVREnvConfig` (or its ``gym.make`` options as a
+    ``env`` is the env's :class:`~pvr_gym.pvr_env.config.PVREnvConfig` (or its ``gym.make`` options as a
     dict: task, pvr, temporal, tokens, horizon, perturbation, ...); episodes end at the first success.
     ``on_records`` receives each finished episode's record as soon as it ends (so a caller can log it).
 
@@ -103,12 +103,12 @@ def evaluate(
     size), or none recorded, is warned about before any episode runs.
 
     ``overlap`` splits the sub-envs into two groups that alternate (one renders while the other is
-    encoded; see :mod:`pvr_gym.env.overlap`); ``None`` chooses it when the encoder is off the CPU and the
+    encoded; see :mod:`pvr_gym.pvr_env.overlap`); ``None`` chooses it when the encoder is off the CPU and the
     policy is stateless. Results are deterministic for the same seeds, ``num_envs`` and ``overlap``.
     """
-    from pvr_gym.env.encoder_cache import encoder_for
-    from pvr_gym.env.overlap import group_sizes, should_overlap
-    from pvr_gym.env.vector import PVRVectorEnv
+    from pvr_gym.pvr_env.encoder_cache import encoder_for
+    from pvr_gym.pvr_env.overlap import group_sizes, should_overlap
+    from pvr_gym.pvr_env.vector import PVRVectorEnv
 
     base = env if isinstance(env, PVREnvConfig) else PVREnvConfig.from_kwargs(**env)
     cfg = base.replace(terminate_on_success=True)

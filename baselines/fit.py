@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.pvr_env.config import PVREnvConfig
 
 from .bc import TrainConfig, UnsafePolicyError, load_policy, save_policy, scene_mismatch, train_bc
 from .curves import VAL_EVERY, write_curves

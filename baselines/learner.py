@@ -4,7 +4,7 @@ BC (``"bc"``, :class:`~pvr_gym.baselines.TrainConfig`) and the causal transforme
 :class:`~pvr_gym.baselines.transformer.CTConfig`) implement :class:`Learner`; a config names its learner
 (``cfg.learner``), so :func:`~pvr_gym.baselines.pipeline.train_and_evaluate` never switches on a type.
 Both configs take their optimisation settings from :class:`OptimisationFields` and their observation's
-time inputs from :class:`~pvr_gym.env.config.ObservationFields`, each declared once.
+time inputs from :class:`~pvr_gym.pvr_env.config.ObservationFields`, each declared once.
 
 Examples:
     >>> from pvr_gym.baselines.learner import get_learner, learner_names
@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
-from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.pvr_env.config import PVREnvConfig
 
 OnBatch = Callable[[int, float], None]
 Source = tuple[Any, Any, int]  # (demos, feature cache, the task's horizon)

@@ -23,7 +23,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.pvr_env.config import PVREnvConfig
 
 from .evaluate import EpisodeRecord
 from .learner import learner_for

@@ -33,7 +33,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from pvr_gym.atomic import atomic_path, atomic_write_text
-from pvr_gym.env.config import ObservationFields, PVREnvConfig
+from pvr_gym.pvr_env.config import ObservationFields, PVREnvConfig
 
 from .bc import POLICY_FILE, TrainConfig, episode_observations, split_episodes
 from .learner import OptimisationFields

@@ -17,7 +17,7 @@ from .envs.rendering import select_gl_backend  # noqa: E402
 
 select_gl_backend()  # before anything imports mujoco's GL module
 
-from .env.registration import env_id, list_envs, parse_env_id, register_envs  # noqa: E402
+from .pvr_env.registration import env_id, list_envs, parse_env_id, register_envs  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -25,8 +25,8 @@ register_envs()
 
 
 def make_sb3_vec_env(env_id_: str, num_envs: int = 1, seed: int | None = None, **kwargs):
-    """A stable-baselines3 ``VecEnv`` over the batched pipeline (see :class:`pvr_gym.env.vector.PVRSB3VecEnv`)."""
-    from .env.sb3 import make_sb3_vec_env as _make
+    """A stable-baselines3 ``VecEnv`` over the batched pipeline (see :class:`pvr_gym.pvr_env.vector.PVRSB3VecEnv`)."""
+    from .pvr_env.sb3 import make_sb3_vec_env as _make
 
     return _make(env_id_, num_envs=num_envs, seed=seed, **kwargs)
 

@@ -5,7 +5,7 @@ All rows run the same policy on the same starts. ``batched`` resets all sub-envs
 the slowest episode of each batch; ``busy`` starts the next start in a sub-env as soon as its episode
 ends, but keeps simulating, rendering and encoding sub-envs with nothing left while the last episodes
 run; ``parked`` (the evaluator as it is) stops those; ``overlap`` is ``parked`` with the sub-envs in two
-groups that alternate (one renders while the other is encoded: :mod:`pvr_gym.env.overlap`, on by default
+groups that alternate (one renders while the other is encoded: :mod:`pvr_gym.pvr_env.overlap`, on by default
 only off the CPU). Prints a table with the wall time and the
 machine-wide CPU seconds each row used; the last column says whether a row's records (success and
 steps per start) equal the first row's.
@@ -39,7 +39,7 @@ def cpu_seconds() -> tuple[float, float]:
 
 
 def batched(policy, cfg, seeds, n):
-    from pvr_gym.env.vector import PVRVectorEnv
+    from pvr_gym.pvr_env.vector import PVRVectorEnv
 
     vec = PVRVectorEnv(cfg, n)
     records = {}
@@ -65,7 +65,7 @@ def batched(policy, cfg, seeds, n):
 
 def busy(policy, cfg, seeds, n, park: bool, overlap: bool = False):
     from pvr_gym.baselines import evaluate
-    from pvr_gym.env.vector import PVRVectorEnv
+    from pvr_gym.pvr_env.vector import PVRVectorEnv
 
     original = PVRVectorEnv.park
     if not park:

@@ -64,7 +64,7 @@ MUTANTS = [
     ),
     Mutant(
         "partial-reset-unmasked",
-        "pvr_gym/env/vector.py",
+        "pvr_gym/pvr_env/vector.py",
         "self.pipeline.reset(feats, mask)",
         "self.pipeline.reset(feats, None)",
         (f"{CORE}::test_te_after_staggered_partial_resets_is_the_formula_of_each_rows_own_step",),
@@ -72,7 +72,7 @@ MUTANTS = [
     ),
     Mutant(
         "same-step-reset-unmasked",
-        "pvr_gym/env/vector.py",
+        "pvr_gym/pvr_env/vector.py",
         "self.pipeline.reset(feats, done)",
         "self.pipeline.reset(feats, None)",
         ("tests/test_vector.py::test_same_step_autoreset_restarts_only_the_finished_sub_env",),
@@ -80,7 +80,7 @@ MUTANTS = [
     ),
     Mutant(
         "stream-reset-ignores-mask",
-        "pvr_gym/env/observation.py",
+        "pvr_gym/pvr_env/observation.py",
         "self.t[mask] = 0",
         "self.t[:] = 0",
         (f"{CORE}::test_te_after_staggered_partial_resets_is_the_formula_of_each_rows_own_step",),
@@ -88,7 +88,7 @@ MUTANTS = [
     ),
     Mutant(
         "te-clock-reset-every-step",
-        "pvr_gym/env/observation.py",
+        "pvr_gym/pvr_env/observation.py",
         "self.t[mask] += 1",
         "self.t[mask] = 1",
         (f"{CORE}::test_te_after_staggered_partial_resets_is_the_formula_of_each_rows_own_step",),
@@ -96,7 +96,7 @@ MUTANTS = [
     ),
     Mutant(
         "te-two-pi",
-        "pvr_gym/env/temporal.py",
+        "pvr_gym/pvr_env/temporal.py",
         "freq = (2.0**k) * np.pi / scale",
         "freq = (2.0**k) * 2 * np.pi / scale",
         (
@@ -107,7 +107,7 @@ MUTANTS = [
     ),
     Mutant(
         "flare-reset-unmasked",
-        "pvr_gym/env/history.py",
+        "pvr_gym/pvr_env/history.py",
         "self._buf[mask] = features[mask][:, None]",
         "self._buf[:] = features[:, None]",
         (f"{CORE}::test_flare_after_staggered_partial_resets_is_each_rows_own_window",),

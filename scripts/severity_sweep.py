@@ -41,8 +41,8 @@ def feature_shift(policy, env_cfg, factor: str, level: str, seeds: list[int]) ->
     """Feature and first-action shift of ``factor`` at ``level`` on the first frames of ``seeds``."""
     import torch
 
-    from pvr_gym.env.factory import encoder_for
-    from pvr_gym.env.observation import ObservationBuilder
+    from pvr_gym.pvr_env.factory import encoder_for
+    from pvr_gym.pvr_env.observation import ObservationBuilder
 
     encoder = encoder_for(env_cfg)
     clean, proprio = _first_frames(env_cfg, seeds)
@@ -67,7 +67,7 @@ def feature_shift(policy, env_cfg, factor: str, level: str, seeds: list[int]) ->
 
 def main() -> None:
     from pvr_gym.baselines import evaluate, load_policy
-    from pvr_gym.env.config import PVREnvConfig
+    from pvr_gym.pvr_env.config import PVREnvConfig
     from pvr_gym.seeds import DEV_SEED_BASE
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

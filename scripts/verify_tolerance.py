@@ -20,7 +20,7 @@ def main() -> None:
     from pvr_gym.bench import get_suite
     from pvr_gym.bench.jobs import _policy_dir, all_records
     from pvr_gym.bench.reference import compare
-    from pvr_gym.env.config import PVREnvConfig
+    from pvr_gym.pvr_env.config import PVREnvConfig
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder")

@@ -51,9 +51,9 @@ def test_vector_env_with_a_cuda_encoder_equals_the_single_env():
 
 def test_evaluation_overlaps_on_cuda_and_keeps_the_seed_order():
     from pvr_gym.baselines import evaluate
-    from pvr_gym.env.config import PVREnvConfig
-    from pvr_gym.env.factory import encoder_for
-    from pvr_gym.env.overlap import should_overlap
+    from pvr_gym.pvr_env.config import PVREnvConfig
+    from pvr_gym.pvr_env.factory import encoder_for
+    from pvr_gym.pvr_env.overlap import should_overlap
 
     cfg = PVREnvConfig.from_kwargs(**OPTS, device="cuda")
     assert should_overlap(encoder_for(cfg), 4)

@@ -68,7 +68,7 @@ def test_render_mode_is_accepted_and_validated():
     assert quiet.render() is None
     quiet.close()
     with pytest.raises(ValueError, match="render_mode 'human'.*'rgb_array', None"):
-        pvr_gym.env.factory.make_pvr_env(task="DrawerOpen", render_mode="human")
+        pvr_gym.pvr_env.factory.make_pvr_env(task="DrawerOpen", render_mode="human")
 
 
 def test_infos_are_fresh_objects_every_call():

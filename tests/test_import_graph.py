@@ -82,7 +82,10 @@ def test_the_cycle_finder_finds_a_planted_circle():
 
 def test_the_package_has_no_import_circle():
     graph = import_graph()
-    assert "pvr_gym.env.observation" in graph and "pvr_gym.env.encoder_cache" in graph["pvr_gym.env.observation"]
+    assert (
+        "pvr_gym.pvr_env.observation" in graph
+        and "pvr_gym.pvr_env.encoder_cache" in graph["pvr_gym.pvr_env.observation"]
+    )
     found = cycles(graph)
     assert not found, "import circles: " + "; ".join(
         " <-> ".join(c) + " (" + ", ".join(f"{a} -> {sorted(graph[a] & set(c))}" for a in c) + ")" for c in found

@@ -1,8 +1,8 @@
 """The package is layered, and no import runs back up a layer (lazy imports inside functions included).
 
-    utilities (atomic, files, seeds, perf.omp, lockfile) -> envs -> defaults, encoders -> env and the
-    package root (``import pvr_gym`` registers the ids) -> data, baselines, perf, demo -> bench, analysis
-    -> board -> cli
+    utilities (atomic, files, seeds, perf.omp, lockfile) -> envs (the pixel MetaWorld envs) -> defaults,
+    encoders -> pvr_env (the PVR envs over them) -> the package root (``import pvr_gym`` registers the ids)
+    -> data, baselines, perf, demo -> bench, analysis -> board -> cli
 
 A module may import its own layer and any layer below; an import of a higher layer fails here, naming
 both modules.
@@ -17,7 +17,8 @@ LAYERS: list[tuple[str, ...]] = [
     ("pvr_gym.atomic", "pvr_gym.files", "pvr_gym.hashing", "pvr_gym.seeds", "pvr_gym.perf.omp", "pvr_gym.lockfile"),
     ("pvr_gym.envs",),
     ("pvr_gym.defaults", "pvr_gym.encoders"),
-    ("pvr_gym.env", "pvr_gym"),
+    ("pvr_gym.pvr_env",),
+    ("pvr_gym",),
     ("pvr_gym.data", "pvr_gym.baselines", "pvr_gym.perf", "pvr_gym.demo"),
     ("pvr_gym.bench", "pvr_gym.analysis"),
     ("pvr_gym.board",),
@@ -58,11 +59,17 @@ def test_the_package_root_holds_only_the_entry_points():
     assert len(modules) <= 8, f"pvr_gym/ holds {len(modules)} modules besides __init__: {modules}"
 
 
-@pytest.mark.parametrize(
-    ("module", "target"),
-    [("pvr_gym.bench.jobs", "pvr_gym.board.files"), ("pvr_gym.encoders.weights", "pvr_gym.env.config")],
-)
-def test_an_added_upward_import_fails(module, target):
+def _planted_pairs() -> list[tuple[str, str]]:
+    """For each layer but the top: one of its modules and one module of the layer above."""
+    graph = import_graph()
+    by_layer: dict[int, list[str]] = {}
+    for module in sorted(graph):
+        by_layer.setdefault(layer_of(module), []).append(module)
+    return [(by_layer[i][0], by_layer[i + 1][0]) for i in range(len(LAYERS) - 1)]
+
+
+@pytest.mark.parametrize(("module", "target"), _planted_pairs())
+def test_an_added_upward_import_fails_in_every_layer(module, target):
     graph = import_graph()
     graph[module] = graph[module] | {target}
     assert any(f"{module} (layer" in line and target in line for line in upward_imports(graph))

@@ -509,7 +509,7 @@ def test_causal_transformer_learns_and_executes_chunks():
 def test_causal_transformer_builds_each_tasks_progress_with_its_own_horizon():
     """Multitask training: a 125-step task's progress input is t / 125, as its env gives it, not t / 175."""
     from pvr_gym.baselines.transformer import _Windows
-    from pvr_gym.env.observation import ObservationBuilder
+    from pvr_gym.pvr_env.observation import ObservationBuilder
 
     short, long_ = _fake_data(n_eps=2, T=20, seed=1), _fake_data(n_eps=2, T=20, seed=2)
     cfg = CTConfig(temporal="none", progress=True, val_fraction=0.0, context=4, chunk=3)
@@ -760,7 +760,7 @@ def test_policy_files_never_run_code(tmp_path):
 
 def test_scene_mismatch_names_each_field():
     from pvr_gym.baselines.bc import scene_mismatch
-    from pvr_gym.env.config import PVREnvConfig
+    from pvr_gym.pvr_env.config import PVREnvConfig
 
     trained = PVREnvConfig(render_profile="fast", camera="corner4", image_size=224)
     meta = {"env": trained.to_dict()}
@@ -784,7 +784,7 @@ def test_evaluate_warns_when_given_the_policys_metadata_and_another_scene(monkey
     import importlib
 
     ev = importlib.import_module("pvr_gym.baselines.evaluate")
-    from pvr_gym.env.config import PVREnvConfig
+    from pvr_gym.pvr_env.config import PVREnvConfig
 
     trained = PVREnvConfig(render_profile="fast", camera="corner4", image_size=224)
 
@@ -794,7 +794,7 @@ def test_evaluate_warns_when_given_the_policys_metadata_and_another_scene(monkey
     def stop(*a, **k):
         raise Stop
 
-    monkeypatch.setattr("pvr_gym.env.encoder_cache.encoder_for", stop)
+    monkeypatch.setattr("pvr_gym.pvr_env.encoder_cache.encoder_for", stop)
     with pytest.warns(UserWarning, match="another scene than the policy's: camera: trained on 'corner4'"):
         with pytest.raises(Stop):
             ev.evaluate(object(), trained.replace(camera="corner3"), [0], meta={"env": trained.to_dict()})

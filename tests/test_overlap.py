@@ -8,9 +8,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from pvr_gym.env.config import PVREnvConfig
-from pvr_gym.env.overlap import SimulatedEncoder, closed_loop_rate, group_sizes, should_overlap
-from pvr_gym.env.vector import PVRVectorEnv
+from pvr_gym.pvr_env.config import PVREnvConfig
+from pvr_gym.pvr_env.overlap import SimulatedEncoder, closed_loop_rate, group_sizes, should_overlap
+from pvr_gym.pvr_env.vector import PVRVectorEnv
 
 from conftest import FAST
 
@@ -120,7 +120,7 @@ def test_closed_loop_rate_counts_sub_env_steps(encoder):
 
 
 def test_render_devices_spread_workers_over_egl_devices_or_say_why_not(monkeypatch):
-    from pvr_gym.env.vector import render_devices_for
+    from pvr_gym.pvr_env.vector import render_devices_for
 
     monkeypatch.setenv("MUJOCO_GL", "egl")
     monkeypatch.delenv("MUJOCO_EGL_DEVICE_ID", raising=False)

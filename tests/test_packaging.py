@@ -57,7 +57,7 @@ def test_wheel_ships_what_the_cli_reads_and_py_typed(installed_wheel):
         "pvr_gym/requirements/cpu.lock",  # so an installed wheel can say whether it matches the lock
         "pvr_gym/requirements/gpu.lock",
     } <= names
-    assert {"pvr_gym/envs/pixel_env.py", "pvr_gym/baselines/bc.py", "pvr_gym/env/observation.py"} <= names
+    assert {"pvr_gym/envs/pixel_env.py", "pvr_gym/baselines/bc.py", "pvr_gym/pvr_env/observation.py"} <= names
     assert not any(n.startswith(("envs/", "baselines/", "leaderboard/", "tests/")) for n in names)
 
 

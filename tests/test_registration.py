@@ -92,8 +92,8 @@ def test_bad_options_fail_at_once_with_choices(kwargs, exc, match):
 def test_the_one_wrapper_over_a_pixel_env_of_your_own_is_the_registered_env():
     """``PVRObservation`` over a bare pixel env (what the docs show for an env of your own) gives exactly
     the ``PVR-*`` env's observations: one frames -> features step."""
-    from pvr_gym.env.observation import PVRObservation
     from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
+    from pvr_gym.pvr_env.observation import PVRObservation
 
     env = gym.make("PVR-DrawerOpen-v0", tokens=True, **FAST)
     cfg = env.get_wrapper_attr("cfg")

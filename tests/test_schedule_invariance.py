@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from pvr_gym.baselines import POLICY_BATCH, evaluate, predict_rows
-from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.pvr_env.config import PVREnvConfig
 
 from conftest import FAST
 

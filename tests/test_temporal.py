@@ -6,10 +6,10 @@ import warnings
 import numpy as np
 import pytest
 
-from pvr_gym.env.config import PVREnvConfig
-from pvr_gym.env.history import FeatureHistory
-from pvr_gym.env.observation import ObservationBuilder
-from pvr_gym.env.temporal import progress, temporal_encoding
+from pvr_gym.pvr_env.config import PVREnvConfig
+from pvr_gym.pvr_env.history import FeatureHistory
+from pvr_gym.pvr_env.observation import ObservationBuilder
+from pvr_gym.pvr_env.temporal import progress, temporal_encoding
 
 
 def _episode(steps: int = 5, dim: int = 1, **cfg) -> dict[str, np.ndarray]:
@@ -62,7 +62,7 @@ def test_degenerate_cases():
 
 
 def temporal_encoding_check(num_frequencies=8, scale=4.0, mode="paper"):
-    from pvr_gym.env.temporal import check_te_params
+    from pvr_gym.pvr_env.temporal import check_te_params
 
     check_te_params(num_frequencies, scale, mode)
 

@@ -99,7 +99,7 @@ def test_wrapper_feeds_the_last_t_frames(tiny_video_pvr):
 
     env = gym.make("PVR-DrawerOpen-v0", pvr=tiny_video_pvr.name, **FAST)
     pixel = MetaWorldPixelEnv("DrawerOpen", **FAST)
-    from pvr_gym.env.encoder_cache import _cached_encoder
+    from pvr_gym.pvr_env.encoder_cache import _cached_encoder
 
     encoder = _cached_encoder(tiny_video_pvr.name, "cpu", "fp32", None, False)
     obs, _ = env.reset(seed=0)
@@ -192,8 +192,8 @@ def test_feature_cache_holds_each_steps_clip_as_the_env_builds_it(tiny_video_pvr
 
 def test_partial_reset_restarts_only_the_masked_windows(tiny_video_pvr):
     """The keep-busy evaluator resets finished sub-envs alone: the others' clips must not change."""
-    from pvr_gym.env.config import PVREnvConfig
-    from pvr_gym.env.vector import PVRVectorEnv
+    from pvr_gym.pvr_env.config import PVREnvConfig
+    from pvr_gym.pvr_env.vector import PVRVectorEnv
 
     cfg = PVREnvConfig.from_kwargs(task="DrawerOpen", pvr=tiny_video_pvr.name, **VIDEO_ENV)
     vec = PVRVectorEnv(cfg, 2)
@@ -221,7 +221,7 @@ def test_sb3_vec_env_runs_video_pvrs_with_terminal_clips(tiny_video_pvr):
     """SameStep autoreset: the terminal observation ends the old clip, the returned one starts a new clip."""
     from stable_baselines3.common.vec_env import VecEnv
 
-    from pvr_gym.env.sb3 import make_sb3_vec_env
+    from pvr_gym.pvr_env.sb3 import make_sb3_vec_env
 
     opts = dict(**VIDEO_ENV, horizon=3, pvr=tiny_video_pvr.name)
     venv = make_sb3_vec_env("PVR-DrawerOpen-v0", num_envs=2, seed=0, **opts)

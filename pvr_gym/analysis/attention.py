@@ -49,8 +49,8 @@ def attended_episode(
     saw). Actions come from the evaluator's fixed-size batch (``predict_rows``), so the episode is the
     one evaluation scores. Returns whether it succeeded."""
     from pvr_gym.baselines.evaluate import predict_rows
-    from pvr_gym.env.factory import encoder_for, wrap_features
     from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
+    from pvr_gym.pvr_env.factory import encoder_for, wrap_features
 
     extractor = afa_extractor(policy)
     if extractor is None:

@@ -128,7 +128,7 @@ def measure_episode(policy, env_cfg, episode_seed: int) -> dict:
     """Roll ``policy`` out for one episode of ``env_cfg`` and measure every step's attention against the
     segmentation of the frame it saw. Returns per-step ``mass`` / ``entropy`` ``[T, heads]``, group masses,
     ``uniform`` ``[T]`` and ``success``."""
-    from pvr_gym.env.factory import encoder_for
+    from pvr_gym.pvr_env.factory import encoder_for
 
     from .attention import attended_episode
 

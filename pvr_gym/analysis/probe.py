@@ -84,7 +84,7 @@ def probe_scores(
     if not 1 <= held_out < n:
         raise ValueError(f"held_out must be in 1..{n - 1}, got {held_out}")
     if te is None:
-        from pvr_gym.env.temporal import temporal_encoding
+        from pvr_gym.pvr_env.temporal import temporal_encoding
 
         te = temporal_encoding
     train_idx, test_idx = range(n - held_out), range(n - held_out, n)

@@ -63,7 +63,7 @@ def _throughput(args: argparse.Namespace) -> None:
 
 
 def _demo(args: argparse.Namespace) -> None:
-    from pvr_gym.env.registration import list_envs
+    from pvr_gym.pvr_env.registration import list_envs
 
     from ..demo import expert_rollouts, format_reports
 

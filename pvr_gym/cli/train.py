@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pvr_gym.env.config import TEMPORAL_MODES
+from pvr_gym.pvr_env.config import TEMPORAL_MODES
 
 from ._common import NUM_ENVS, SEED, add_demo_args, add_encoder_args, bounded, demo_set, folder, say
 from .config_flags import (
@@ -173,14 +173,14 @@ def _learner_name(cls: type) -> str:
 def register(sub) -> None:
     """Add ``train`` to the ``pvr-gym`` subparsers: its training options are generated from
     :class:`~pvr_gym.baselines.TrainConfig` and ``CTConfig`` (every field a flag), its head options from
-    the heads' constructors, its evaluation-scene options from :class:`~pvr_gym.env.config.PVREnvConfig`."""
+    the heads' constructors, its evaluation-scene options from :class:`~pvr_gym.pvr_env.config.PVREnvConfig`."""
     from ..baselines import HEADS
     from ..baselines.bc import LOSSES, TrainConfig
     from ..baselines.transformer import CTConfig
     from ..encoders.base import TOKEN_LAYOUTS
-    from ..env.config import PVREnvConfig
-    from ..env.temporal import TE_MODES
     from ..envs.perturbations import MODES, SPLITS, VALID_LEVELS
+    from ..pvr_env.config import PVREnvConfig
+    from ..pvr_env.temporal import TE_MODES
 
     tr = sub.add_parser(
         "train",

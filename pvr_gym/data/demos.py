@@ -290,7 +290,7 @@ class _ParallelAttempts:
     def __init__(self, workers: int, task: str, pixel_kwargs: dict[str, Any], folder: Path, stop: str):
         import multiprocessing
 
-        from pvr_gym.env.vector import default_context, workers_without_main
+        from pvr_gym.pvr_env.vector import default_context, workers_without_main
 
         self.workers, self.folder, self.stop = workers, folder, stop
         self.pending: collections.deque = collections.deque()  # (seed, result), in seed order

@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 
 from ..atomic import atomic_path
-from ..env.frames import encode_images
 from ..hashing import content_key
+from ..pvr_env.frames import encode_images
 from .demos import DemoSet
 
 CACHE_VERSION = 1

@@ -7,7 +7,7 @@ observations are what an env gives a policy, in one of two forms:
   learning from frames with your own encoder;
 * **features** (``pvr="efficientnet-lite2"``, ``temporal="te"``, ...): the ``PVR-<Task>[-TE]-v0``
   env's observation (``proprio``, ``pvr``, ``te``, ...), built by the same
-  :class:`~pvr_gym.env.observation.ObservationBuilder` the env and BC use, from the verified feature cache.
+  :class:`~pvr_gym.pvr_env.observation.ObservationBuilder` the env and BC use, from the verified feature cache.
 
 Rewards, terminations and truncations are the env's: each episode's actions are replayed from its
 seed without rendering (:meth:`~pvr_gym.envs.pixel_env.MetaWorldPixelEnv.replay`), and the replayed
@@ -35,7 +35,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.pvr_env.config import PVREnvConfig
 
 from .demos import DemoSet, package_versions
 
@@ -54,7 +54,7 @@ def dataset_env_problems(metadata: dict[str, Any]) -> list[str]:
     may carry no wrappers and no vector entry point of its own."""
     import json
 
-    from pvr_gym.env.registration import register_envs
+    from pvr_gym.pvr_env.registration import register_envs
 
     raw = metadata.get("env_spec")
     if raw is None:
@@ -128,7 +128,7 @@ def env_spec_for(
 ) -> gym.envs.registration.EnvSpec:
     """The env the dataset's observations are from: the pixel env (``pvr=None``) or the registered
     ``PVR-<Task>[...]-v0`` env with the demos' camera, size, horizon and render profile."""
-    from pvr_gym.env.registration import env_id, register_envs
+    from pvr_gym.pvr_env.registration import env_id, register_envs
 
     task = demos.config["task"]
     if pvr is None:
@@ -157,7 +157,7 @@ def _observation_space_and_episodes(
             return {"image": ep["frames"], "proprio": np.asarray(ep["proprio"], np.float32)}
 
         return pixel_space, pixels
-    from pvr_gym.env.observation import ObservationBuilder
+    from pvr_gym.pvr_env.observation import ObservationBuilder
 
     from .. import encoders
     from .features import extract_features
@@ -193,7 +193,7 @@ def export_minari(
     ``~/.minari/datasets``) and return it (a ``minari.MinariDataset``). See the module docstring.
 
     ``author``, ``author_email`` and ``code_permalink`` go into the dataset's metadata (Minari warns
-    when the last two are missing). ``options`` are further :class:`~pvr_gym.env.config.PVREnvConfig` fields
+    when the last two are missing). ``options`` are further :class:`~pvr_gym.pvr_env.config.PVREnvConfig` fields
     of the features env (``tokens=True``, ``te_frequencies``, ...). An existing dataset of that id is not overwritten
     (Minari refuses; delete it with ``minari delete <id>``).
     """

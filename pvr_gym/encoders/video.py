@@ -1,7 +1,7 @@
 """The paper's video PVRs (its Table 1): TimeSformer (8 frames), VideoMAE (16), ViViT (32).
 
 Built with Hugging Face ``transformers`` (``pip install 'pvr-gym[video]'``). The encoder takes a clip
-``[B, T, H, W, 3]`` uint8; the envs' frame encoder (``pvr_gym.env.frames.FrameEncoder``) keeps each
+``[B, T, H, W, 3]`` uint8; the envs' frame encoder (``pvr_gym.pvr_env.frames.FrameEncoder``) keeps each
 env's last T frames (the first frame repeated after a reset), so ``gym.make("PVR-BinPicking-TE-v0", pvr="videomae-b16")`` just works.
 """
 

@@ -4,7 +4,7 @@ Rows: physics only; one pixel env (render); the render workers alone (R, frames/
 sub-env in its own process); the encoder alone (E, batched img/s); the naive loop (one env,
 one encoder call per step, as most research code does); and the batched vector pipeline.
 the batched vector pipeline (render every sub-env, then encode); and the overlapped pipeline (two
-groups of sub-envs alternate, one renders while the other is encoded: :mod:`pvr_gym.env.overlap`).
+groups of sub-envs alternate, one renders while the other is encoded: :mod:`pvr_gym.pvr_env.overlap`).
 Where rendering and encoding share the CPU the ceiling is 1 / (1/R + 1/E); where the encoder runs off
 the CPU (a GPU, or ``simulate_encoder_ms``) it is min(R, E), which only the overlapped pipeline can
 approach. The target is >= 80% of the ceiling.
@@ -24,7 +24,7 @@ from collections.abc import Callable
 import numpy as np
 
 from pvr_gym.defaults import DEFAULT_PVR, DEFAULT_RENDER_PROFILE
-from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.pvr_env.config import PVREnvConfig
 
 
 @dataclasses.dataclass
@@ -113,7 +113,7 @@ def measure(
 ) -> list[Row]:
     """Measure every row of the throughput table in this process, one after another.
 
-    ``simulate_encoder_ms`` replaces the encoder by a :class:`~pvr_gym.env.overlap.SimulatedEncoder` that
+    ``simulate_encoder_ms`` replaces the encoder by a :class:`~pvr_gym.pvr_env.overlap.SimulatedEncoder` that
     sleeps that many ms per batch of ``num_envs`` frames (no CPU, like an accelerator), so the
     overlapped pipeline can be measured on a CPU machine. ``rows_wanted`` picks the rows.
     ``runtime`` (``auto``, ``torch``, ``onnx``) is the encoder's backbone runtime; None measures the
@@ -121,10 +121,10 @@ def measure(
     """
     from gymnasium.vector import AsyncVectorEnv
 
-    from pvr_gym.env.factory import encoder_for, wrap_features
-    from pvr_gym.env.overlap import SimulatedEncoder, closed_loop_rate, group_sizes
-    from pvr_gym.env.vector import PVRVectorEnv, default_context
     from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
+    from pvr_gym.pvr_env.factory import encoder_for, wrap_features
+    from pvr_gym.pvr_env.overlap import SimulatedEncoder, closed_loop_rate, group_sizes
+    from pvr_gym.pvr_env.vector import PVRVectorEnv, default_context
 
     rows_wanted = ROWS if rows_wanted is None else tuple(rows_wanted)
     unknown = set(rows_wanted) - set(ROWS)
@@ -215,7 +215,7 @@ def _encoder_rows(cfg, real, frames, num_envs: int, seconds: float, both: bool, 
     """The encoder-alone row(s): the pipeline's runtime, and with ``both`` the other runtime beside it
     (PyTorch eager vs ONNX Runtime, same frames, same batch, one run). Returns the pipeline encoder's img/s."""
     from pvr_gym import encoders
-    from pvr_gym.env.factory import encoder_for
+    from pvr_gym.pvr_env.factory import encoder_for
 
     spec = encoders.get_spec(cfg.pvr)
     onnx_applies = encoders.resolve_runtime("auto", "cnn", cfg.device, cfg.dtype, spec.frames) == "onnx"

@@ -1,7 +1,7 @@
 """The batched PVR pipeline as a stable-baselines3 ``VecEnv``.
 
 SB3 expects same-step autoreset with the last observation in ``infos[i]["terminal_observation"]``
-and ``infos[i]["TimeLimit.truncated"]``; this adapter runs :class:`~pvr_gym.env.vector.PVRVectorEnv`
+and ``infos[i]["TimeLimit.truncated"]``; this adapter runs :class:`~pvr_gym.pvr_env.vector.PVRVectorEnv`
 in ``SameStep`` mode and translates.
 
 Examples:
@@ -19,9 +19,9 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from pvr_gym.env.config import PVREnvConfig
-from pvr_gym.env.registration import parse_env_id
-from pvr_gym.env.vector import PVRVectorEnv
+from pvr_gym.pvr_env.config import PVREnvConfig
+from pvr_gym.pvr_env.registration import parse_env_id
+from pvr_gym.pvr_env.vector import PVRVectorEnv
 
 
 def _split_infos(info: dict[str, Any], num_envs: int) -> list[dict[str, Any]]:

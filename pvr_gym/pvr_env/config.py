@@ -12,15 +12,15 @@ from typing import Any
 import numpy as np
 
 from pvr_gym.defaults import DEFAULT_PVR
-from pvr_gym.env.history import DEFAULT_HISTORY, FeatureHistory
-from pvr_gym.env.temporal import (
+from pvr_gym.envs.rendering import DEFAULT_RENDER_PROFILE, RENDER_PROFILES
+from pvr_gym.envs.tasks import get_task
+from pvr_gym.pvr_env.history import DEFAULT_HISTORY, FeatureHistory
+from pvr_gym.pvr_env.temporal import (
     DEFAULT_TE_FREQUENCIES,
     DEFAULT_TE_MODE,
     DEFAULT_TE_SCALE,
     check_te_params,
 )
-from pvr_gym.envs.rendering import DEFAULT_RENDER_PROFILE, RENDER_PROFILES
-from pvr_gym.envs.tasks import get_task
 
 TEMPORAL_MODES = ("none", "te", "flare", "stack")
 RENDER_MODES = ("rgb_array", None)

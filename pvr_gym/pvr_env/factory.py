@@ -14,15 +14,15 @@ from typing import Any
 
 import gymnasium as gym
 
-from pvr_gym.env.config import PVREnvConfig
-from pvr_gym.env.encoder_cache import encoder_for
+from pvr_gym.pvr_env.config import PVREnvConfig
+from pvr_gym.pvr_env.encoder_cache import encoder_for
 
 __all__ = ["encoder_for", "make_pvr_env", "wrap_features"]
 
 
 def wrap_features(env: gym.Env, cfg: PVREnvConfig, encoder=None) -> gym.Env:
-    """Turn a pixel env into the PVR env ``cfg`` describes (one :class:`~pvr_gym.env.observation.PVRObservation`)."""
-    from pvr_gym.env.observation import PVRObservation
+    """Turn a pixel env into the PVR env ``cfg`` describes (one :class:`~pvr_gym.pvr_env.observation.PVRObservation`)."""
+    from pvr_gym.pvr_env.observation import PVRObservation
 
     return PVRObservation(env, cfg, encoder)
 
@@ -30,7 +30,7 @@ def wrap_features(env: gym.Env, cfg: PVREnvConfig, encoder=None) -> gym.Env:
 def make_pvr_env(**kwargs: Any) -> gym.Env:
     """Entry point of every ``PVR-*`` id: a pixel MetaWorld env whose observations are PVR features.
 
-    Keyword arguments are :class:`~pvr_gym.env.config.PVREnvConfig` fields (``render_mode`` included).
+    Keyword arguments are :class:`~pvr_gym.pvr_env.config.PVREnvConfig` fields (``render_mode`` included).
     """
     from pvr_gym.envs.pixel_env import MetaWorldPixelEnv
 

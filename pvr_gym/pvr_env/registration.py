@@ -73,8 +73,8 @@ def register_envs() -> None:
                     kwargs.update(perturbation=perturbation, split="eval")
                 gym.register(
                     id=id_,
-                    entry_point="pvr_gym.env.factory:make_pvr_env",
-                    vector_entry_point="pvr_gym.env.vector:make_pvr_vector_env",
+                    entry_point="pvr_gym.pvr_env.factory:make_pvr_env",
+                    vector_entry_point="pvr_gym.pvr_env.vector:make_pvr_vector_env",
                     kwargs=kwargs,
                 )
                 _REGISTERED.append(id_)

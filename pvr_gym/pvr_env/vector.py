@@ -32,15 +32,15 @@ from gymnasium import spaces
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode
 from gymnasium.vector.utils import batch_space
 
-from pvr_gym.env.config import PVREnvConfig
-from pvr_gym.env.frames import FrameEncoder
-from pvr_gym.env.observation import ObservationBuilder
 from pvr_gym.envs.pixel_env import make_pixel_env
+from pvr_gym.pvr_env.config import PVREnvConfig
+from pvr_gym.pvr_env.frames import FrameEncoder
+from pvr_gym.pvr_env.observation import ObservationBuilder
 
 
 class FeaturePipeline(FrameEncoder):
-    """Batched encoding for the vector envs: frames -> features (:class:`~pvr_gym.env.frames.FrameEncoder`),
-    then the shared :class:`~pvr_gym.env.observation.ObservationBuilder` (the single env's, with
+    """Batched encoding for the vector envs: frames -> features (:class:`~pvr_gym.pvr_env.frames.FrameEncoder`),
+    then the shared :class:`~pvr_gym.pvr_env.observation.ObservationBuilder` (the single env's, with
     ``num_envs`` streams)."""
 
     def __init__(self, cfg: PVREnvConfig, encoder, num_envs: int, pixel_space: spaces.Dict):
@@ -159,7 +159,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
         encoder=None,
         render_devices: str | list[int] | None = None,
     ):
-        from pvr_gym.env.encoder_cache import encoder_for
+        from pvr_gym.pvr_env.encoder_cache import encoder_for
 
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -235,7 +235,7 @@ class PVRVectorEnv(gym.vector.VectorEnv):
 
     def step_async(self, actions) -> None:
         """Send the actions to the render workers and return at once (they step and render while the
-        caller does something else, e.g. encodes another group: see :mod:`pvr_gym.env.overlap`)."""
+        caller does something else, e.g. encodes another group: see :mod:`pvr_gym.pvr_env.overlap`)."""
         self.pixel_envs.step_async(actions)
 
     def step_wait(self):

@@ -1,6 +1,6 @@
 """One shared frozen encoder per process and setting: what the env, the vector env and the evaluator use.
 
-Below both :mod:`pvr_gym.env.factory` and :mod:`pvr_gym.env.observation` (which each need it), so neither
+Below both :mod:`pvr_gym.pvr_env.factory` and :mod:`pvr_gym.pvr_env.observation` (which each need it), so neither
 imports the other for it.
 
 Examples:
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import functools
 
-from pvr_gym.env.config import PVREnvConfig
+from pvr_gym.pvr_env.config import PVREnvConfig
 
 
 @functools.lru_cache(maxsize=4)

@@ -3,7 +3,7 @@
 ``PVRVectorEnv.step`` renders every sub-env, then encodes every frame. With the encoder on an
 accelerator the render workers idle while it encodes and it idles while they render, so the rate is
 ``1 / (1/R + 1/E)`` (R: frames/s of the render workers, E: of the encoder). Two groups of sub-envs,
-each its own :class:`~pvr_gym.env.vector.PVRVectorEnv` sharing one encoder, alternate: group A's workers
+each its own :class:`~pvr_gym.pvr_env.vector.PVRVectorEnv` sharing one encoder, alternate: group A's workers
 step and render while the main process encodes group B's frames and runs the policy on them, then the
 other way round. That approaches ``min(R, E)``, and every sub-env still sees its own observation before
 its next action (a closed loop), so the observations are the single env's for the same seeds.

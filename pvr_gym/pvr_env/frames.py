@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from pvr_gym.encoders import PVREncoder, arrange_tokens
-from pvr_gym.env.history import FeatureHistory
+from pvr_gym.pvr_env.history import FeatureHistory
 
 
 def encode_images(

@@ -1,7 +1,7 @@
 """The one place a PVR observation is assembled: from features, the step since reset and the history.
 
-:class:`ObservationBuilder` is derived from a :class:`~pvr_gym.env.config.PVREnvConfig` and owns the
-observation space. The single env (:class:`~pvr_gym.env.observation.PVRObservation`), the batched vector env,
+:class:`ObservationBuilder` is derived from a :class:`~pvr_gym.pvr_env.config.PVREnvConfig` and owns the
+observation space. The single env (:class:`~pvr_gym.pvr_env.observation.PVRObservation`), the batched vector env,
 BC's training data and the causal transformer all build their observations through it, so a policy
 trained on cached features sees exactly what the env gives it at evaluation time.
 
@@ -26,10 +26,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pvr_gym.env.config import PVREnvConfig
-from pvr_gym.env.frames import FrameEncoder
-from pvr_gym.env.history import FeatureHistory
-from pvr_gym.env.temporal import progress, progress_space, te_space, temporal_encoding
+from pvr_gym.pvr_env.config import PVREnvConfig
+from pvr_gym.pvr_env.frames import FrameEncoder
+from pvr_gym.pvr_env.history import FeatureHistory
+from pvr_gym.pvr_env.temporal import progress, progress_space, te_space, temporal_encoding
 
 UNBOUNDED_PROPRIO = {"proprio": spaces.Box(-np.inf, np.inf, (4,), np.float32)}
 
@@ -179,7 +179,7 @@ class PVRObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """
 
     def __init__(self, env: gym.Env, config: Mapping[str, Any] | PVREnvConfig, encoder=None):
-        from pvr_gym.env.encoder_cache import encoder_for
+        from pvr_gym.pvr_env.encoder_cache import encoder_for
 
         cfg = config if isinstance(config, PVREnvConfig) else PVREnvConfig.from_kwargs(**config)
         gym.utils.RecordConstructorArgs.__init__(self, config=cfg.to_dict())
