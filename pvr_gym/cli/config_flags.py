@@ -246,16 +246,22 @@ def add_config_file_flag(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def read_config_file(path: str | Path, cls: type) -> dict[str, Any]:
-    """The fields a ``--config`` file gives for ``cls``: a JSON object of fields, or a saved ``policy.json``
-    (its ``cls.config_section`` part). A field ``cls`` lacks is refused, listing its fields."""
+def read_config_json(path: str | Path) -> Any:
+    """The ``--config`` file's JSON value; a missing or non-JSON file is refused in one line."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"--config {path}: no such file")
     try:
-        values = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise ValueError(f"--config {path} is not JSON: {exc}") from None
+
+
+def read_config_file(path: str | Path, cls: type) -> dict[str, Any]:
+    """The fields a ``--config`` file gives for ``cls``: a JSON object of fields, or a saved ``policy.json``
+    (its ``cls.config_section`` part). A field ``cls`` lacks is refused, listing its fields."""
+    path = Path(path)
+    values = read_config_json(path)
     if not isinstance(values, dict):
         raise ValueError(
             f"--config {path} must hold a JSON object of {cls.__name__} fields, got {type(values).__name__}"

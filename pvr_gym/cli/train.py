@@ -23,7 +23,7 @@ from .config_flags import (
     add_signature_flags,
     config_from_args,
     given_fields,
-    read_config_file,
+    read_config_json,
 )
 
 
@@ -102,7 +102,12 @@ def _train(args: argparse.Namespace) -> None:
     head = args.head or from_file.get("head") or TrainConfig.head
     horizon = args.config_horizon or from_file.get("horizon") or get_task(args.task).horizon
     cfg = config_from_args(
-        TrainConfig, args, args.config_flags, head=head, horizon=horizon, head_kwargs=_head_kwargs(args, head)
+        TrainConfig,
+        args,
+        args.config_flags,
+        head=head,
+        horizon=horizon,
+        head_kwargs=_head_kwargs(args, head, from_file),
     )
     cfg.validate()
     demos = demo_set(args)
@@ -116,25 +121,14 @@ def _train(args: argparse.Namespace) -> None:
 
 def _config_file(args: argparse.Namespace) -> dict:
     """The ``--config`` file's JSON object (empty without one); its fields are checked when the config is built."""
-    if not args.config:
-        return {}
-    if not Path(args.config).is_file():
-        raise FileNotFoundError(f"--config {args.config}: no such file")
-    try:
-        values = json.loads(Path(args.config).read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"--config {args.config} is not JSON: {exc}") from None
+    values = read_config_json(args.config) if args.config else {}
     return values if isinstance(values, dict) else {}
 
 
-def _head_kwargs(args: argparse.Namespace, head: str) -> dict:
-    """``--head-kwargs`` (or the config file's) with the head's own flags on top; a flag ``head`` does not
-    take is refused, naming the heads that do."""
-    from ..baselines.bc import TrainConfig
-
-    kwargs = dict(args.config_head_kwargs or {})
-    if args.config and not args.config_head_kwargs:
-        kwargs = dict(read_config_file(args.config, TrainConfig).get("head_kwargs") or {})
+def _head_kwargs(args: argparse.Namespace, head: str, from_file: dict | None = None) -> dict:
+    """``--head-kwargs`` (else the config file's, ``from_file``) with the head's own flags on top; a flag
+    ``head`` does not take is refused, naming the heads that do."""
+    kwargs = dict(args.config_head_kwargs or (from_file or {}).get("head_kwargs") or {})
     for name, value in given_fields(args, args.head_flags).items():
         flag = args.head_flags[name]
         if head not in flag.owners:
