@@ -81,11 +81,17 @@ def main() -> None:
         "--conditions", nargs="+", default=["clean"], help="clean and/or FACTOR-LEVEL (texture-3, light-2, ...)"
     )
     p.add_argument("--perturbed-pvrs", nargs="+", default=None, help="PVRs evaluated off clean (default: the first)")
+    p.add_argument(
+        "--no-ladder",
+        action="store_true",
+        help="with a PVR and its floor: skip the pool rule's extra cells (fewer demos, more dev starts)",
+    )
     p.add_argument("--out", default="results/task-survey.json")
     args = p.parse_args()
 
     from pvr_gym import encoders
     from pvr_gym.baselines import TrainConfig, evaluate, train_bc
+    from pvr_gym.bench.task_pool import DEMO_LADDER, next_survey_step
     from pvr_gym.data import collect_demos, extract_features
     from pvr_gym.data.demos import DemoSet
     from pvr_gym.envs.tasks import PAPER_TASKS, get_task
@@ -96,7 +102,17 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = json.loads(out.read_text()) if out.exists() else []
     rows = _at_table_horizons(rows, out)
-    done = {(r["task"], r["kind"], r.get("demos"), r.get("pvr", DEFAULT), r.get("condition", "clean")) for r in rows}
+    done = {
+        (
+            r["task"],
+            r["kind"],
+            r.get("demos"),
+            r.get("pvr", DEFAULT),
+            r.get("condition", "clean"),
+            r.get("first_start", 0),
+        )
+        for r in rows
+    }
 
     def save(row: dict) -> None:
         rows.append(row)
@@ -107,11 +123,10 @@ def main() -> None:
     conditions = [parse_condition(c) for c in args.conditions]
     perturbed_pvrs = args.perturbed_pvrs or args.pvrs[:1]
     head, _, temporal = args.method.partition("+")
-    dev_seeds = [DEV_SEED_BASE + e for e in range(args.episodes)]
     expert_seeds = [DEV_SEED_BASE + 100_000 + e for e in range(args.expert_starts)]
     # Every task's expert first (physics only, ~30 s a task): the pool's first filter is known early.
     for task in tasks:
-        if (task, "expert", None, DEFAULT, "clean") not in done:
+        if (task, "expert", None, DEFAULT, "clean", 0) not in done:
             rate, secs = expert_success(task, expert_seeds)
             horizon = get_task(task).horizon
             save(
@@ -126,16 +141,19 @@ def main() -> None:
                 )
             )
             print(f"{task}: expert {rate:.0%} of {len(expert_seeds)} dev starts ({secs:.0f} s)", flush=True)
+    adaptive = len(args.pvrs) > 1 and not args.no_ladder
+    ladder = (max(args.demos), *(d for d in DEMO_LADDER if d < max(args.demos)))  # the pool rule's demo counts
     for task in tasks:
         horizon = get_task(task).horizon
         todo = [
-            (d, pvr, cond)
+            (d, pvr, cond, 0, args.episodes)
             for pvr in args.pvrs
             for d in args.demos
             for cond in conditions
-            if (cond[0] == "clean" or pvr in perturbed_pvrs) and (task, "bc", d, pvr, cond[0]) not in done
+            if (cond[0] == "clean" or pvr in perturbed_pvrs) and (task, "bc", d, pvr, cond[0], 0) not in done
         ]
-        if not todo:
+        step = next_survey_step(rows, task, args.pvrs[0], args.pvrs[1], ladder=ladder) if adaptive else None
+        if not todo and step is None:
             continue
         t0 = time.perf_counter()
         full = collect_demos(
@@ -151,55 +169,70 @@ def main() -> None:
         keep_rate = sum(v == "kept" for v in attempted.values()) / len(attempted)
         caches: dict[str, tuple] = {}
         policies: dict[tuple[int, str], tuple] = {}
-        for d, pvr, (condition, perturbation, level) in todo:
-            if pvr not in caches:
-                t0 = time.perf_counter()
-                caches[pvr] = (extract_features(full, encoders.load(pvr), tokens=False), time.perf_counter() - t0)
-            cache, extract_s = caches[pvr]
-            demos = DemoSet(full.folder, {**full.manifest, "episodes": full.manifest["episodes"][:d]})
-            cfg = TrainConfig(head=head, temporal=temporal or "none", horizon=horizon, seed=0)
-            if (d, pvr) not in policies:
-                policies[(d, pvr)] = (*train_bc(demos, cache, cfg), True)
-            policy, stats, fresh = policies[(d, pvr)]
-            policies[(d, pvr)] = (policy, stats, False)  # a policy's training is charged to its first row
-            scene = {} if perturbation is None else dict(perturbation=perturbation, split="eval", level=level)
-            env = cfg.env_config(
-                task=task, pvr=pvr, image_size=args.image_size, render_profile=args.render_profile, **scene
-            )
-            records, secs = evaluate(policy, env, dev_seeds, num_envs=args.num_envs)
-            succ = [bool(r.success) for r in records]
-            save(
-                dict(
-                    task=task,
-                    kind="bc",
-                    demos=d,
-                    pvr=pvr,
-                    horizon=horizon,
-                    condition=condition,
-                    method=args.method,
-                    success=float(np.mean(succ)),
-                    per_episode=succ,
-                    episode_seeds=dev_seeds,
-                    steps=[int(r.steps) for r in records],
-                    keep_rate=keep_rate,
-                    attempts=len(attempted),
-                    demo_steps=[e["steps"] for e in demos.manifest["episodes"]],
-                    train_loss=stats["train_loss"],
-                    val_loss=stats["val_loss"],
-                    collect_s=collect_s,
-                    extract_s=extract_s,
-                    train_s=stats["train_seconds"] if fresh else 0.0,
-                    eval_s=secs,
+        while todo:
+            for d, pvr, (condition, perturbation, level), first, n in todo:
+                if pvr not in caches:
+                    t0 = time.perf_counter()
+                    caches[pvr] = (extract_features(full, encoders.load(pvr), tokens=False), time.perf_counter() - t0)
+                cache, extract_s = caches[pvr]
+                if d > len(full.manifest["episodes"]):
+                    raise SystemExit(f"{task}: {d} demos asked for, {len(full.manifest['episodes'])} collected")
+                demos = DemoSet(full.folder, {**full.manifest, "episodes": full.manifest["episodes"][:d]})
+                cfg = TrainConfig(head=head, temporal=temporal or "none", horizon=horizon, seed=0)
+                if (d, pvr) not in policies:
+                    policies[(d, pvr)] = (*train_bc(demos, cache, cfg), True)
+                policy, stats, fresh = policies[(d, pvr)]
+                policies[(d, pvr)] = (policy, stats, False)  # a policy's training is charged to its first row
+                scene = {} if perturbation is None else dict(perturbation=perturbation, split="eval", level=level)
+                env = cfg.env_config(
+                    task=task, pvr=pvr, image_size=args.image_size, render_profile=args.render_profile, **scene
                 )
+                seeds = [DEV_SEED_BASE + e for e in range(first, first + n)]
+                records, secs = evaluate(policy, env, seeds, num_envs=args.num_envs)
+                succ = [bool(r.success) for r in records]
+                save(
+                    dict(
+                        task=task,
+                        kind="bc",
+                        demos=d,
+                        pvr=pvr,
+                        horizon=horizon,
+                        condition=condition,
+                        method=args.method,
+                        success=float(np.mean(succ)),
+                        per_episode=succ,
+                        episode_seeds=seeds,
+                        **({"first_start": first} if first else {}),
+                        steps=[int(r.steps) for r in records],
+                        keep_rate=keep_rate,
+                        attempts=len(attempted),
+                        demo_steps=[e["steps"] for e in demos.manifest["episodes"]],
+                        train_loss=stats["train_loss"],
+                        val_loss=stats["val_loss"],
+                        collect_s=collect_s,
+                        extract_s=extract_s,
+                        train_s=stats["train_seconds"] if fresh else 0.0,
+                        eval_s=secs,
+                    )
+                )
+                print(
+                    f"{task} {d} demos {pvr} {args.method} {condition} starts {first}-{first + n - 1}: "
+                    f"{np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate {keep_rate:.0%}, train "
+                    f"{stats['train_loss']:.4f} val {stats['val_loss']:.4f}; collect {collect_s:.0f} s, extract "
+                    f"{extract_s:.0f} s, train {stats['train_seconds'] if fresh else 0:.0f} s, eval {secs:.0f} s",
+                    flush=True,
+                )
+                collect_s = 0.0  # charged once per task
+                caches[pvr] = (cache, 0.0)  # and extraction once per PVR
+            # The pool rule's next cell for this task (fewer demos, or more starts for the floor test).
+            step = next_survey_step(rows, task, args.pvrs[0], args.pvrs[1], ladder=ladder) if adaptive else None
+            todo = (
+                [(step.demos, pvr, parse_condition("clean"), step.first_start, step.starts) for pvr in args.pvrs[:2]]
+                if step is not None
+                else []
             )
-            print(
-                f"{task} {d} demos {pvr} {args.method} {condition}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate "
-                f"{keep_rate:.0%}, train {stats['train_loss']:.4f} val {stats['val_loss']:.4f}; collect "
-                f"{collect_s:.0f} s, extract {extract_s:.0f} s, train {stats['train_seconds'] if fresh else 0:.0f} s, eval {secs:.0f} s",
-                flush=True,
-            )
-            collect_s = 0.0  # charged once per task
-            caches[pvr] = (cache, 0.0)  # and extraction once per PVR
+            if step is not None:
+                print(f"{task}: the pool rule asks for {step}", flush=True)
     print_table(rows, tasks, args.demos)
     if len(args.pvrs) > 1:
         print_pvr_differences(rows, tasks, max(args.demos), args.pvrs)
@@ -208,9 +241,7 @@ def main() -> None:
     if len(args.pvrs) > 1:  # the across-task suite's pool: the default PVR and its floor only
         from pvr_gym.bench.task_pool import format_pool, select_pool
 
-        print(
-            "\n".join(format_pool(select_pool(rows, pvr=args.pvrs[0], floor_pvr=args.pvrs[1], demos=max(args.demos))))
-        )
+        print("\n".join(format_pool(select_pool(rows, pvr=args.pvrs[0], floor_pvr=args.pvrs[1], ladder=ladder))))
 
 
 def _at_table_horizons(rows: list[dict], out: Path) -> list[dict]:
@@ -256,7 +287,8 @@ def parse_condition(name: str) -> tuple[str, str | None, str | None]:
 
 
 def _is_clean(r: dict) -> bool:
-    return r.get("condition", "clean") == "clean"
+    """A clean row on the first dev starts (the tables compare those; extra starts are the pool rule's)."""
+    return r.get("condition", "clean") == "clean" and not r.get("first_start")
 
 
 def print_conditions(rows: list[dict], tasks: list[str], demos: int, pvrs: list[str], names: list[str]) -> None:

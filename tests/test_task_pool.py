@@ -4,21 +4,29 @@ from __future__ import annotations
 
 import pytest
 
-from pvr_gym.bench.task_pool import DEFAULT_FLOOR, format_pool, select_pool, sign_test_p
+from pvr_gym.bench.task_pool import (
+    DEFAULT_FLOOR,
+    SurveyStep,
+    format_pool,
+    next_survey_step,
+    select_pool,
+    sign_test_p,
+)
 from pvr_gym.defaults import DEFAULT_PVR
 
 
-def _bc(task: str, pvr: str, successes: list[int], keep: float = 1.0) -> dict:
+def _bc(task: str, pvr: str, successes: list[int], keep: float = 1.0, demos: int = 25, first: int = 0) -> dict:
     return dict(
         task=task,
         kind="bc",
-        demos=25,
+        demos=demos,
         pvr=pvr,
         condition="clean",
         per_episode=[bool(s) for s in successes],
-        episode_seeds=list(range(len(successes))),
+        episode_seeds=list(range(first, first + len(successes))),
         keep_rate=keep,
         success=sum(successes) / len(successes),
+        **({"first_start": first} if first else {}),
     )
 
 
@@ -37,7 +45,7 @@ def test_each_rule_keeps_or_leaves_out_a_task_with_its_reason() -> None:
         + _task("Shaky", 0.8, half, [0] * 20)
         + _task("Lossy", 1.0, half, [0] * 20, keep=0.5)
         + _task("Floor", 1.0, [1] + [0] * 19, [0] * 20)
-        + _task("Ceiling", 1.0, [1] * 19 + [0], [0] * 20)
+        + _task("Ceiling", 1.0, [1] * 19 + [0], [1] * 20)  # the random floor solves it as well
         + _task("Blind", 1.0, half, half)  # the floor does as well: vision does not matter here
         + [dict(task="Later", kind="expert", success=1.0, starts=50)]
     )
@@ -46,7 +54,7 @@ def test_each_rule_keeps_or_leaves_out_a_task_with_its_reason() -> None:
     assert pool.reasons["Shaky"].startswith("expert unreliable: 80%")
     assert pool.reasons["Lossy"].startswith("demo keep rate 50%")
     assert pool.reasons["Floor"] == "default PVR at the floor: 1/20"
-    assert pool.reasons["Ceiling"] == "default PVR at the ceiling: 19/20"
+    assert pool.reasons["Ceiling"] == "random features solve it too: 19/20 and its floor 20/20 at 25 demos"
     assert pool.reasons["Blind"].startswith("not above its random floor: 10/20 vs 10/20")
     assert pool.pending == ["Later"]
     assert "pool (1 tasks): Good" in format_pool(pool)[0]
@@ -84,3 +92,52 @@ def test_a_survey_row_reads_at_a_shorter_horizon_only_when_its_demos_fit():
     # A paper task's row without a horizon was made at the paper's (DrawerOpen: 125), not at 175.
     expert = {"task": "DrawerOpen", "kind": "expert", "success": 1.0}
     assert at_horizon(expert, 125) == {**expert, "horizon": 125}
+
+
+def test_a_task_at_the_ceiling_climbs_down_the_demo_ladder_until_it_is_off_it() -> None:
+    ceiling, half, none = [1] * 20, [1, 0] * 10, [0] * 20
+    rows = _task("Easy", 1.0, ceiling, none)
+    assert next_survey_step(rows, "Easy") == SurveyStep("Easy", 10, 0, 20)
+    assert select_pool(rows).pending == ["Easy"]
+    rows += [_bc("Easy", DEFAULT_PVR, ceiling, demos=10), _bc("Easy", DEFAULT_FLOOR, none, demos=10)]
+    assert next_survey_step(rows, "Easy") == SurveyStep("Easy", 5, 0, 20)
+    rows += [_bc("Easy", DEFAULT_PVR, half, demos=5), _bc("Easy", DEFAULT_FLOOR, none, demos=5)]
+    pool = select_pool(rows)
+    assert pool.tasks == ["Easy"] and pool.demos == {"Easy": 5}
+    assert next_survey_step(rows, "Easy") is None
+    assert "Easy (5 demos)" in format_pool(pool)[0]
+    # Still at the ceiling with the fewest demos: out, saying so.
+    stuck = _task("Stuck", 1.0, ceiling, none) + [
+        _bc("Stuck", pvr, succ, demos=d)
+        for d in (10, 5)
+        for pvr, succ in ((DEFAULT_PVR, ceiling), (DEFAULT_FLOOR, none))
+    ]
+    assert select_pool(stuck).reasons["Stuck"] == "default PVR at the ceiling at every demo count (to 5): 20/20"
+    # Falls to the floor on the next rung: out at that rung.
+    falls = _task("Falls", 1.0, ceiling, none) + [_bc("Falls", p, none, demos=10) for p in (DEFAULT_PVR, DEFAULT_FLOOR)]
+    assert select_pool(falls).reasons["Falls"] == "default PVR at the floor at 10 demos: 0/20"
+
+
+def test_an_inconclusive_floor_test_gets_one_extension_of_dev_starts_and_is_decided_on_all_of_them() -> None:
+    mine, floor = [1] * 12 + [0] * 8, [1] * 8 + [0] * 4 + [1] * 2 + [0] * 6  # 4 wins, 2 losses: p = 0.34
+    rows = _task("Unclear", 1.0, mine, floor)
+    assert select_pool(rows).pending == ["Unclear"]
+    assert next_survey_step(rows, "Unclear") == SurveyStep("Unclear", 25, 20, 20)
+    more = rows + [
+        _bc("Unclear", DEFAULT_PVR, [1] * 15 + [0] * 5, first=20),
+        _bc("Unclear", DEFAULT_FLOOR, [0] * 20, first=20),
+    ]
+    pool = select_pool(more)
+    assert pool.tasks == ["Unclear"] and next_survey_step(more, "Unclear") is None
+    # Still unclear on 40: out, with the 40-start counts (no second extension).
+    worse = rows + [
+        _bc("Unclear", DEFAULT_PVR, [1, 0] * 10, first=20),
+        _bc("Unclear", DEFAULT_FLOOR, [0, 1] * 10, first=20),
+    ]
+    assert (
+        select_pool(worse).reasons["Unclear"] == "not above its random floor: 22/40 vs 20/40 (sign test p = 0.42)"
+    )  # 14 wins, 12 losses
+    assert next_survey_step(worse, "Unclear") is None
+    # A floor test the default PVR loses or ties is not extended.
+    tie = _task("Tie", 1.0, [1, 0] * 10, [1, 0] * 10)
+    assert next_survey_step(tie, "Tie") is None and "Tie" in select_pool(tie).reasons

@@ -10,13 +10,27 @@ A task joins the pool when, on dev starts only:
 * the default PVR is above its random-weight floor on the same starts: an exact one-sided sign test on
   the starts where exactly one of the two succeeds, at ``alpha`` (vision must matter on the task).
 
+Two stages make the rule measure before it rejects (2026-12-22, decided on the default PVR's and its
+floor's rows of the first 21 tasks, before any pretrained pair was compared on them):
+
+* **the demo ladder** (``DEMO_LADDER``: 25, 10, 5). A task where the default PVR is at the ceiling and its
+  random floor is not is tried again with fewer demos (the first ``d`` of the same 25: same cache); the
+  task's demo count is the first rung where the default PVR is off the ceiling. Where the random floor is
+  at the ceiling too, random features plus the time encoding solve the task: vision does not matter, the
+  task is out without a second rung.
+* **more dev starts** for the floor test: where the default PVR beats its floor on more starts than it
+  loses but the sign test on ``STARTS`` (20) starts is not significant, ``MORE_STARTS`` (another 20) are
+  evaluated and the test is made once on all 40. One extension only, so the test is a two-look test; its
+  size is at most twice ``alpha`` (a screening rule, not a reported claim).
+
 Only the default PVR and its floor are read: the rows of other PVRs are ignored, so the pool cannot
 favour one of them.
 
 Examples:
     >>> pool = select_pool(json.load(open("docs/task-survey-50.json")))
-    >>> pool.tasks            # ['Assembly', ...]
-    >>> pool.reasons["Reach"] # 'default PVR at the ceiling: 20/20'
+    >>> pool.tasks            # ['CoffeePull', ...]
+    >>> pool.demos["Assembly"] # 10: at the ceiling with 25 demos, off it with 10
+    >>> pool.reasons["Reach"] # 'random features solve it too: 20/20 and its floor 20/20 at 25 demos'
 """
 
 from __future__ import annotations
@@ -28,6 +42,9 @@ from typing import Any
 from ..defaults import DEFAULT_PVR
 
 DEFAULT_FLOOR = f"random-{DEFAULT_PVR}"
+DEMO_LADDER = (25, 10, 5)
+STARTS = 20  # the survey's dev starts per BC cell
+MORE_STARTS = 20  # the one extension the floor test may ask for
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,6 +52,18 @@ class Pool:
     tasks: list[str]  # in the pool, in survey order
     reasons: dict[str, str]  # why each other task is out ("" never appears: pooled tasks have none)
     pending: list[str]  # tasks whose survey rows are not all there yet
+    demos: dict[str, int] = dataclasses.field(default_factory=dict)  # each pooled task's demo count
+
+
+@dataclasses.dataclass(frozen=True)
+class SurveyStep:
+    """A BC cell the rule needs before it can decide a task: ``demos`` demos, dev starts
+    ``first_start .. first_start + starts - 1``, for the default PVR and its floor."""
+
+    task: str
+    demos: int
+    first_start: int
+    starts: int
 
 
 def sign_test_p(wins: int, losses: int) -> float:
@@ -49,11 +78,84 @@ def sign_test_p(wins: int, losses: int) -> float:
     return sum(math.comb(n, k) for k in range(wins, n + 1)) / 2**n
 
 
+@dataclasses.dataclass(frozen=True)
+class _Rules:
+    pvr: str
+    floor_pvr: str
+    ladder: tuple[int, ...]
+    expert_min: float
+    keep_min: float
+    floor: float
+    ceiling: float
+    alpha: float
+
+
+def _cell(rows: list[dict[str, Any]], task: str, pvr: str, demos: int) -> dict[str, Any] | None:
+    """The clean BC rows of (task, PVR, demos) merged over their start ranges, in start order."""
+    parts = sorted(
+        (
+            r
+            for r in rows
+            if r["kind"] == "bc"
+            and r["task"] == task
+            and r.get("pvr") == pvr
+            and r.get("demos") == demos
+            and r.get("condition", "clean") == "clean"
+        ),
+        key=lambda r: r.get("first_start", 0),
+    )
+    if not parts:
+        return None
+    return {
+        **parts[0],
+        "per_episode": [bool(s) for r in parts for s in r["per_episode"]],
+        "episode_seeds": [s for r in parts for s in r["episode_seeds"]],
+        "next_start": max(r.get("first_start", 0) + len(r["per_episode"]) for r in parts),
+    }
+
+
+def _decide(rows: list[dict[str, Any]], task: str, rules: _Rules) -> tuple[str, Any]:
+    """("pool", demos) | ("out", reason) | ("need", SurveyStep) for one task."""
+    e = next((r for r in rows if r["kind"] == "expert" and r["task"] == task), None)
+    if e is None:
+        return "need", None  # the survey measures every expert first
+    if e["success"] < rules.expert_min:
+        return "out", f"expert unreliable: {e['success']:.0%} of {e['starts']} starts (< {rules.expert_min:.0%})"
+    for rung, demos in enumerate(rules.ladder):
+        mine, base = _cell(rows, task, rules.pvr, demos), _cell(rows, task, rules.floor_pvr, demos)
+        if mine is None or base is None:
+            return "need", SurveyStep(task, demos, 0, STARTS)
+        at = "" if rung == 0 else f" at {demos} demos"
+        if mine["keep_rate"] < rules.keep_min:
+            return "out", f"demo keep rate {mine['keep_rate']:.0%} (< {rules.keep_min:.0%})"
+        succ, floor_succ = mine["per_episode"], base["per_episode"]
+        n, k, kf = len(succ), sum(succ), sum(base["per_episode"])
+        if mine["episode_seeds"] != base["episode_seeds"]:
+            raise ValueError(f"{task}: the default PVR and its floor were evaluated on different starts")
+        if k <= rules.floor * n:
+            return "out", f"default PVR at the floor{at}: {k}/{n}"
+        if k >= rules.ceiling * n:
+            if kf >= rules.ceiling * n:
+                return "out", f"random features solve it too: {k}/{n} and its floor {kf}/{n} at {demos} demos"
+            if rung + 1 < len(rules.ladder):
+                continue
+            return "out", f"default PVR at the ceiling at every demo count (to {demos}): {k}/{n}"
+        wins = sum(a and not b for a, b in zip(succ, floor_succ, strict=True))
+        losses = sum(b and not a for a, b in zip(succ, floor_succ, strict=True))
+        p = sign_test_p(wins, losses)
+        if p <= rules.alpha:
+            return "pool", demos
+        if wins > losses and mine["next_start"] < STARTS + MORE_STARTS:
+            return "need", SurveyStep(task, demos, mine["next_start"], STARTS + MORE_STARTS - mine["next_start"])
+        return "out", f"not above its random floor{at}: {k}/{n} vs {kf}/{n} (sign test p = {p:.2f})"
+    raise AssertionError("unreachable: the last rung decides")
+
+
 def select_pool(
     rows: list[dict[str, Any]],
     pvr: str = DEFAULT_PVR,
     floor_pvr: str = DEFAULT_FLOOR,
-    demos: int = 25,
+    ladder: tuple[int, ...] = DEMO_LADDER,
     expert_min: float = 0.9,
     keep_min: float = 0.9,
     floor: float = 0.05,
@@ -61,66 +163,42 @@ def select_pool(
     alpha: float = 0.05,
 ) -> Pool:
     """The pool from task-survey rows (``scripts/task_survey.py``'s output), by the rules of the module."""
-    tasks = list(dict.fromkeys(r["task"] for r in rows))
-    expert = {r["task"]: r for r in rows if r["kind"] == "expert"}
-
-    def bc(task: str, name: str) -> dict[str, Any] | None:
-        return next(
-            (
-                r
-                for r in rows
-                if r["kind"] == "bc"
-                and r["task"] == task
-                and r.get("pvr") == name
-                and r.get("demos") == demos
-                and r.get("condition", "clean") == "clean"
-            ),
-            None,
-        )
-
-    pool, reasons, pending = [], {}, []
-    for task in tasks:
-        e = expert.get(task)
-        if e is None:
+    rules = _Rules(pvr, floor_pvr, tuple(ladder), expert_min, keep_min, floor, ceiling, alpha)
+    pool, reasons, pending, demos = [], {}, [], {}
+    for task in dict.fromkeys(r["task"] for r in rows):
+        verdict, value = _decide(rows, task, rules)
+        if verdict == "pool":
+            pool.append(task)
+            demos[task] = value
+        elif verdict == "out":
+            reasons[task] = value
+        else:
             pending.append(task)
-            continue
-        if e["success"] < expert_min:
-            reasons[task] = f"expert unreliable: {e['success']:.0%} of {e['starts']} starts (< {expert_min:.0%})"
-            continue
-        mine, base = bc(task, pvr), bc(task, floor_pvr)
-        if mine is None or base is None:
-            pending.append(task)
-            continue
-        if mine["keep_rate"] < keep_min:
-            reasons[task] = f"demo keep rate {mine['keep_rate']:.0%} (< {keep_min:.0%})"
-            continue
-        succ = [bool(s) for s in mine["per_episode"]]
-        n, k = len(succ), sum(succ)
-        if k <= floor * n:
-            reasons[task] = f"default PVR at the floor: {k}/{n}"
-            continue
-        if k >= ceiling * n:
-            reasons[task] = f"default PVR at the ceiling: {k}/{n}"
-            continue
-        if mine["episode_seeds"] != base["episode_seeds"]:
-            raise ValueError(f"{task}: the default PVR and its floor were evaluated on different starts")
-        floor_succ = [bool(s) for s in base["per_episode"]]
-        wins = sum(a and not b for a, b in zip(succ, floor_succ, strict=True))
-        losses = sum(b and not a for a, b in zip(succ, floor_succ, strict=True))
-        p = sign_test_p(wins, losses)
-        if p > alpha:
-            reasons[task] = f"not above its random floor: {k}/{n} vs {sum(floor_succ)}/{n} (sign test p = {p:.2f})"
-            continue
-        pool.append(task)
-    return Pool(pool, reasons, pending)
+    return Pool(pool, reasons, pending, demos)
+
+
+def next_survey_step(
+    rows: list[dict[str, Any]], task: str, pvr: str = DEFAULT_PVR, floor_pvr: str = DEFAULT_FLOOR, **rules: Any
+) -> SurveyStep | None:
+    """The BC cell the pool rule needs next for ``task`` (None: decided, or its expert not measured yet).
+
+    >>> next_survey_step([], "Reach") is None  # no expert row yet: the survey measures experts first
+    True
+    """
+    defaults = dict(ladder=DEMO_LADDER, expert_min=0.9, keep_min=0.9, floor=0.05, ceiling=0.95, alpha=0.05)
+    verdict, value = _decide(rows, task, _Rules(pvr, floor_pvr, **{**defaults, **rules}))
+    return value if verdict == "need" else None
 
 
 def format_pool(pool: Pool) -> list[str]:
     """The pool and each left-out task's reason, as Markdown lines."""
-    lines = [f"pool ({len(pool.tasks)} tasks): {', '.join(pool.tasks) or 'none yet'}"]
+    named = [
+        f"{t} ({pool.demos[t]} demos)" if pool.demos.get(t, DEMO_LADDER[0]) != DEMO_LADDER[0] else t for t in pool.tasks
+    ]
+    lines = [f"pool ({len(pool.tasks)} tasks): {', '.join(named) or 'none yet'}"]
     lines += [f"- {task}: {why}" for task, why in pool.reasons.items()]
     if pool.pending:
-        lines.append(f"not surveyed yet ({len(pool.pending)}): {', '.join(pool.pending)}")
+        lines.append(f"not decided yet ({len(pool.pending)}: survey rows to come): {', '.join(pool.pending)}")
     return lines
 
 
