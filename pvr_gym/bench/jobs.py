@@ -218,12 +218,13 @@ def prepare_task(
 
     timings = timings if timings is not None else {}
     horizon = suite.horizon_for(task)
+    n_demos = suite.demos_for(task)
     kept = [0]
 
     def on_demo(message: str) -> None:
         if tracker is not None and ": kept" in message:
             kept[0] += 1
-            tracker.say(f"collect {task}: {kept[0]}/{suite.demos} demos", force=False)
+            tracker.say(f"collect {task}: {kept[0]}/{n_demos} demos", force=False)
 
     def on_features(message: str) -> None:
         if tracker is not None:
@@ -231,13 +232,13 @@ def prepare_task(
 
     if tracker is not None:
         tracker.begin("prepare")
-        tracker.say(f"prepare {task}: {suite.demos} demos, features ({encoder.name}, {encoder.dtype_name})")
+        tracker.say(f"prepare {task}: {n_demos} demos, features ({encoder.name}, {encoder.dtype_name})")
     demos = _timed(
         timings,
         "collect",
         lambda: collect_demos(
             task,
-            n=suite.demos,
+            n=n_demos,
             camera=suite.camera,
             image_size=suite.image_size,
             render_profile=suite.render_profile,

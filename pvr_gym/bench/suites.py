@@ -96,6 +96,7 @@ class Suite:
     image_size: int = 224
     render_profile: str = DEFAULT_RENDER_PROFILE
     horizon: int | None = None  # None: the task table's horizon
+    task_demos: tuple[tuple[str, int], ...] = ()  # (task, demos) where a task's demo count is not ``demos``
     n_batches: int = 2000
     batch_size: int = 256
     num_envs: int = 2
@@ -112,7 +113,27 @@ class Suite:
                 del m["options"]
             if m["token_layout"] == "cells":
                 del m["token_layout"]
+        if not d["task_demos"]:
+            del d["task_demos"]
+        else:
+            d["task_demos"] = [list(pair) for pair in d["task_demos"]]
         return d
+
+    def __post_init__(self) -> None:
+        unknown = [t for t, _ in self.task_demos if t not in self.tasks]
+        if unknown:
+            raise ValueError(f"suite {self.name!r}: task_demos names {unknown}, not among its tasks {list(self.tasks)}")
+        bad = [(t, n) for t, n in self.task_demos if not 1 <= n]
+        if bad:
+            raise ValueError(f"suite {self.name!r}: a task's demo count must be at least 1, got {bad}")
+
+    def demos_for(self, task: str) -> int:
+        """The number of demos ``task`` is trained on: its own where the suite names one, else ``demos``.
+
+        >>> SUITES["rank"].demos_for("CoffeePull")
+        25
+        """
+        return dict(self.task_demos).get(task, self.demos)
 
     def horizon_for(self, task: str) -> int:
         """The episode horizon on ``task``: the suite's, else the task table's."""
@@ -146,6 +167,8 @@ class Suite:
         was recorded take their defaults (what every run before them used, e.g. ``dtype="fp32"``)."""
         defaults = {f.name: f.default for f in dataclasses.fields(Suite) if f.default is not dataclasses.MISSING}
         filled = {**json.loads(json.dumps(defaults)), **definition}
+        if not filled.get("task_demos"):  # left out of a definition where every task has ``demos``
+            filled.pop("task_demos", None)
         return protocol_of(filled) == json.loads(json.dumps(self.protocol()))
 
     def episode_seeds(self, seed: int) -> list[int]:

@@ -1,0 +1,60 @@
+"""A suite may train a task on its own demo count (the pool rule's demo ladder): recorded in the protocol,
+used where the demos are collected, and absent from the hashes of suites that do not use it."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+from pvr_gym.bench import jobs
+from pvr_gym.bench.suites import SUITES
+
+
+def _recorded(definition: dict) -> dict:
+    return json.loads(json.dumps(definition))
+
+
+def test_a_task_demo_count_is_part_of_the_protocol_and_leaves_other_suites_hashes_alone() -> None:
+    rank = SUITES["rank"]
+    assert "task_demos" not in rank.to_dict()  # every committed rank v1 record keeps its hash
+    assert rank.same_protocol(_recorded(rank.to_dict()))
+    fewer = dataclasses.replace(rank, task_demos=(("CoffeePull", 10),))
+    assert fewer.demos_for("CoffeePull") == 10 and fewer.demos_for("Disassemble") == 25
+    assert fewer.hash != rank.hash
+    assert not rank.same_protocol(_recorded(fewer.to_dict()))
+    assert fewer.same_protocol(_recorded(fewer.to_dict()))
+
+
+def test_a_task_demo_count_for_a_task_the_suite_lacks_is_refused_by_name() -> None:
+    with pytest.raises(ValueError, match=r"task_demos names \['Reach'\], not among its tasks"):
+        dataclasses.replace(SUITES["rank"], task_demos=(("Reach", 10),))
+    with pytest.raises(ValueError, match="at least 1"):
+        dataclasses.replace(SUITES["rank"], task_demos=(("CoffeePull", 0),))
+
+
+def test_the_demos_collected_for_a_task_are_its_own_count(monkeypatch) -> None:
+    asked: dict[str, int] = {}
+
+    class Demos:
+        manifest = {"episodes": []}
+
+        def __len__(self) -> int:
+            return 0
+
+    def fake_collect(task, n, **kwargs):
+        asked[task] = n
+        return Demos()
+
+    class Cache:
+        index = {"frames": 0}
+
+    import pvr_gym.data as data
+
+    monkeypatch.setattr(data, "collect_demos", fake_collect)
+    monkeypatch.setattr(data, "extract_features", lambda *a, **k: Cache())
+    suite = dataclasses.replace(SUITES["rank"], task_demos=(("PegInsertSide", 5),))
+    for task in suite.tasks:
+        jobs.prepare_task(suite, task, encoder=None)
+    assert asked == {"CoffeePull": 25, "PegInsertSide": 5, "Disassemble": 25}
