@@ -169,6 +169,13 @@ def main() -> None:
         keep_rate = sum(v == "kept" for v in attempted.values()) / len(attempted)
         caches: dict[str, tuple] = {}
         policies: dict[tuple[int, str], tuple] = {}
+
+        def cells_of(step) -> list[tuple]:
+            """The pool rule's next cell, for the default PVR and its floor."""
+            return [(step.demos, pvr, parse_condition("clean"), step.first_start, step.starts) for pvr in args.pvrs[:2]]
+
+        if not todo:
+            todo = cells_of(step)
         while todo:
             for d, pvr, (condition, perturbation, level), first, n in todo:
                 if pvr not in caches:
@@ -226,11 +233,7 @@ def main() -> None:
                 caches[pvr] = (cache, 0.0)  # and extraction once per PVR
             # The pool rule's next cell for this task (fewer demos, or more starts for the floor test).
             step = next_survey_step(rows, task, args.pvrs[0], args.pvrs[1], ladder=ladder) if adaptive else None
-            todo = (
-                [(step.demos, pvr, parse_condition("clean"), step.first_start, step.starts) for pvr in args.pvrs[:2]]
-                if step is not None
-                else []
-            )
+            todo = cells_of(step) if step is not None else []
             if step is not None:
                 print(f"{task}: the pool rule asks for {step}", flush=True)
     print_table(rows, tasks, args.demos)

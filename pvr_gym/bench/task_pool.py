@@ -90,7 +90,7 @@ class _Rules:
     alpha: float
 
 
-def _cell(rows: list[dict[str, Any]], task: str, pvr: str, demos: int) -> dict[str, Any] | None:
+def survey_cell(rows: list[dict[str, Any]], task: str, pvr: str, demos: int) -> dict[str, Any] | None:
     """The clean BC rows of (task, PVR, demos) merged over their start ranges, in start order."""
     parts = sorted(
         (
@@ -122,7 +122,7 @@ def _decide(rows: list[dict[str, Any]], task: str, rules: _Rules) -> tuple[str, 
     if e["success"] < rules.expert_min:
         return "out", f"expert unreliable: {e['success']:.0%} of {e['starts']} starts (< {rules.expert_min:.0%})"
     for rung, demos in enumerate(rules.ladder):
-        mine, base = _cell(rows, task, rules.pvr, demos), _cell(rows, task, rules.floor_pvr, demos)
+        mine, base = survey_cell(rows, task, rules.pvr, demos), survey_cell(rows, task, rules.floor_pvr, demos)
         if mine is None or base is None:
             return "need", SurveyStep(task, demos, 0, STARTS)
         at = "" if rung == 0 else f" at {demos} demos"
