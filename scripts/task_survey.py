@@ -86,12 +86,18 @@ def main() -> None:
         action="store_true",
         help="with a PVR and its floor: skip the pool rule's extra cells (fewer demos, more dev starts)",
     )
+    p.add_argument(
+        "--pool-conditions",
+        nargs="*",
+        default=["texture-3", "light-2"],
+        help="with a PVR and its floor: the perturbed conditions the default PVR is evaluated in on each pooled task",
+    )
     p.add_argument("--out", default="results/task-survey.json")
     args = p.parse_args()
 
     from pvr_gym import encoders
     from pvr_gym.baselines import TrainConfig, evaluate, train_bc
-    from pvr_gym.bench.task_pool import DEMO_LADDER, next_survey_step
+    from pvr_gym.bench.task_pool import DEMO_LADDER, next_survey_step, select_pool
     from pvr_gym.data import collect_demos, extract_features
     from pvr_gym.data.demos import DemoSet
     from pvr_gym.envs.tasks import PAPER_TASKS, get_task
@@ -102,17 +108,7 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     rows: list[dict] = json.loads(out.read_text()) if out.exists() else []
     rows = _at_table_horizons(rows, out)
-    done = {
-        (
-            r["task"],
-            r["kind"],
-            r.get("demos"),
-            r.get("pvr", DEFAULT),
-            r.get("condition", "clean"),
-            r.get("first_start", 0),
-        )
-        for r in rows
-    }
+    done = {_key(r) for r in rows}
 
     def save(row: dict) -> None:
         rows.append(row)
@@ -143,6 +139,29 @@ def main() -> None:
             print(f"{task}: expert {rate:.0%} of {len(expert_seeds)} dev starts ({secs:.0f} s)", flush=True)
     adaptive = len(args.pvrs) > 1 and not args.no_ladder
     ladder = (max(args.demos), *(d for d in DEMO_LADDER if d < max(args.demos)))  # the pool rule's demo counts
+
+    def next_cells(task: str) -> list[tuple]:
+        """What the pool rule needs next on ``task`` (fewer demos, or more starts for the floor test, for the
+        default PVR and its floor); once the task is in the pool, the default PVR in ``--pool-conditions``
+        at the task's demo count (do the suite's severities grade here?)."""
+        if not adaptive:
+            return []
+        step = next_survey_step(rows, task, args.pvrs[0], args.pvrs[1], ladder=ladder)
+        if step is not None:
+            print(f"{task}: the pool rule asks for {step}", flush=True)
+            clean = parse_condition("clean")
+            return [(step.demos, pvr, clean, step.first_start, step.starts) for pvr in args.pvrs[:2]]
+        mine = [r for r in rows if r["task"] == task]
+        pool = select_pool(mine, pvr=args.pvrs[0], floor_pvr=args.pvrs[1], ladder=ladder)
+        if task not in pool.tasks:
+            return []
+        d, have = pool.demos[task], {_key(r) for r in mine}
+        return [
+            (d, args.pvrs[0], parse_condition(c), 0, args.episodes)
+            for c in args.pool_conditions
+            if (task, "bc", d, args.pvrs[0], c, 0) not in have
+        ]
+
     for task in tasks:
         horizon = get_task(task).horizon
         todo = [
@@ -152,8 +171,9 @@ def main() -> None:
             for cond in conditions
             if (cond[0] == "clean" or pvr in perturbed_pvrs) and (task, "bc", d, pvr, cond[0], 0) not in done
         ]
-        step = next_survey_step(rows, task, args.pvrs[0], args.pvrs[1], ladder=ladder) if adaptive else None
-        if not todo and step is None:
+        if not todo:
+            todo = next_cells(task)
+        if not todo:
             continue
         t0 = time.perf_counter()
         full = collect_demos(
@@ -170,12 +190,6 @@ def main() -> None:
         caches: dict[str, tuple] = {}
         policies: dict[tuple[int, str], tuple] = {}
 
-        def cells_of(step) -> list[tuple]:
-            """The pool rule's next cell, for the default PVR and its floor."""
-            return [(step.demos, pvr, parse_condition("clean"), step.first_start, step.starts) for pvr in args.pvrs[:2]]
-
-        if not todo:
-            todo = cells_of(step)
         while todo:
             for d, pvr, (condition, perturbation, level), first, n in todo:
                 if pvr not in caches:
@@ -231,11 +245,7 @@ def main() -> None:
                 )
                 collect_s = 0.0  # charged once per task
                 caches[pvr] = (cache, 0.0)  # and extraction once per PVR
-            # The pool rule's next cell for this task (fewer demos, or more starts for the floor test).
-            step = next_survey_step(rows, task, args.pvrs[0], args.pvrs[1], ladder=ladder) if adaptive else None
-            todo = cells_of(step) if step is not None else []
-            if step is not None:
-                print(f"{task}: the pool rule asks for {step}", flush=True)
+            todo = next_cells(task)
     print_table(rows, tasks, args.demos)
     if len(args.pvrs) > 1:
         print_pvr_differences(rows, tasks, max(args.demos), args.pvrs)
@@ -287,6 +297,18 @@ def parse_condition(name: str) -> tuple[str, str | None, str | None]:
             f"and LEVEL in {', '.join(VALID_LEVELS)}"
         )
     return name, factor, level
+
+
+def _key(r: dict) -> tuple:
+    """What a survey row measured: (task, kind, demos, PVR, condition, first start)."""
+    return (
+        r["task"],
+        r["kind"],
+        r.get("demos"),
+        r.get("pvr", DEFAULT),
+        r.get("condition", "clean"),
+        r.get("first_start", 0),
+    )
 
 
 def _is_clean(r: dict) -> bool:
