@@ -49,6 +49,7 @@ nav:
       - The benchmark and its suites: benchmark.md
       - Benchmark a new PVR: new-pvr.md
       - The leaderboard and verification: leaderboard.md
+      - The paper, side by side: paper.md
   - Measured tables:
       - Corruption severities (pvr-gym scale): corruption-severity.md
       - Corruption severities (ImageNet-C levels): corruption-severity-imagenet-c.md

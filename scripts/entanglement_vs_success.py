@@ -85,6 +85,7 @@ def main() -> None:
     p.add_argument("--reps", type=int, default=4000)
     args = p.parse_args()
 
+    from pvr_gym import encoders
     from pvr_gym.analysis.entanglement_cells import Cell, correlations, format_summary, plot
 
     out = Path(args.out)
@@ -108,10 +109,15 @@ def main() -> None:
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_text(json.dumps(result, indent=1))  # resumable: the scores so far
         entry: dict = {"cells": scored}
+        pretrained = {c["pvr"] for c in scored if not encoders.get_spec(c["pvr"]).random_weights}
         for score in ("nn_phase_error", "phase_r2"):
             cs = [Cell(c["task"], c["pvr"], c[score], c["success"], c["episodes"]) for c in scored]
             entry[score] = correlations(cs, reps=args.reps)
             print("\n".join(["", *format_summary(entry[score], score, name)]))
+            if 1 < len(pretrained) < len({c.pvr for c in cs}):  # without the random floors: among real PVRs
+                mine = [c for c in cs if c.pvr in pretrained]
+                entry[f"{score}_pretrained"] = correlations(mine, reps=args.reps)
+                print("\n".join(["", *format_summary(entry[f"{score}_pretrained"], score, f"{name}, pretrained PVRs")]))
         result["sources"][name] = entry
     out.write_text(json.dumps(result, indent=1))
     if args.plot:

@@ -138,8 +138,11 @@ def format_summary(summary: dict[str, Any], score: str, where: str) -> list[str]
             return "-"
         return f"{rho:+.2f}" + ("" if iv is None else f" [{iv[0]:+.2f}, {iv[1]:+.2f}]")
 
+    few = summary["tasks"] < 5
     lines = [
-        f"Spearman's rho of {score} against success ({where}; 95% intervals resample tasks):",
+        f"Spearman's rho of {score} against success ({where}; 95% intervals resample tasks"
+        + (f"; with {summary['tasks']} tasks they are not meaningful" if few else "")
+        + "):",
         "",
         "| view | rho [95% CI] | rests on |",
         "|---|---:|---|",

@@ -1,4 +1,4 @@
-"""``pvr-gym leaderboard validate | submit | verify | audit | recheck | build``."""
+"""``pvr-gym leaderboard validate | submit | verify | audit | recheck | build | paper``."""
 
 from __future__ import annotations
 
@@ -124,6 +124,14 @@ def _lb_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _paper(args: argparse.Namespace) -> int:
+    from pvr_gym.board.paper import build_paper
+
+    path = build_paper(root=_board(args), check=args.check)
+    print(f"{'up to date' if args.check else 'wrote'}: {path}")
+    return 0
+
+
 BOARD_HELP = "board folder (default: the checkout's leaderboard/): submissions/, verifications/, the built pages"
 
 
@@ -180,6 +188,12 @@ def register(sub) -> None:
         "--workdir", default=None, help="with --recheck: where the reruns go (default $PVR_GYM_HOME/recheck)"
     )
     b.set_defaults(func=_lb_build)
+    pp = lb_sub.add_parser(
+        "paper", help="write docs/paper.md: each of the paper's claims beside the board's measured rows, with verdicts"
+    )
+    pp.add_argument("--check", action="store_true", help="only check that docs/paper.md is up to date")
+    pp.add_argument("--board", type=folder, default=None, help=BOARD_HELP)
+    pp.set_defaults(func=_paper)
     rc = lb_sub.add_parser(
         "recheck",
         help="rerun every submission's latest verification from its recorded draw and compare with the record",

@@ -1,0 +1,373 @@
+"""The paper, side by side: each claim of Tsagkas et al. beside what pvr-gym measured, with a verdict.
+
+``docs/paper.md`` is generated from the committed submissions (the board's own rows, so its intervals are
+the board's), the paper's reported rows (``leaderboard/paper_reported.json``, Tables 3 and 4; Tables 1 and 2
+below) and the entanglement cells (``docs/entanglement-vs-success.json``):
+``pvr-gym leaderboard paper`` writes it, ``--check`` fails when it is out of date.
+
+Rows are paired by kind, not averaged over the paper's 14 PVRs: each measured PVR is set beside the paper's
+rows of the same training (supervised or self-supervised) and of the same architecture (CNN or ViT). The
+offline zoo is ImageNet-supervised CNNs; the paper has no supervised CNN, so both groups are shown.
+
+A verdict compares a measured interval with the paper's effect of a matching group:
+
+* **replicates**: the interval excludes 0 on the paper's side;
+* **contradicts**: the interval excludes the paper's effect (smaller, larger or of the other sign);
+* **not resolved**: neither; with the power the measurement had to find the paper's effect,
+  ``Phi(|effect| / SE - 1.96)`` with the SE read off the interval.
+
+Example:
+    >>> verdict((0.051, -0.022, 0.122), 0.088)
+    Verdict(word='not resolved', power=0.65...)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from pvr_gym.board.files import ROOT
+
+DOCS = ROOT.parent / "docs"
+PAGE = DOCS / "paper.md"
+CELLS = DOCS / "entanglement-vs-success.json"
+
+# The paper's 14 PVRs (``paper_reported.json`` names): (training, architecture).
+PAPER_KINDS = {
+    "DINOv2": ("self-supervised", "ViT"),
+    "DINOv1": ("self-supervised", "ViT"),
+    "MAE": ("self-supervised", "ViT"),
+    "CLIP": ("supervised", "ViT"),  # image-text supervision
+    "ViT": ("supervised", "ViT"),
+    "iBot": ("self-supervised", "ViT"),
+    "VC1": ("self-supervised", "ViT"),
+    "MoCov2": ("self-supervised", "CNN"),
+    "SWAV": ("self-supervised", "CNN"),
+    "VIP": ("self-supervised", "CNN"),
+    "DenseCL": ("self-supervised", "CNN"),
+    "R3M": ("self-supervised", "CNN"),
+    "VFS": ("self-supervised", "CNN"),
+    "VICRegL": ("self-supervised", "CNN"),
+}
+
+# Table 2 (multitask causal transformer, success per task) and Table 1 (video PVRs), as printed.
+TABLE2_TASKS = ("PegInsertSide", "BinPicking", "Disassemble", "CoffeePull")
+TABLE2 = {"ct": (42, 80, 54, 96), "ct+te": (62, 90, 93, 100)}
+TABLE2_MEANS = {"ct": 68.0, "ct+te": 86.3}  # as printed (the four tasks' mean of CT + TE is 86.25)
+
+PROTOCOL_DIFFERENCES = (
+    "MetaWorld v3 (the paper: v2); the v3 scripted experts, tasks and success flags",
+    "25 demos per task, as the paper; pvr-gym's suites use 1-3 training seeds (the paper: 5)",
+    "2-75 test starts per (task, seed, condition), sized per suite by a power analysis (the paper: not stated)",
+    "render profile `fast` on CPU for the sized suites (EGL/OSMesa, 224 px, corner4 camera)",
+    "perturbations re-made in MuJoCo (texture sets and light changes at calibrated severities), not the paper's assets",
+    "the offline zoo: four ImageNet-supervised CNNs (EfficientNet-Lite0/1/2, MobileNetV2) and random-weight floors",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Verdict:
+    word: str  # replicates | contradicts | not resolved
+    power: float | None  # the power to find the paper's effect (not resolved only)
+    detail: str = ""
+
+    def __str__(self) -> str:
+        if self.word == "not resolved":
+            return f"not resolved (power {self.power:.0%} at the paper's effect)"
+        return self.word + (f" ({self.detail})" if self.detail else "")
+
+
+def _phi(x: float) -> float:
+    return 0.5 * (1 + math.erf(x / math.sqrt(2)))
+
+
+def verdict(interval: tuple[float, float, float], effect: float) -> Verdict:
+    """The verdict of a measured ``(estimate, low, high)`` interval against the paper's ``effect`` (same
+    units).
+
+    >>> str(verdict((0.2, 0.1, 0.3), 0.05))
+    'replicates (larger than the paper's +5.0)'
+    >>> str(verdict((0.01, -0.01, 0.03), 0.08))
+    'contradicts (smaller than the paper's +8.0)'
+    """
+    _, lo, hi = interval
+    paper = f"the paper's {100 * effect:+.1f}"
+    if (effect > 0 and lo > 0) or (effect < 0 and hi < 0):
+        if lo > effect or hi < effect:
+            bigger = (lo > effect) == (effect > 0)
+            return Verdict("replicates", None, f"{'larger' if bigger else 'smaller'} than {paper}")
+        return Verdict("replicates", None)
+    if lo > effect or hi < effect:
+        if (effect > 0 and hi < 0) or (effect < 0 and lo > 0):
+            return Verdict("contradicts", None, f"the other sign from {paper}")
+        side = "smaller" if abs(hi if effect > 0 else lo) < abs(effect) else "larger"
+        return Verdict("contradicts", None, f"{side} than {paper}")
+    se = (hi - lo) / (2 * 1.96)
+    power = 1.0 if se == 0 else _phi(abs(effect) / se - 1.96)
+    return Verdict("not resolved", power)
+
+
+def our_kind(pvr: str) -> tuple[str, str]:
+    """(training, architecture) of a pvr-gym PVR, from its spec (offline zoo: ImageNet-supervised)."""
+    from pvr_gym import encoders
+
+    spec = encoders.get_spec(pvr)
+    arch = {"cnn": "CNN", "vit": "ViT"}.get(spec.family, spec.family)
+    training = spec.extra.get("training", "random weights" if spec.random_weights else "supervised")
+    return training, arch
+
+
+def _groups(paper_rows: list[dict[str, Any]], kind: tuple[str, str]) -> list[tuple[str, list[dict[str, Any]]]]:
+    training, arch = kind
+    out = []
+    same_training = [r for r in paper_rows if PAPER_KINDS.get(r["pvr"], ("", ""))[0] == training]
+    same_arch = [r for r in paper_rows if PAPER_KINDS.get(r["pvr"], ("", ""))[1] == arch]
+    if same_training:
+        out.append((f"{training} ({len(same_training)})", same_training))
+    if same_arch:
+        out.append((f"{arch} ({len(same_arch)})", same_arch))
+    return out
+
+
+def _pts(ci) -> str:
+    return f"{100 * ci[0]:+.1f} [{100 * ci[1]:+.1f}, {100 * ci[2]:+.1f}]"
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    name: str  # one line: what the paper says
+    lines: list[str]  # the page's table for it
+    summary: str  # the page's verdict line
+    short: str  # the README's line: the verdict word per measured row
+
+
+def _gain_claim(rows, paper_rows, key, effect_of, name, what, condition) -> tuple[list[str], Claim]:
+    """A table of every board row with ``key`` (te_gain / afa_gain) beside the paper's matching groups."""
+    table = [
+        f"| PVR | suite | {what} ({condition}, points) | kind | paper rows of that kind: mean {what} | verdict |",
+        "|---|---|---:|---|---:|---|",
+    ]
+    verdicts: dict[tuple[str, str], list[str]] = {}
+    for r in rows:
+        if r.get(key) is None:
+            continue
+        kind = our_kind(r["pvr"])
+        if kind[0] == "random weights":
+            continue  # a floor, not a PVR the paper's claims are about
+        for label, group in _groups(paper_rows, kind):
+            effect = sum(effect_of(p) for p in group) / len(group) / 100
+            v = verdict(r[key], effect)
+            table.append(
+                f"| {r['pvr']} | {r['suite']} | {_pts(r[key])} | {kind[0]} {kind[1]} | {label}: {100 * effect:+.1f} | {v} |"
+            )
+            power = f" (power {v.power:.0%})" if v.power is not None else ""
+            short = f"{v.word}{power} vs {label.split(' ')[0]} {100 * effect:+.1f}"
+            verdicts.setdefault((r["pvr"], r["suite"]), [_pts(r[key])]).append(short)
+    if not verdicts:
+        summary = short = f"{name}: not measured yet"
+    else:
+        parts = [f"{pvr} ({suite}) {vs[0]}: {', '.join(vs[1:])}" for (pvr, suite), vs in verdicts.items()]
+        summary = f"{name}: " + "; ".join(parts)
+        words = {
+            k: " / ".join(dict.fromkeys(v.split(" (")[0].split(" vs ")[0] for v in vs[1:]))
+            for k, vs in verdicts.items()
+        }
+        short = f"{name}: " + "; ".join(f"{w} on {pvr} ({suite})" for (pvr, suite), w in words.items())
+    return table, Claim(name, table, summary, short)
+
+
+def _paper_gain_table(paper_rows, effect_of, what) -> list[str]:
+    lines = [f"| paper PVR | training | architecture | {what} (points) |", "|---|---|---|---:|"]
+    for p in paper_rows:
+        t, a = PAPER_KINDS.get(p["pvr"], ("?", "?"))
+        lines.append(f"| {p['pvr']} | {t} | {a} | {effect_of(p):+.1f} |")
+    return lines
+
+
+def _ct_section(submissions) -> tuple[list[str], str]:
+    docs = [d for _, d in submissions if d["suite"]["name"] == "ct"]
+    head = [
+        "| | " + " | ".join(TABLE2_TASKS) + " | mean |",
+        "|---|" + "---:|" * (len(TABLE2_TASKS) + 1),
+    ]
+    for method, values in TABLE2.items():
+        head.append(f"| paper {method} | " + " | ".join(f"{v}%" for v in values) + f" | {TABLE2_MEANS[method]:.1f}% |")
+    if not docs:
+        return head + ["", "pvr-gym: no `ct` submission yet (the suite has not run at full size)."], (
+            "Table 2, CT + TE beats CT (+18.3): not measured yet"
+        )
+    from pvr_gym.bench.stats import ScoreTable
+
+    latest = max(docs, key=lambda d: d.get("created", ""))
+    table = ScoreTable.from_records([r for r in latest["records"] if r["condition"] == "clean"])
+    for method in ("ct", "ct+te"):
+        cells = []
+        for task in TABLE2_TASKS:
+            sub = ScoreTable.from_records(
+                [
+                    r
+                    for r in latest["records"]
+                    if r["task"] == task and r["method"] == method and r["condition"] == "clean"
+                ]
+            )
+            cells.append(f"{100 * sub.aggregate(method, 'clean')['mean'][0]:.1f}%")
+        mean = table.aggregate(method, "clean")["mean"][0]
+        head.append(f"| pvr-gym {method} ({latest['pvr']['name']}) | " + " | ".join(cells) + f" | {100 * mean:.1f}% |")
+    gain = table.difference(("ct+te", "clean"), ("ct", "clean"))["mean_diff"]
+    v = verdict(gain, (86.3 - 68.0) / 100)
+    head += ["", f"CT + TE minus CT, paired: {_pts(gain)} points; against the paper's +18.3: {v}."]
+    return head, f"Table 2, CT + TE beats CT (+18.3): {v.word}, {_pts(gain)} ({latest['pvr']['name']})"
+
+
+def _trap_section() -> tuple[list[str], str]:
+    if not CELLS.exists():
+        return ["Not measured yet."], "The Temporal Trap (entanglement predicts failure): not measured yet"
+    data = json.loads(CELLS.read_text())
+    lines = [
+        "Spearman's rho of the probe's NN phase error (higher = more entangled) against success, over (PVR, task)",
+        "cells; the claim predicts a negative rho. Intervals resample tasks. The survey's cells pair the default PVR",
+        "with its random-weight floor, so its within-task view is about pretrained against random weights; the",
+        "claim among pretrained PVRs rests on the rows marked *pretrained PVRs* (a suite's PVRs, the floors left out).",
+        "",
+        "| cells | view | rho [95% CI] | rests on | verdict |",
+        "|---|---|---:|---|---|",
+    ]
+    summary = []
+    for source, entry in data["sources"].items():
+        for key, who in (("nn_phase_error", "every PVR"), ("nn_phase_error_pretrained", "pretrained PVRs")):
+            if key not in entry:
+                continue
+            s = entry[key]
+            for view, label, n in (
+                ("all", "all cells", f"{s['cells']} cells, {s['tasks']} tasks"),
+                ("within_task", "within task", f"{s['within_task']['tasks']} tasks"),
+            ):
+                rho, iv = s[view]["rho"], s[view]["interval"]
+                if rho is None or iv is None:
+                    continue
+                if s["tasks"] < 5:
+                    word = "not resolved (under 5 tasks)"
+                elif iv[1] < 0:
+                    word = "replicates"
+                elif iv[0] > 0:
+                    word = "contradicts"
+                else:
+                    word = "not resolved"
+                lines.append(f"| {source}, {who} | {label} | {rho:+.2f} [{iv[0]:+.2f}, {iv[1]:+.2f}] | {n} | {word} |")
+                if view == "within_task":
+                    summary.append(f"{source}, {who}, within task {rho:+.2f} [{iv[0]:+.2f}, {iv[1]:+.2f}]: {word}")
+    return lines, "The Temporal Trap (entanglement predicts failure): " + "; ".join(summary)
+
+
+def render(
+    rows: list[dict[str, Any]], paper: dict[str, Any], submissions: list[tuple[Path, dict]]
+) -> tuple[str, list[str]]:
+    """The page's Markdown and the README's lines, one per claim (``readme_lines``)."""
+    paper_rows = paper["rows"]
+
+    def te_gain(p):
+        return p["clean_te"] - p["clean_plain"]
+
+    def afa_gain(p):
+        return p["perturbed_te_afa"] - p["perturbed_te"]
+
+    te_table, te_claim = _gain_claim(
+        rows, paper_rows, "te_gain", te_gain, "Table 3, TE helps every PVR", "TE gain", "clean"
+    )
+    afa_table, afa_claim = _gain_claim(
+        rows, paper_rows, "afa_gain", afa_gain, "Table 4, AFA makes policies robust", "AFA gain", "perturbed"
+    )
+    ct_lines, ct_summary = _ct_section(submissions)
+    trap_lines, trap_summary = _trap_section()
+    others = [
+        "Table 3, TE beats FLARE: not measured yet (no submission has `global+flare`)",
+        ct_summary,
+        "Table 1, TE helps video PVRs too: not measured yet (the `video` suite is GPU-sized)",
+        trap_summary,
+    ]
+    summary = [te_claim.summary, others[0], afa_claim.summary, *others[1:]]
+    short = [te_claim.short, others[0], afa_claim.short, *others[1:]]
+    lines = [
+        "# The paper, side by side",
+        "",
+        "<!-- generated by `pvr-gym leaderboard paper` from the committed submissions; do not edit -->",
+        "",
+        "Each claim of Tsagkas et al. beside pvr-gym's measured rows. A measured PVR is paired with the paper's",
+        "rows of the same training and of the same architecture, not with the 14-PVR mean. Verdicts: "
+        "**replicates** (the interval excludes 0 on the paper's side), **contradicts** (it excludes the paper's "
+        "effect), **not resolved** (neither; with the power the measurement had to find the paper's effect).",
+        "Regenerate with `pvr-gym leaderboard paper`; `pvr-gym leaderboard paper --check` fails when the page is "
+        "out of date with the submissions.",
+        "",
+        "## Verdicts, one line per claim",
+        "",
+        *[f"- {s}" for s in summary],
+        "",
+        "## Protocol differences",
+        "",
+        *[f"- {d}" for d in PROTOCOL_DIFFERENCES],
+        "",
+        "## Table 3: temporal encoding (TE gain = clean TE minus clean plain)",
+        "",
+        *_paper_gain_table(paper_rows, te_gain, "TE gain"),
+        "",
+        *te_table,
+        "",
+        "## Table 4: AFA under perturbation (AFA gain = perturbed TE + AFA minus perturbed TE)",
+        "",
+        *_paper_gain_table(paper_rows, afa_gain, "AFA gain"),
+        "",
+        *afa_table,
+        "",
+        "## Table 2: the causal transformer, multitask over four tasks",
+        "",
+        *ct_lines,
+        "",
+        "## Table 1: video PVRs",
+        "",
+        "The `video` suite (TimeSformer, VideoMAE, ViViT against ViT-B/16, with and without TE) is sized for a GPU",
+        "and has not run: no video PVR weights are available offline.",
+        "",
+        "## The Temporal Trap (arXiv 2502.03270): entanglement against success",
+        "",
+        *trap_lines,
+        "",
+        "Cells and method: [Analysis](analysis.md); regenerate the cells with `scripts/entanglement_vs_success.py`.",
+    ]
+    return "\n".join(lines) + "\n", short
+
+
+def readme_lines(root: Path | None = None) -> list[str]:
+    """The README's results lines about the paper, one per claim, from the committed submissions."""
+    from pvr_gym.board.files import data_file
+    from pvr_gym.board.render import load_paper_reported
+    from pvr_gym.board.rows import board_rows
+    from pvr_gym.board.validate import load_submissions
+
+    submissions = load_submissions(root or ROOT)
+    _, short = render(board_rows(submissions), load_paper_reported(data_file("paper_reported.json")), submissions)
+    return short
+
+
+def build_paper(root: Path | None = None, check: bool = False, out: Path | None = None) -> Path:
+    """Write ``docs/paper.md`` from the board at ``root``; with ``check`` only verify it is current."""
+    from pvr_gym.board.files import data_file
+    from pvr_gym.board.render import load_paper_reported
+    from pvr_gym.board.rows import board_rows
+    from pvr_gym.board.validate import SubmissionError, load_submissions
+
+    root = root or ROOT
+    out = out or PAGE
+    submissions = load_submissions(root)
+    text, _ = render(board_rows(submissions), load_paper_reported(data_file("paper_reported.json")), submissions)
+    if check:
+        if not out.exists() or out.read_text() != text:
+            raise SubmissionError(out, [f"{out} is out of date; run `pvr-gym leaderboard paper`"])
+        return out
+    from pvr_gym.atomic import atomic_write_text
+
+    atomic_write_text(out, text)
+    return out
