@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from pvr_gym.board.paper import build_paper, readme_lines, verdict
+from pvr_gym.board.paper import PAGE, build_paper, page_and_readme_lines, verdict
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -35,17 +35,15 @@ def test_the_power_of_an_unresolved_measurement_is_read_off_its_interval() -> No
     assert verdict((0.0, -0.5, 0.5), 0.05).power < 0.05  # a wide interval had no chance
 
 
-def test_the_committed_page_is_what_the_submissions_give_and_the_readme_says_the_same() -> None:
-    build_paper(check=True)  # recomputes every interval and verdict from leaderboard/submissions/
-    readme = (REPO / "README.md").read_text()
-    for line in readme_lines():
-        assert f"- {line}" in readme, f"README.md lacks the paper line: {line}"
-
-
-def test_a_changed_verdict_makes_the_page_stale(tmp_path) -> None:
-    page = tmp_path / "paper.md"
-    page.write_text((REPO / "docs" / "paper.md").read_text().replace("contradicts", "replicates", 1))
+def test_the_committed_page_is_what_the_submissions_give_and_the_readme_says_the_same(tmp_path) -> None:
     from pvr_gym.board.validate import SubmissionError
 
+    text, lines = page_and_readme_lines()  # every interval and verdict recomputed from leaderboard/submissions/
+    assert PAGE.read_text() == text, "docs/paper.md is out of date: run `pvr-gym leaderboard paper`"
+    readme = (REPO / "README.md").read_text()
+    for line in lines:
+        assert f"- {line}" in readme, f"README.md lacks the paper line: {line}"
+    stale = tmp_path / "paper.md"  # and --check catches a page whose verdict was edited
+    stale.write_text(text.replace("contradicts", "replicates", 1))
     with pytest.raises(SubmissionError, match="out of date"):
-        build_paper(check=True, out=page)
+        build_paper(check=True, out=stale)

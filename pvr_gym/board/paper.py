@@ -340,29 +340,24 @@ def render(
     return "\n".join(lines) + "\n", short
 
 
-def readme_lines(root: Path | None = None) -> list[str]:
-    """The README's results lines about the paper, one per claim, from the committed submissions."""
+def page_and_readme_lines(root: Path | None = None) -> tuple[str, list[str]]:
+    """``docs/paper.md``'s text and the README's results lines about the paper (one per claim), from the
+    committed submissions at ``root``."""
     from pvr_gym.board.files import data_file
     from pvr_gym.board.render import load_paper_reported
     from pvr_gym.board.rows import board_rows
     from pvr_gym.board.validate import load_submissions
 
     submissions = load_submissions(root or ROOT)
-    _, short = render(board_rows(submissions), load_paper_reported(data_file("paper_reported.json")), submissions)
-    return short
+    return render(board_rows(submissions), load_paper_reported(data_file("paper_reported.json")), submissions)
 
 
 def build_paper(root: Path | None = None, check: bool = False, out: Path | None = None) -> Path:
     """Write ``docs/paper.md`` from the board at ``root``; with ``check`` only verify it is current."""
-    from pvr_gym.board.files import data_file
-    from pvr_gym.board.render import load_paper_reported
-    from pvr_gym.board.rows import board_rows
-    from pvr_gym.board.validate import SubmissionError, load_submissions
+    from pvr_gym.board.validate import SubmissionError
 
-    root = root or ROOT
     out = out or PAGE
-    submissions = load_submissions(root)
-    text, _ = render(board_rows(submissions), load_paper_reported(data_file("paper_reported.json")), submissions)
+    text, _ = page_and_readme_lines(root)
     if check:
         if not out.exists() or out.read_text() != text:
             raise SubmissionError(out, [f"{out} is out of date; run `pvr-gym leaderboard paper`"])
