@@ -242,3 +242,20 @@ def at_horizon(row: dict[str, Any], horizon: int) -> dict[str, Any] | None:
         "horizon": horizon,
         "derived_from_horizon": made_at,
     }
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m pvr_gym.bench.task_pool docs/task-survey-50.json``: the pool and every other task's reason."""
+    import argparse
+    import json
+    from pathlib import Path
+
+    p = argparse.ArgumentParser(description=main.__doc__)
+    p.add_argument("survey", help="the task survey's JSON (scripts/task_survey.py --out)")
+    args = p.parse_args(argv)
+    rows = json.loads(Path(args.survey).read_text())
+    print("\n".join(format_pool(select_pool(rows))))
+
+
+if __name__ == "__main__":
+    main()
