@@ -64,15 +64,15 @@ def test_pvrs_registered(monkeypatch):
         monkeypatch.setitem(_REGISTRY, name, dataclasses.replace(base, name=name, weights=weights))
 
 
-def smoke_submission(success=lambda m, c, e: e % 2 == 0, pvr: str = "my-pvr") -> dict:
-    """A complete smoke-suite submission with synthetic outcomes (``success(method, condition,
-    episode_seed)``), its aggregates computed as ``pvr-gym bench`` does; JSON round-tripped."""
+def smoke_submission(success=lambda m, c, e: e % 2 == 0, pvr: str = "my-pvr", suite=None) -> dict:
+    """A complete smoke-suite (or ``suite``) submission with synthetic outcomes (``success(method,
+    condition, episode_seed)``), its aggregates computed as ``pvr-gym bench`` does; JSON round-tripped."""
     import json
 
     from pvr_gym.bench import get_suite, summarize
     from pvr_gym.bench.runner import RESULTS_SCHEMA, RESULTS_SCHEMA_VERSION
 
-    suite = get_suite("smoke")
+    suite = suite or get_suite("smoke")
     records = [
         {
             "task": t,

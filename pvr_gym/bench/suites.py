@@ -97,6 +97,9 @@ class Suite:
     render_profile: str = DEFAULT_RENDER_PROFILE
     horizon: int | None = None  # None: the task table's horizon
     task_demos: tuple[tuple[str, int], ...] = ()  # (task, demos) where a task's demo count is not ``demos``
+    # A companion suite: its records pair with those of suite (name, version) for the same PVR (same tasks,
+    # demos, seeds and starts; a subset of its conditions), e.g. ``global`` beside a suite's ``global+te``.
+    pairs_with: tuple[str, int] | None = None
     n_batches: int = 2000
     batch_size: int = 256
     num_envs: int = 2
@@ -113,10 +116,13 @@ class Suite:
                 del m["options"]
             if m["token_layout"] == "cells":
                 del m["token_layout"]
-        if not d["task_demos"]:
-            del d["task_demos"]
-        else:
+        for name, absent in OPTIONAL_FIELDS.items():  # left out at their defaults: older hashes stand
+            if d[name] == absent:
+                del d[name]
+        if "task_demos" in d:
             d["task_demos"] = [list(pair) for pair in d["task_demos"]]
+        if "pairs_with" in d:
+            d["pairs_with"] = list(d["pairs_with"])
         return d
 
     def __post_init__(self) -> None:
@@ -167,8 +173,9 @@ class Suite:
         was recorded take their defaults (what every run before them used, e.g. ``dtype="fp32"``)."""
         defaults = {f.name: f.default for f in dataclasses.fields(Suite) if f.default is not dataclasses.MISSING}
         filled = {**json.loads(json.dumps(defaults)), **definition}
-        if not filled.get("task_demos"):  # left out of a definition where every task has ``demos``
-            filled.pop("task_demos", None)
+        for name, absent in OPTIONAL_FIELDS.items():  # left out of a definition that does not use them
+            if filled.get(name) in (absent, list(absent) if isinstance(absent, tuple) else absent):
+                filled.pop(name, None)
         return protocol_of(filled) == json.loads(json.dumps(self.protocol()))
 
     def episode_seeds(self, seed: int) -> list[int]:
@@ -190,6 +197,42 @@ class Suite:
 
 
 PROSE_FIELDS = ("description",)
+OPTIONAL_FIELDS: dict[str, Any] = {"task_demos": (), "pairs_with": None}  # absent from a definition at these
+
+# What a companion suite must share with the suite it pairs with, so that its episodes are the same starts.
+PAIRED_FIELDS = (
+    "tasks",
+    "demos",
+    "task_demos",
+    "seeds",
+    "episodes",
+    "camera",
+    "image_size",
+    "render_profile",
+    "horizon",
+    "n_batches",
+    "batch_size",
+    "dtype",
+    "runtime",
+)
+
+
+def companion_problems(companion: Suite, base: Suite) -> list[str]:
+    """Why ``companion``'s records cannot pair with ``base``'s ([] when they can): every field that fixes
+    the starts, demos and training must be the same, and its conditions must be among the base's.
+
+    >>> companion_problems(SUITES["rank"], SUITES["rank"])
+    []
+    """
+    problems = [
+        f"{name}: {getattr(companion, name)!r} here, {getattr(base, name)!r} in {base.name} v{base.version}"
+        for name in PAIRED_FIELDS
+        if getattr(companion, name) != getattr(base, name)
+    ]
+    extra = [c.name for c in companion.conditions if c not in base.conditions]
+    if extra:
+        problems.append(f"conditions {extra} are not among {base.name} v{base.version}'s")
+    return problems
 
 
 def protocol_of(definition: dict) -> dict:

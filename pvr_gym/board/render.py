@@ -111,7 +111,7 @@ def _ranked(rows: list[dict]) -> list[tuple[str, dict]]:
     for r in rows:
         rank = 0 if r["suite"] != last_suite else rank
         last_suite = r["suite"]
-        if is_refuted(r):
+        if is_refuted(r) or r.get("companion_of"):
             out.append(("-", r))
         else:
             rank += 1

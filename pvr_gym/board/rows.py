@@ -21,6 +21,7 @@ def board_rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
     from pvr_gym.bench.stats import ScoreTable
 
     rows = []
+    companions = _companions(submissions)
     for path, data in submissions:
         table = ScoreTable.from_records(data["records"])
         perturbed = [c for c in table.conditions if c != "clean"]
@@ -42,17 +43,68 @@ def board_rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             "afa_perturbed": table.aggregate(afa, "perturbed")["mean"] if afa and perturbed else None,
             "te_gain": table.difference((te, "clean"), ("global", "clean"))["mean_diff"]
             if "global" in methods
-            else None,
+            else _te_gain_with_companion(path, data, te, companions),
             "afa_gain": table.difference((afa, "perturbed"), (te, "perturbed"))["mean_diff"]
             if afa and perturbed
             else None,
             "methods": {"te": te, "afa": afa},
             "factors": _factor_rows(table, te, afa),
         }
+        pairs = data["suite"]["definition"].get("pairs_with")
+        if pairs and "global+te" not in methods:
+            # A companion's `global` is not the `global+te` the columns name: its row shows the TE gain it
+            # pairs for (with the base suite's submission of the same PVR) and its verification.
+            base = _base_of(data, submissions)
+            gain = _te_gain_with_companion(base[0], base[1], "global+te", companions) if base else None
+            row.update(clean=None, perturbed=None, drop=None, te_gain=gain, factors=[], companion_of=pairs)
         row["verification"], row["stale"] = _latest_verification(path, data)
         rows.append(row)
-    # A refuted submission is shown, last in its suite, and not ranked.
-    return sorted(rows, key=lambda r: (r["suite"], is_refuted(r), -r["clean"][0]))
+    # A refuted submission is shown, last in its suite, and not ranked; a companion row is not ranked either.
+    return sorted(rows, key=lambda r: (r["suite"], is_refuted(r), -(r["clean"] or (-1.0,))[0]))
+
+
+def _base_of(companion: dict, submissions: list[tuple[Path, dict]]) -> tuple[Path, dict] | None:
+    """The submission a companion pairs with: the same PVR and weights, of the suite it names."""
+    name, version = companion["suite"]["definition"]["pairs_with"]
+    for path, data in submissions:
+        if (
+            data["suite"]["name"] == name
+            and data["suite"]["version"] == version
+            and data["pvr"] == {k: companion["pvr"][k] for k in data["pvr"]}
+        ):
+            return path, data
+    return None
+
+
+def _companions(submissions: list[tuple[Path, dict]]) -> dict[tuple, tuple[Path, dict]]:
+    """Companion submissions (their suite ``pairs_with`` another) by (PVR, weights, paired suite, version)."""
+    out = {}
+    for path, data in submissions:
+        pairs = data["suite"]["definition"].get("pairs_with")
+        if pairs:
+            out[(data["pvr"]["name"], data["pvr"]["weights_sha256"], pairs[0], pairs[1])] = (path, data)
+    return out
+
+
+def _te_gain_with_companion(path: Path, data: dict, te: str, companions: dict) -> tuple | None:
+    """TE gain from a companion submission's ``global`` clean episodes paired with this one's ``te`` clean
+    episodes (the same PVR and weights, the same starts); None without a companion."""
+    from pvr_gym.bench.stats import ScoreTable
+
+    key = (data["pvr"]["name"], data["pvr"]["weights_sha256"], data["suite"]["name"], data["suite"]["version"])
+    if key not in companions:
+        return None
+    other_path, other = companions[key]
+    mine = [r for r in data["records"] if r["method"] == te and r["condition"] == "clean"]
+    theirs = [r for r in other["records"] if r["method"] == "global" and r["condition"] == "clean"]
+    starts = lambda rs: sorted((r["task"], r["seed"], r["episode_seed"]) for r in rs)  # noqa: E731
+    if not theirs or starts(mine) != starts(theirs):
+        raise SubmissionError(
+            other_path,
+            [f"its global clean episodes are not the starts of {path.name}'s {te} clean episodes: they cannot pair"],
+        )
+    table = ScoreTable.from_records(mine + theirs)
+    return table.difference((te, "clean"), ("global", "clean"))["mean_diff"]
 
 
 def _latest_verification(path: Path, data: dict[str, Any]) -> tuple[dict[str, Any] | None, str]:
