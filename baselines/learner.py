@@ -160,3 +160,27 @@ def learner_for(cfg: Any) -> Learner:
         valid = ", ".join(get_learner(n).config_type.__name__ for n in learner_names())
         raise TypeError(f"{type(cfg).__name__} is not a learner's config (one with a 'learner' name): {valid}")
     return get_learner(name)
+
+
+def learner_config(learner: str, **fields: Any) -> Any:
+    """The config of learner ``learner`` from named fields (the rest at their defaults), checked by its
+    ``validate``: the one way both ``pvr-gym train`` and the benchmark's jobs build a learner's config.
+
+    >>> learner_config("ct", temporal="te", n_batches=100).batch_size  # the transformer's own default
+    64
+    """
+    return build_config(get_learner(learner).config_type, **fields)
+
+
+def build_config(cls: type, **fields: Any) -> Any:
+    """``cls(**fields)`` checked by its ``validate``; a field ``cls`` does not have is refused, naming the
+    ones it has (``learner_config`` with the class given: the CLI passes a learner's config class)."""
+    import dataclasses
+
+    valid = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(fields) - valid)
+    if unknown:
+        raise ValueError(f"{cls.__name__} has no field {', '.join(unknown)}; its fields: {', '.join(sorted(valid))}")
+    cfg = cls(**fields)
+    cfg.validate()
+    return cfg

@@ -357,30 +357,29 @@ class _JobRun:
         """The job's policy (trained unless saved in its folder), evaluated on ``evaluations``: a single-task
         BC policy, or the causal transformer trained once over every task of the suite (then reused by
         each task's job)."""
-        from ..baselines import TrainConfig
+        from ..baselines.learner import learner_config
         from ..baselines.pipeline import train_and_evaluate
-        from ..baselines.transformer import CTConfig
 
         job, suite = self.job, self.job.suite
         pdir = _policy_dir(self.results, job.task, job.method, job.seed)
+        # The suite's optimisation fields and the method's observation fields; the transformer keeps its own
+        # batch size (64: one batch is 64 windows of 12 steps) and reads each task's horizon from its demos.
+        fields: dict[str, Any] = dict(temporal=job.method.temporal, n_batches=suite.n_batches, seed=job.seed)
         if job.method.multitask:
             sources = [(*self._prepare(t), suite.horizon_for(t)) for t in suite.tasks]
-            cfg = CTConfig(temporal=job.method.temporal, n_batches=suite.n_batches, seed=job.seed)
             label = f"{job.method.name} s{job.seed} ({len(suite.tasks)} tasks)"
         else:
             demos, cache = self._prepare(job.task)
             sources = [(demos, cache, suite.horizon_for(job.task))]
-            cfg = TrainConfig(
+            fields.update(
                 head=job.method.head,
-                temporal=job.method.temporal,
                 horizon=suite.horizon_for(job.task),
-                n_batches=suite.n_batches,
                 batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])),
-                seed=job.seed,
                 head_kwargs=job.method.head_kwargs,
                 token_layout=job.method.token_layout,
             )
             label = job.label
+        cfg = learner_config(job.method.learner, **fields)
         return train_and_evaluate(
             sources,
             cfg,

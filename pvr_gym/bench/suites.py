@@ -59,6 +59,11 @@ class Method:
         return self.head == TRANSFORMER
 
     @property
+    def learner(self) -> str:
+        """The registered learner that fits this method (``baselines.learner``): the transformer or BC."""
+        return "ct" if self.multitask else "bc"
+
+    @property
     def needs_tokens(self) -> bool:
         from ..baselines.heads import needs_tokens
 

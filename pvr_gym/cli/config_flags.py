@@ -302,4 +302,8 @@ def config_from_args(cls: type, args: argparse.Namespace, flags: Mapping[str, Fl
             )
         values[name] = value
     values.update(fixed)
+    if getattr(cls, "learner", None) is not None:  # a learner's config: built as the benchmark's jobs build it
+        from pvr_gym.baselines.learner import build_config
+
+        return build_config(cls, **values)
     return cls(**values)
