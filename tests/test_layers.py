@@ -14,7 +14,15 @@ import pytest
 from test_import_graph import import_graph
 
 LAYERS: list[tuple[str, ...]] = [
-    ("pvr_gym.atomic", "pvr_gym.files", "pvr_gym.hashing", "pvr_gym.seeds", "pvr_gym.perf.omp", "pvr_gym.lockfile"),
+    (
+        "pvr_gym.atomic",
+        "pvr_gym.files",
+        "pvr_gym.figures",
+        "pvr_gym.hashing",
+        "pvr_gym.seeds",
+        "pvr_gym.perf.omp",
+        "pvr_gym.lockfile",
+    ),
     ("pvr_gym.envs",),
     ("pvr_gym.defaults", "pvr_gym.encoders"),
     ("pvr_gym.pvr_env",),

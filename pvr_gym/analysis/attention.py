@@ -193,9 +193,6 @@ def plot_strip(rollouts: list[AttentionRollout], path: str | Path, title: str = 
                 ax.set_ylabel(f"{r.condition}\nhead {h}" + (" (success)" if r.success and h == 0 else ""), fontsize=7)
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    from pvr_gym.figures import save_figure
+
+    return save_figure(fig, path, dpi=100)

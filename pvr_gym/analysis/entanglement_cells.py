@@ -161,7 +161,6 @@ def plot(panels: dict[str, Sequence[Cell]], path, score_label: str = "NN phase e
     import matplotlib
 
     matplotlib.use("Agg")
-    from pathlib import Path
 
     import matplotlib.pyplot as plt
 
@@ -179,9 +178,6 @@ def plot(panels: dict[str, Sequence[Cell]], path, score_label: str = "NN phase e
         ax.set_ylabel("success (%)")
         ax.set_title(title, fontsize=9)
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from pvr_gym.figures import save_figure
+
+    return save_figure(fig, path)

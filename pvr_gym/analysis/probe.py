@@ -162,11 +162,9 @@ def plot_pca(panels: Mapping[str, Sequence[np.ndarray]], path: str | Path, task:
     fig.suptitle(f"{task}: demo features on their first two principal components (circle: start)", fontsize=10)
     if sc is not None:
         fig.colorbar(sc, ax=axes[0].tolist(), label="phase t / T", shrink=0.8)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from pvr_gym.figures import save_figure
+
+    return save_figure(fig, path, tight=False)
 
 
 def format_table(rows: dict[str, dict[str, Any]]) -> str:

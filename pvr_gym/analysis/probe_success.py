@@ -123,9 +123,6 @@ def plot(rows: list[dict[str, Any]], path: str | Path, task: str) -> Path:
             ax.set_ylabel(ylabel)
     suite = rows[0]["suite"] if rows else "-"
     fig.suptitle(f"{task}: probe scores on expert demos vs success ({suite}, 95% CIs)", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from pvr_gym.figures import save_figure
+
+    return save_figure(fig, path)

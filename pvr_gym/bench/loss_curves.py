@@ -71,8 +71,6 @@ def plot_loss_curves(folder: str | Path, out: str | Path | None = None) -> Path 
         f"{Path(folder).name}: training loss (moving average of {SMOOTH} batches)\nand held-out loss (dots)",
         fontsize=10,
     )
-    fig.tight_layout()
-    path = Path(out or folder) / PLOT_FILE
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from pvr_gym.figures import save_figure
+
+    return save_figure(fig, Path(out or folder) / PLOT_FILE)
