@@ -18,7 +18,7 @@ A verdict compares a measured interval with the paper's effect of a matching gro
 
 Example:
     >>> verdict((0.051, -0.022, 0.122), 0.088)
-    Verdict(word='not resolved', power=0.65...)
+    Verdict(word='not resolved', power=0.668..., detail='')
 """
 
 from __future__ import annotations
