@@ -50,7 +50,7 @@ def board_rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             "methods": {"te": te, "afa": afa},
             "factors": _factor_rows(table, te, afa),
         }
-        pairs = data["suite"]["definition"].get("pairs_with")
+        pairs = data["suite"].get("definition", {}).get("pairs_with")
         if pairs and "global+te" not in methods:
             # A companion's `global` is not the `global+te` the columns name: its row shows the TE gain it
             # pairs for (with the base suite's submission of the same PVR) and its verification.
@@ -80,7 +80,7 @@ def _companions(submissions: list[tuple[Path, dict]]) -> dict[tuple, tuple[Path,
     """Companion submissions (their suite ``pairs_with`` another) by (PVR, weights, paired suite, version)."""
     out = {}
     for path, data in submissions:
-        pairs = data["suite"]["definition"].get("pairs_with")
+        pairs = data["suite"].get("definition", {}).get("pairs_with")
         if pairs:
             out[(data["pvr"]["name"], data["pvr"]["weights_sha256"], pairs[0], pairs[1])] = (path, data)
     return out
