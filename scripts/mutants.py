@@ -281,6 +281,25 @@ MUTANTS = [
         ("tests/test_power_and_ranking.py::test_group_letters_by_hand",),
         "every PVR shares one letter: the board says nothing is told apart when it is",
     ),
+    Mutant(
+        "pool-ceiling-without-ladder",
+        "pvr_gym/bench/task_pool.py",
+        "            if rung + 1 < len(rules.ladder):\n                continue\n",
+        "",
+        (
+            "tests/test_task_pool.py::test_a_task_at_the_ceiling_climbs_down_the_demo_ladder_until_it_is_off_it",
+            "tests/test_task_survey_script.py::test_the_survey_climbs_the_ladder_checks_the_severities_and_does_nothing_twice",
+        ),
+        "a task at the ceiling is left out at its first demo count: the across-task pool shrinks to the hard tasks",
+    ),
+    Mutant(
+        "paper-verdict-ignores-the-paper-effect",
+        "pvr_gym/board/paper.py",
+        "    if lo > effect or hi < effect:\n        if (effect > 0 and hi < 0)",
+        "    if False:\n        if (effect > 0 and hi < 0)",
+        ("tests/test_paper_page.py::test_the_verdict_says_what_the_interval_shows",),
+        "a measurement that excludes the paper's effect is called 'not resolved' instead of 'contradicts'",
+    ),
 ]
 
 
