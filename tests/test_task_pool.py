@@ -11,6 +11,7 @@ from pvr_gym.bench.task_pool import (
     next_survey_step,
     select_pool,
     sign_test_p,
+    survey_table,
 )
 from pvr_gym.defaults import DEFAULT_PVR
 
@@ -141,3 +142,14 @@ def test_an_inconclusive_floor_test_gets_one_extension_of_dev_starts_and_is_deci
     # A floor test the default PVR loses or ties is not extended.
     tie = _task("Tie", 1.0, [1, 0] * 10, [1, 0] * 10)
     assert next_survey_step(tie, "Tie") is None and "Tie" in select_pool(tie).reasons
+
+
+def test_the_survey_table_has_a_line_per_task_with_the_rules_verdict() -> None:
+    rows = _task("Good", 1.0, [1, 0] * 10, [0] * 20) + _task("Blind", 1.0, [1, 0] * 10, [1, 0] * 10)
+    rows += [dict(task="Good", kind="bc", demos=25, pvr=DEFAULT_PVR, condition="texture-3", per_episode=[True, False])]
+    table = survey_table(rows)
+    assert len(table) == 2 + 2
+    good = next(line for line in table if line.startswith("| Good |"))
+    assert "10/20 vs 0/20" in good and "1/2, -" in good and "**pool** (25 demos)" in good
+    blind = next(line for line in table if line.startswith("| Blind |"))
+    assert "not above its random floor" in blind

@@ -244,6 +244,56 @@ def at_horizon(row: dict[str, Any], horizon: int) -> dict[str, Any] | None:
     }
 
 
+def survey_table(rows: list[dict[str, Any]], pvr: str = DEFAULT_PVR, floor_pvr: str = DEFAULT_FLOOR) -> list[str]:
+    """Markdown: one line per task, the expert, the keep rate, the default PVR against its floor at each
+    demo count measured (successes / starts), the severities of a pooled task, and the rule's verdict."""
+    pool = select_pool(rows, pvr, floor_pvr)
+    lines = [
+        "| task | expert | keep | "
+        + " | ".join(f"{d} demos: PVR vs floor" for d in DEMO_LADDER)
+        + " | texture-3, light-2 | verdict |",
+        "|---|---:|---:|" + "---:|" * len(DEMO_LADDER) + "---|---|",
+    ]
+    for task in sorted({r["task"] for r in rows}):
+        e = next((r for r in rows if r["kind"] == "expert" and r["task"] == task), None)
+        cells, keep = [], "-"
+        for d in DEMO_LADDER:
+            mine, base = survey_cell(rows, task, pvr, d), survey_cell(rows, task, floor_pvr, d)
+            if mine is None or base is None:
+                cells.append("-")
+                continue
+            keep = f"{mine['keep_rate']:.0%}"
+            n = len(mine["per_episode"])
+            cells.append(f"{sum(mine['per_episode'])}/{n} vs {sum(base['per_episode'])}/{n}")
+        severities = "-"
+        if task in pool.tasks:
+            d = pool.demos[task]
+            found = [
+                next(
+                    (
+                        r
+                        for r in rows
+                        if r["task"] == task
+                        and r.get("pvr") == pvr
+                        and r.get("demos") == d
+                        and r.get("condition") == c
+                        and not r.get("first_start")
+                    ),
+                    None,
+                )
+                for c in ("texture-3", "light-2")
+            ]
+            severities = ", ".join(
+                "-" if r is None else f"{sum(r['per_episode'])}/{len(r['per_episode'])}" for r in found
+            )
+        verdict = (
+            f"**pool** ({pool.demos[task]} demos)" if task in pool.tasks else pool.reasons.get(task, "not decided yet")
+        )
+        expert = "-" if e is None else f"{e['success']:.0%}"
+        lines.append(f"| {task} | {expert} | {keep} | " + " | ".join(cells) + f" | {severities} | {verdict} |")
+    return lines
+
+
 def main(argv: list[str] | None = None) -> None:
     """``python -m pvr_gym.bench.task_pool docs/task-survey-50.json``: the pool and every other task's reason."""
     import argparse
@@ -252,9 +302,10 @@ def main(argv: list[str] | None = None) -> None:
 
     p = argparse.ArgumentParser(description=main.__doc__)
     p.add_argument("survey", help="the task survey's JSON (scripts/task_survey.py --out)")
+    p.add_argument("--table", action="store_true", help="a Markdown table of every task instead")
     args = p.parse_args(argv)
     rows = json.loads(Path(args.survey).read_text())
-    print("\n".join(format_pool(select_pool(rows))))
+    print("\n".join(survey_table(rows) if args.table else format_pool(select_pool(rows))))
 
 
 if __name__ == "__main__":
