@@ -52,6 +52,15 @@ def test_the_te_gain_of_a_base_row_comes_from_its_companion_on_the_same_starts(t
     assert est == pytest.approx(1 / 8) and lo <= est <= hi
     assert rows["pair-te v1"]["te_gain"] == rows["pair-base v1"]["te_gain"]  # the companion's row shows the same
     assert rows["pair-te v1"]["clean"] is None  # its global is not the global+te the columns name
+    from pvr_gym.board.render import render_html, render_markdown
+
+    paper = {"note": "n", "rows": []}
+    page = render_markdown(list(rows.values()), paper)
+    line = next(x for x in page.splitlines() if "pair-te v1" in x)
+    assert (
+        line.startswith("| - | my-pvr | pair-te v1 | - |") and "| 12.5% [0.0, 37.5] |" in line
+    )  # unranked, its TE gain
+    assert "pair-te v1" in render_html(list(rows.values()), paper)
     # Without the companion the column is empty; a companion of another PVR does not pair.
     alone = board_rows([_write(tmp_path / "b2", base)])
     assert alone[0]["te_gain"] is None
