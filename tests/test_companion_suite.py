@@ -54,7 +54,7 @@ def test_the_te_gain_of_a_base_row_comes_from_its_companion_on_the_same_starts(t
     assert rows["pair-te v1"]["clean"] is None  # its global is not the global+te the columns name
     from pvr_gym.board.render import render_html, render_markdown
 
-    paper = {"note": "n", "rows": []}
+    paper = {"note": "n", "columns": {}, "rows": []}
     page = render_markdown(list(rows.values()), paper)
     line = next(x for x in page.splitlines() if "pair-te v1" in x)
     assert (
