@@ -40,9 +40,12 @@ def test_the_committed_page_is_what_the_submissions_give_and_the_readme_says_the
 
     text, lines = page_and_readme_lines()  # every interval and verdict recomputed from leaderboard/submissions/
     assert PAGE.read_text() == text, "docs/paper.md is out of date: run `pvr-gym leaderboard paper`"
+    from pvr_gym.board.paper import readme_with
+
     readme = (REPO / "README.md").read_text()
-    for line in lines:
-        assert f"- {line}" in readme, f"README.md lacks the paper line: {line}"
+    assert readme_with(readme, lines) == readme, (
+        "README.md's paper lines are out of date: run `pvr-gym leaderboard paper`"
+    )
     stale = tmp_path / "paper.md"  # and --check catches a page whose verdict was edited
     stale.write_text(text.replace("contradicts", "replicates", 1))
     with pytest.raises(SubmissionError, match="out of date"):

@@ -352,17 +352,43 @@ def page_and_readme_lines(root: Path | None = None) -> tuple[str, list[str]]:
     return render(board_rows(submissions), load_paper_reported(data_file("paper_reported.json")), submissions)
 
 
-def build_paper(root: Path | None = None, check: bool = False, out: Path | None = None) -> Path:
-    """Write ``docs/paper.md`` from the board at ``root``; with ``check`` only verify it is current."""
+README = ROOT.parent / "README.md"
+README_START = "<!-- paper-claims: written by `pvr-gym leaderboard paper` -->\n"
+README_END = "\n<!-- /paper-claims -->"
+
+
+def readme_with(readme: str, lines: list[str]) -> str:
+    """``readme`` with its paper-claims block (between the two markers) holding ``lines``."""
+    if README_START not in readme or README_END not in readme:
+        raise ValueError(
+            "README.md has no paper-claims block (the markers <!-- paper-claims: ... --> and <!-- /paper-claims -->)"
+        )
+    head, rest = readme.split(README_START, 1)
+    _, tail = rest.split(README_END, 1)
+    return head + README_START + "\n".join(f"- {line}" for line in lines) + README_END + tail
+
+
+def build_paper(
+    root: Path | None = None, check: bool = False, out: Path | None = None, readme: Path | None = None
+) -> list[Path]:
+    """Write ``docs/paper.md`` and the README's paper-claims block from the board at ``root``; with
+    ``check`` only verify that both are current."""
     from pvr_gym.board.validate import SubmissionError
 
-    out = out or PAGE
-    text, _ = page_and_readme_lines(root)
+    out, readme = out or PAGE, readme or README
+    text, lines = page_and_readme_lines(root)
+    outputs = {out: text, readme: readme_with(readme.read_text(), lines)}
     if check:
-        if not out.exists() or out.read_text() != text:
-            raise SubmissionError(out, [f"{out} is out of date; run `pvr-gym leaderboard paper`"])
-        return out
+        stale = [
+            f"{p} is out of date; run `pvr-gym leaderboard paper`"
+            for p, t in outputs.items()
+            if not p.exists() or p.read_text() != t
+        ]
+        if stale:
+            raise SubmissionError(out, stale)
+        return list(outputs)
     from pvr_gym.atomic import atomic_write_text
 
-    atomic_write_text(out, text)
-    return out
+    for path, t in outputs.items():
+        atomic_write_text(path, t)
+    return list(outputs)

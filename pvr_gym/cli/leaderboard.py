@@ -127,8 +127,8 @@ def _lb_build(args: argparse.Namespace) -> int:
 def _paper(args: argparse.Namespace) -> int:
     from pvr_gym.board.paper import build_paper
 
-    path = build_paper(root=_board(args), check=args.check)
-    print(f"{'up to date' if args.check else 'wrote'}: {path}")
+    for path in build_paper(root=_board(args), check=args.check):
+        print(f"{'up to date' if args.check else 'wrote'}: {path}")
     return 0
 
 
@@ -189,7 +189,8 @@ def register(sub) -> None:
     )
     b.set_defaults(func=_lb_build)
     pp = lb_sub.add_parser(
-        "paper", help="write docs/paper.md: each of the paper's claims beside the board's measured rows, with verdicts"
+        "paper",
+        help="write docs/paper.md (and the README's lines on it): each of the paper's claims beside the board's rows, with verdicts",
     )
     pp.add_argument("--check", action="store_true", help="only check that docs/paper.md is up to date")
     pp.add_argument("--board", type=folder, default=None, help=BOARD_HELP)
