@@ -199,7 +199,15 @@ def main() -> None:
                 if d > len(full.manifest["episodes"]):
                     raise SystemExit(f"{task}: {d} demos asked for, {len(full.manifest['episodes'])} collected")
                 demos = DemoSet(full.folder, {**full.manifest, "episodes": full.manifest["episodes"][:d]})
-                cfg = TrainConfig(head=head, temporal=temporal or "none", horizon=horizon, seed=0)
+                # As a suite's job does: a batch no larger than the demos' transitions (5 short demos hold < 256).
+                steps = sum(e["steps"] for e in demos.manifest["episodes"])
+                cfg = TrainConfig(
+                    head=head,
+                    temporal=temporal or "none",
+                    horizon=horizon,
+                    seed=0,
+                    batch_size=min(TrainConfig.batch_size, steps),
+                )
                 if (d, pvr) not in policies:
                     policies[(d, pvr)] = (*train_bc(demos, cache, cfg), True)
                 policy, stats, fresh = policies[(d, pvr)]

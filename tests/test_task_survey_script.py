@@ -51,13 +51,16 @@ def fake_work(monkeypatch):
             self.folder, self.manifest = folder, manifest
 
     def collect(task, n, **kwargs):
-        episodes = [{"seed": i, "steps": 60} for i in range(n)]
+        episodes = [{"seed": i, "steps": 45} for i in range(n)]  # 5 demos: 225 transitions, under a 256 batch
         return Demos(Path("/nowhere") / task, {"attempted": {str(i): "kept" for i in range(n)}, "episodes": episodes})
 
     def extract(demo_set, encoder, tokens=False):
         return SimpleNamespace(pvr=encoder)
 
     def train(demo_set, cache, cfg):
+        steps = sum(e["steps"] for e in demo_set.manifest["episodes"])
+        if cfg.batch_size > steps:  # what train_bc refuses
+            raise ValueError(f"{steps} transitions are fewer than batch_size {cfg.batch_size}")
         trained.append((demo_set.folder.name, cache.pvr, len(demo_set.manifest["episodes"])))
         policy = SimpleNamespace(task=demo_set.folder.name, pvr=cache.pvr, demos=len(demo_set.manifest["episodes"]))
         return policy, {"train_loss": 0.01, "val_loss": 0.02, "train_seconds": 1.0}
@@ -150,3 +153,18 @@ def test_a_survey_resumed_on_rows_made_before_the_ladder_climbs_it_on_those_task
         ("Assembly", LITE2, 10, "texture-3", 0),
         ("Assembly", LITE2, 10, "light-2", 0),
     ]
+
+
+def test_the_fewest_demos_train_with_a_batch_no_larger_than_their_transitions(tmp_path, fake_work, monkeypatch):
+    before = dict(RATES)
+    try:  # at the ceiling with 25 and 10 demos: the 5-demo rung holds 5 x 45 = 225 transitions
+        RATES[("Assembly", LITE2, 10)] = 1.0
+        RATES[("Assembly", LITE2, 5)] = 0.5
+        RATES[("Assembly", FLOOR, 5)] = 0.0
+        module = _load_script()
+        monkeypatch.setattr(module, "expert_success", lambda task, seeds: (1.0, 0.1))
+        _run(module, tmp_path / "survey.json", monkeypatch)
+    finally:
+        RATES.clear()
+        RATES.update(before)
+    assert ("Assembly", LITE2, 5) in fake_work.trained
