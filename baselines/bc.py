@@ -336,6 +336,17 @@ def train_bc(
     }
 
 
+def fitting_batch_size(demos: Any, batch_size: int, val_fraction: float, seed: int) -> int:
+    """``batch_size``, or fewer when the demos that ``train_bc``'s split keeps for training hold fewer
+    transitions (five short demos hold fewer than 256): what the benchmark and the task survey train with.
+
+    >>> fitting_batch_size(demos, 256, 0.1, seed=0)  # 25 demos of ~100 steps: 256
+    """
+    train_eps, _ = split_episodes(len(demos), val_fraction, seed)
+    episodes = demos.manifest["episodes"]
+    return min(batch_size, sum(int(episodes[i]["steps"]) for i in train_eps))
+
+
 def split_episodes(n: int, val_fraction: float, seed: int) -> tuple[list[int], list[int]]:
     """Demo episode indices for training and validation: ``round(val_fraction * n)`` held out (at
     least one when ``n >= 5`` and ``val_fraction > 0``), chosen by ``seed``."""

@@ -97,6 +97,7 @@ def main() -> None:
 
     from pvr_gym import encoders
     from pvr_gym.baselines import TrainConfig, evaluate, train_bc
+    from pvr_gym.baselines.bc import fitting_batch_size
     from pvr_gym.bench.task_pool import DEMO_LADDER, next_survey_step, select_pool
     from pvr_gym.data import collect_demos, extract_features
     from pvr_gym.data.demos import DemoSet
@@ -199,15 +200,10 @@ def main() -> None:
                 if d > len(full.manifest["episodes"]):
                     raise SystemExit(f"{task}: {d} demos asked for, {len(full.manifest['episodes'])} collected")
                 demos = DemoSet(full.folder, {**full.manifest, "episodes": full.manifest["episodes"][:d]})
-                # As a suite's job does: a batch no larger than the demos' transitions (5 short demos hold < 256).
-                steps = sum(e["steps"] for e in demos.manifest["episodes"])
-                cfg = TrainConfig(
-                    head=head,
-                    temporal=temporal or "none",
-                    horizon=horizon,
-                    seed=0,
-                    batch_size=min(TrainConfig.batch_size, steps),
-                )
+                # As a suite's job does: a batch no larger than the training demos' transitions (5 short demos
+                # hold fewer than 256).
+                batch = fitting_batch_size(demos, TrainConfig.batch_size, TrainConfig.val_fraction, seed=0)
+                cfg = TrainConfig(head=head, temporal=temporal or "none", horizon=horizon, seed=0, batch_size=batch)
                 if (d, pvr) not in policies:
                     policies[(d, pvr)] = (*train_bc(demos, cache, cfg), True)
                 policy, stats, fresh = policies[(d, pvr)]

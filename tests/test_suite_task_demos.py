@@ -58,3 +58,15 @@ def test_the_demos_collected_for_a_task_are_its_own_count(monkeypatch) -> None:
     for task in suite.tasks:
         jobs.prepare_task(suite, task, encoder=None)
     assert asked == {"CoffeePull": 25, "PegInsertSide": 5, "Disassemble": 25}
+
+
+def test_a_few_short_demos_train_with_a_batch_no_larger_than_what_the_split_keeps() -> None:
+
+    from pvr_gym.baselines.bc import fitting_batch_size, split_episodes
+
+    demos = type("Demos", (), {"__len__": lambda self: 5, "manifest": {"episodes": [{"steps": 60}] * 5}})()
+    kept, held = split_episodes(5, 0.1, 0)
+    assert len(held) == 1  # five demos: one held out for the validation loss
+    assert fitting_batch_size(demos, 256, 0.1, seed=0) == 4 * 60
+    many = type("Demos", (), {"__len__": lambda self: 25, "manifest": {"episodes": [{"steps": 100}] * 25}})()
+    assert fitting_batch_size(many, 256, 0.1, seed=0) == 256  # the suites' usual case: unchanged

@@ -50,15 +50,21 @@ def fake_work(monkeypatch):
         def __init__(self, folder, manifest):
             self.folder, self.manifest = folder, manifest
 
+        def __len__(self) -> int:
+            return len(self.manifest["episodes"])
+
     def collect(task, n, **kwargs):
-        episodes = [{"seed": i, "steps": 45} for i in range(n)]  # 5 demos: 225 transitions, under a 256 batch
+        episodes = [{"seed": i, "steps": 60} for i in range(n)]  # 5 demos, one held out: 240, under a 256 batch
         return Demos(Path("/nowhere") / task, {"attempted": {str(i): "kept" for i in range(n)}, "episodes": episodes})
 
     def extract(demo_set, encoder, tokens=False):
         return SimpleNamespace(pvr=encoder)
 
     def train(demo_set, cache, cfg):
-        steps = sum(e["steps"] for e in demo_set.manifest["episodes"])
+        from pvr_gym.baselines.bc import split_episodes
+
+        kept, _ = split_episodes(len(demo_set.manifest["episodes"]), cfg.val_fraction, cfg.seed)
+        steps = sum(demo_set.manifest["episodes"][i]["steps"] for i in kept)  # what train_bc trains on
         if cfg.batch_size > steps:  # what train_bc refuses
             raise ValueError(f"{steps} transitions are fewer than batch_size {cfg.batch_size}")
         trained.append((demo_set.folder.name, cache.pvr, len(demo_set.manifest["episodes"])))
@@ -157,7 +163,7 @@ def test_a_survey_resumed_on_rows_made_before_the_ladder_climbs_it_on_those_task
 
 def test_the_fewest_demos_train_with_a_batch_no_larger_than_their_transitions(tmp_path, fake_work, monkeypatch):
     before = dict(RATES)
-    try:  # at the ceiling with 25 and 10 demos: the 5-demo rung holds 5 x 45 = 225 transitions
+    try:  # at the ceiling with 25 and 10 demos: the 5-demo rung trains on 4 x 60 = 240 transitions
         RATES[("Assembly", LITE2, 10)] = 1.0
         RATES[("Assembly", LITE2, 5)] = 0.5
         RATES[("Assembly", FLOOR, 5)] = 0.0

@@ -357,6 +357,7 @@ class _JobRun:
         """The job's policy (trained unless saved in its folder), evaluated on ``evaluations``: a single-task
         BC policy, or the causal transformer trained once over every task of the suite (then reused by
         each task's job)."""
+        from ..baselines.bc import TrainConfig, fitting_batch_size
         from ..baselines.learner import learner_config
         from ..baselines.pipeline import train_and_evaluate
 
@@ -374,7 +375,7 @@ class _JobRun:
             fields.update(
                 head=job.method.head,
                 horizon=suite.horizon_for(job.task),
-                batch_size=min(suite.batch_size, sum(e["steps"] for e in demos.manifest["episodes"])),
+                batch_size=fitting_batch_size(demos, suite.batch_size, TrainConfig.val_fraction, job.seed),
                 head_kwargs=job.method.head_kwargs,
                 token_layout=job.method.token_layout,
             )
