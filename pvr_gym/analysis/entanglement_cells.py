@@ -74,8 +74,7 @@ def _task_rho(group: list[Cell]) -> float | None:
 
 def _within_task(groups: list[list[Cell]]) -> float | None:
     """Mean within-task rho over tasks whose success is not all tied (None if there is none)."""
-    rhos = [_task_rho(g) for g in groups]
-    rhos = [r for r in rhos if r is not None]
+    rhos = [r for r in (_task_rho(g) for g in groups) if r is not None]
     return float(np.mean(rhos)) if rhos else None
 
 
