@@ -172,9 +172,12 @@ MUTANTS = [
     Mutant(
         "board-te-gain-sign",
         "pvr_gym/board/rows.py",
-        'table.difference((te, "clean"), ("global", "clean"))',
-        'table.difference(("global", "clean"), (te, "clean"))',
-        (f"{CORE}::test_summary_and_board_columns_equal_values_computed_by_hand",),
+        'return table.difference((te, "clean"), ("global", "clean"))["mean_diff"]',
+        'return table.difference(("global", "clean"), (te, "clean"))["mean_diff"]',
+        (
+            f"{CORE}::test_summary_and_board_columns_equal_values_computed_by_hand",
+            "tests/test_companion_suite.py::test_the_te_gain_of_a_base_row_comes_from_its_companion_on_the_same_starts",
+        ),
         "the board's TE gain has its sign flipped",
     ),
     Mutant(

@@ -41,7 +41,7 @@ def board_rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             "perturbed": table.aggregate(te, "perturbed")["mean"] if perturbed else None,
             "drop": table.difference((te, "clean"), (te, "perturbed"))["mean_diff"] if perturbed else None,
             "afa_perturbed": table.aggregate(afa, "perturbed")["mean"] if afa and perturbed else None,
-            "te_gain": table.difference((te, "clean"), ("global", "clean"))["mean_diff"]
+            "te_gain": _te_gain(table, te)
             if "global" in methods
             else _te_gain_with_companion(path, data, te, companions),
             "afa_gain": table.difference((afa, "perturbed"), (te, "perturbed"))["mean_diff"]
@@ -103,7 +103,11 @@ def _te_gain_with_companion(path: Path, data: dict, te: str, companions: dict) -
             other_path,
             [f"its global clean episodes are not the starts of {path.name}'s {te} clean episodes: they cannot pair"],
         )
-    table = ScoreTable.from_records(mine + theirs)
+    return _te_gain(ScoreTable.from_records(mine + theirs), te)
+
+
+def _te_gain(table, te: str) -> tuple[float, float, float]:
+    """TE gain: ``te`` minus ``global``, clean scenes, paired on the table's starts."""
     return table.difference((te, "clean"), ("global", "clean"))["mean_diff"]
 
 
