@@ -80,14 +80,14 @@ def sign_test_p(wins: int, losses: int) -> float:
 
 @dataclasses.dataclass(frozen=True)
 class _Rules:
-    pvr: str
-    floor_pvr: str
-    ladder: tuple[int, ...]
-    expert_min: float
-    keep_min: float
-    floor: float
-    ceiling: float
-    alpha: float
+    pvr: str = DEFAULT_PVR
+    floor_pvr: str = DEFAULT_FLOOR
+    ladder: tuple[int, ...] = DEMO_LADDER
+    expert_min: float = 0.9
+    keep_min: float = 0.9
+    floor: float = 0.05
+    ceiling: float = 0.95
+    alpha: float = 0.05
 
 
 def survey_cell(rows: list[dict[str, Any]], task: str, pvr: str, demos: int) -> dict[str, Any] | None:
@@ -185,8 +185,7 @@ def next_survey_step(
     >>> next_survey_step([], "Reach") is None  # no expert row yet: the survey measures experts first
     True
     """
-    defaults = dict(ladder=DEMO_LADDER, expert_min=0.9, keep_min=0.9, floor=0.05, ceiling=0.95, alpha=0.05)
-    verdict, value = _decide(rows, task, _Rules(pvr, floor_pvr, **{**defaults, **rules}))
+    verdict, value = _decide(rows, task, _Rules(pvr, floor_pvr, **rules))
     return value if verdict == "need" else None
 
 

@@ -25,11 +25,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from pathlib import Path
+from statistics import NormalDist
 from typing import Any
 
 from pvr_gym.board.files import ROOT
+from pvr_gym.board.render import _points as _pts
 
 DOCS = ROOT.parent / "docs"
 PAGE = DOCS / "paper.md"
@@ -80,10 +81,6 @@ class Verdict:
         return self.word + (f" ({self.detail})" if self.detail else "")
 
 
-def _phi(x: float) -> float:
-    return 0.5 * (1 + math.erf(x / math.sqrt(2)))
-
-
 def verdict(interval: tuple[float, float, float], effect: float) -> Verdict:
     """The verdict of a measured ``(estimate, low, high)`` interval against the paper's ``effect`` (same
     units).
@@ -106,7 +103,7 @@ def verdict(interval: tuple[float, float, float], effect: float) -> Verdict:
         side = "smaller" if abs(hi if effect > 0 else lo) < abs(effect) else "larger"
         return Verdict("contradicts", None, f"{side} than {paper}")
     se = (hi - lo) / (2 * 1.96)
-    power = 1.0 if se == 0 else _phi(abs(effect) / se - 1.96)
+    power = 1.0 if se == 0 else NormalDist().cdf(abs(effect) / se - 1.96)
     return Verdict("not resolved", power)
 
 
@@ -132,10 +129,6 @@ def _groups(paper_rows: list[dict[str, Any]], kind: tuple[str, str]) -> list[tup
     return out
 
 
-def _pts(ci) -> str:
-    return f"{100 * ci[0]:+.1f} [{100 * ci[1]:+.1f}, {100 * ci[2]:+.1f}]"
-
-
 @dataclasses.dataclass(frozen=True)
 class Claim:
     name: str  # one line: what the paper says
@@ -144,13 +137,13 @@ class Claim:
     short: str  # the README's line: the verdict word per measured row
 
 
-def _gain_claim(rows, paper_rows, key, effect_of, name, what, condition) -> tuple[list[str], Claim]:
+def _gain_claim(rows, paper_rows, key, effect_of, name, what, condition) -> Claim:
     """A table of every board row with ``key`` (te_gain / afa_gain) beside the paper's matching groups."""
     table = [
         f"| PVR | suite | {what} ({condition}, points) | kind | paper rows of that kind: mean {what} | verdict |",
         "|---|---|---:|---|---:|---|",
     ]
-    verdicts: dict[tuple[str, str], list[str]] = {}
+    verdicts: dict[tuple[str, str], tuple[str, list[tuple[Verdict, str]]]] = {}
     for r in rows:
         if r.get(key) is None:
             continue
@@ -164,19 +157,16 @@ def _gain_claim(rows, paper_rows, key, effect_of, name, what, condition) -> tupl
                 f"| {r['pvr']} | {r['suite']} | {_pts(r[key])} | {kind[0]} {kind[1]} | {label}: {100 * effect:+.1f} | {v} |"
             )
             power = f" (power {v.power:.0%})" if v.power is not None else ""
-            short = f"{v.word}{power} vs {label.split(' ')[0]} {100 * effect:+.1f}"
-            verdicts.setdefault((r["pvr"], r["suite"]), [_pts(r[key])]).append(short)
+            versus = f"{v.word}{power} vs {label.split(' ')[0]} {100 * effect:+.1f}"
+            verdicts.setdefault((r["pvr"], r["suite"]), (_pts(r[key]), []))[1].append((v, versus))
     if not verdicts:
         summary = short = f"{name}: not measured yet"
     else:
-        parts = [f"{pvr} ({suite}) {vs[0]}: {', '.join(vs[1:])}" for (pvr, suite), vs in verdicts.items()]
+        parts = [f"{pvr} ({suite}) {ci}: {', '.join(x for _, x in vs)}" for (pvr, suite), (ci, vs) in verdicts.items()]
         summary = f"{name}: " + "; ".join(parts)
-        words = {
-            k: " / ".join(dict.fromkeys(v.split(" (")[0].split(" vs ")[0] for v in vs[1:]))
-            for k, vs in verdicts.items()
-        }
+        words = {k: " / ".join(dict.fromkeys(v.word for v, _ in vs)) for k, (_, vs) in verdicts.items()}
         short = f"{name}: " + "; ".join(f"{w} on {pvr} ({suite})" for (pvr, suite), w in words.items())
-    return table, Claim(name, table, summary, short)
+    return Claim(name, table, summary, short)
 
 
 def _paper_gain_table(paper_rows, effect_of, what) -> list[str]:
@@ -217,7 +207,7 @@ def _ct_section(submissions) -> tuple[list[str], str]:
         mean = table.aggregate(method, "clean")["mean"][0]
         head.append(f"| pvr-gym {method} ({latest['pvr']['name']}) | " + " | ".join(cells) + f" | {100 * mean:.1f}% |")
     gain = table.difference(("ct+te", "clean"), ("ct", "clean"))["mean_diff"]
-    v = verdict(gain, (86.3 - 68.0) / 100)
+    v = verdict(gain, (TABLE2_MEANS["ct+te"] - TABLE2_MEANS["ct"]) / 100)
     head += ["", f"CT + TE minus CT, paired: {_pts(gain)} points; against the paper's +18.3: {v}."]
     return head, f"Table 2, CT + TE beats CT (+18.3): {v.word}, {_pts(gain)} ({latest['pvr']['name']})"
 
@@ -274,10 +264,8 @@ def render(
     def afa_gain(p):
         return p["perturbed_te_afa"] - p["perturbed_te"]
 
-    te_table, te_claim = _gain_claim(
-        rows, paper_rows, "te_gain", te_gain, "Table 3, TE helps every PVR", "TE gain", "clean"
-    )
-    afa_table, afa_claim = _gain_claim(
+    te_claim = _gain_claim(rows, paper_rows, "te_gain", te_gain, "Table 3, TE helps every PVR", "TE gain", "clean")
+    afa_claim = _gain_claim(
         rows, paper_rows, "afa_gain", afa_gain, "Table 4, AFA makes policies robust", "AFA gain", "perturbed"
     )
     ct_lines, ct_summary = _ct_section(submissions)
@@ -314,13 +302,13 @@ def render(
         "",
         *_paper_gain_table(paper_rows, te_gain, "TE gain"),
         "",
-        *te_table,
+        *te_claim.lines,
         "",
         "## Table 4: AFA under perturbation (AFA gain = perturbed TE + AFA minus perturbed TE)",
         "",
         *_paper_gain_table(paper_rows, afa_gain, "AFA gain"),
         "",
-        *afa_table,
+        *afa_claim.lines,
         "",
         "## Table 2: the causal transformer, multitask over four tasks",
         "",
