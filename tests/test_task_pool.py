@@ -153,3 +153,32 @@ def test_the_survey_table_has_a_line_per_task_with_the_rules_verdict() -> None:
     assert "10/20 vs 0/20" in good and "1/2, -" in good and "**pool** (25 demos)" in good
     blind = next(line for line in table if line.startswith("| Blind |"))
     assert "not above its random floor" in blind
+
+
+def test_a_suite_takes_its_tasks_from_a_decided_pool_only(tmp_path, capsys) -> None:
+    import json
+
+    from pvr_gym.bench.task_pool import main, suite_fields
+
+    ceiling, half, none = [1] * 20, [1, 0] * 10, [0] * 20
+    rows = _task("Zeta", 1.0, half, none) + _task("Easy", 1.0, ceiling, none)
+    rows += [_bc("Easy", DEFAULT_PVR, half, demos=10), _bc("Easy", DEFAULT_FLOOR, none, demos=10)]
+    rows += [dict(task="Later", kind="expert", success=1.0, starts=50)]
+    with pytest.raises(ValueError, match=r"not decided 1 task\(s\) yet \(Later\)"):
+        suite_fields(select_pool(rows))
+    decided = [r for r in rows if r["task"] != "Later"]
+    # Sorted, whatever the survey's order; only the task off the suite's demo count is in task_demos.
+    assert suite_fields(select_pool(decided)) == {"tasks": ("Easy", "Zeta"), "task_demos": (("Easy", 10),)}
+
+    survey = tmp_path / "survey.json"
+    survey.write_text(json.dumps(decided))
+    with pytest.raises(SystemExit, match="severities of pooled task\\(s\\) Zeta, Easy are not measured"):
+        main([str(survey), "--suite"])
+    perturbed = [
+        dict(task=t, kind="bc", demos=d, pvr=DEFAULT_PVR, condition=c, per_episode=[True, False])
+        for t, d in (("Zeta", 25), ("Easy", 10))
+        for c in ("texture-3", "light-2")
+    ]
+    survey.write_text(json.dumps(decided + perturbed))
+    main([str(survey), "--suite"])
+    assert capsys.readouterr().out.splitlines() == ["tasks=('Easy', 'Zeta'),", "task_demos=(('Easy', 10),),"]

@@ -189,6 +189,25 @@ def next_survey_step(
     return value if verdict == "need" else None
 
 
+def suite_fields(pool: Pool, demos: int = DEMO_LADDER[0]) -> dict[str, Any]:
+    """The fields a suite over ``pool`` takes from it: its tasks, sorted (the order cannot depend on the
+    survey's), and ``task_demos`` for the tasks whose demo count is not ``demos``. A pool with undecided
+    tasks is refused: a suite's tasks are frozen once, when the survey has decided every task.
+
+    >>> suite_fields(Pool(["DoorLock", "Assembly"], {}, [], {"DoorLock": 25, "Assembly": 10}))
+    {'tasks': ('Assembly', 'DoorLock'), 'task_demos': (('Assembly', 10),)}
+    """
+    if pool.pending:
+        raise ValueError(
+            f"the survey has not decided {len(pool.pending)} task(s) yet ({', '.join(pool.pending)}); "
+            "finish it (scripts/task_survey.py resumes) before freezing a suite's tasks"
+        )
+    if not pool.tasks:
+        raise ValueError("the pool is empty: no task meets the rule, so there is no suite to define")
+    tasks = tuple(sorted(pool.tasks))
+    return {"tasks": tasks, "task_demos": tuple((t, pool.demos[t]) for t in tasks if pool.demos[t] != demos)}
+
+
 def format_pool(pool: Pool) -> list[str]:
     """The pool and each left-out task's reason, as Markdown lines."""
     named = [
@@ -243,6 +262,36 @@ def at_horizon(row: dict[str, Any], horizon: int) -> dict[str, Any] | None:
     }
 
 
+SEVERITY_CHECKS = ("texture-3", "light-2")  # the perturbed conditions the survey evaluates on a pooled task
+
+
+def severity_rows(
+    rows: list[dict[str, Any]],
+    task: str,
+    demos: int,
+    pvr: str = DEFAULT_PVR,
+    conditions: tuple[str, ...] = SEVERITY_CHECKS,
+) -> dict[str, dict[str, Any] | None]:
+    """The survey's perturbed BC row of ``pvr`` on ``task`` at ``demos`` demos for each condition (None:
+    not measured yet): the check that a pooled task's severities grade (below clean, off the floor)."""
+    return {
+        c: next(
+            (
+                r
+                for r in rows
+                if r["kind"] == "bc"
+                and r["task"] == task
+                and r.get("pvr") == pvr
+                and r.get("demos") == demos
+                and r.get("condition") == c
+                and not r.get("first_start")
+            ),
+            None,
+        )
+        for c in conditions
+    }
+
+
 def survey_table(rows: list[dict[str, Any]], pvr: str = DEFAULT_PVR, floor_pvr: str = DEFAULT_FLOOR) -> list[str]:
     """Markdown: one line per task, the expert, the keep rate, the default PVR against its floor at each
     demo count measured (successes / starts), the severities of a pooled task, and the rule's verdict."""
@@ -266,24 +315,9 @@ def survey_table(rows: list[dict[str, Any]], pvr: str = DEFAULT_PVR, floor_pvr: 
             cells.append(f"{sum(mine['per_episode'])}/{n} vs {sum(base['per_episode'])}/{n}")
         severities = "-"
         if task in pool.tasks:
-            d = pool.demos[task]
-            found = [
-                next(
-                    (
-                        r
-                        for r in rows
-                        if r["task"] == task
-                        and r.get("pvr") == pvr
-                        and r.get("demos") == d
-                        and r.get("condition") == c
-                        and not r.get("first_start")
-                    ),
-                    None,
-                )
-                for c in ("texture-3", "light-2")
-            ]
+            found = severity_rows(rows, task, pool.demos[task], pvr)
             severities = ", ".join(
-                "-" if r is None else f"{sum(r['per_episode'])}/{len(r['per_episode'])}" for r in found
+                "-" if r is None else f"{sum(r['per_episode'])}/{len(r['per_episode'])}" for r in found.values()
             )
         verdict = (
             f"**pool** ({pool.demos[task]} demos)" if task in pool.tasks else pool.reasons.get(task, "not decided yet")
@@ -301,9 +335,26 @@ def main(argv: list[str] | None = None) -> None:
 
     p = argparse.ArgumentParser(description=main.__doc__)
     p.add_argument("survey", help="the task survey's JSON (scripts/task_survey.py --out)")
-    p.add_argument("--table", action="store_true", help="a Markdown table of every task instead")
+    shown = p.add_mutually_exclusive_group()
+    shown.add_argument("--table", action="store_true", help="a Markdown table of every task instead")
+    shown.add_argument(
+        "--suite",
+        action="store_true",
+        help="the suite fields the pool fixes (tasks, task_demos), once every task is decided",
+    )
     args = p.parse_args(argv)
     rows = json.loads(Path(args.survey).read_text())
+    if args.suite:
+        pool = select_pool(rows)
+        unchecked = [t for t in pool.tasks if None in severity_rows(rows, t, pool.demos[t]).values()]
+        try:
+            if unchecked:
+                raise ValueError(f"the severities of pooled task(s) {', '.join(unchecked)} are not measured yet")
+            fields = suite_fields(pool)
+        except ValueError as e:
+            raise SystemExit(f"{args.survey}: {e}") from None
+        print("\n".join(f"{name}={value!r}," for name, value in fields.items()))
+        return
     print("\n".join(survey_table(rows) if args.table else format_pool(select_pool(rows))))
 
 
