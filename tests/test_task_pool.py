@@ -182,3 +182,34 @@ def test_a_suite_takes_its_tasks_from_a_decided_pool_only(tmp_path, capsys) -> N
     survey.write_text(json.dumps(decided + perturbed))
     main([str(survey), "--suite"])
     assert capsys.readouterr().out.splitlines() == ["tasks=('Easy', 'Zeta'),", "task_demos=(('Easy', 10),),"]
+
+
+def test_the_survey_table_in_the_docs_is_the_one_the_committed_survey_gives() -> None:
+    from pathlib import Path
+
+    from pvr_gym.bench.task_pool import main
+
+    root = Path(__file__).resolve().parents[1]
+    # Exits non-zero when docs/benchmark.md's block differs from the table of docs/task-survey-50.json.
+    main([str(root / "docs/task-survey-50.json"), "--table", "--doc", str(root / "docs/benchmark.md"), "--check"])
+
+
+def test_the_table_goes_between_its_markers_and_a_doc_without_them_is_refused(tmp_path) -> None:
+    import json
+
+    from pvr_gym.bench.task_pool import TABLE_END, TABLE_START, doc_with_table, main
+
+    assert doc_with_table(f"intro\n{TABLE_START}old\n{TABLE_END}\nafter", ["| a |"]) == (
+        f"intro\n{TABLE_START}\n| a |\n{TABLE_END}\nafter"
+    )
+    survey, doc = tmp_path / "s.json", tmp_path / "d.md"
+    survey.write_text(json.dumps(_task("Good", 1.0, [1, 0] * 10, [0] * 20)))
+    doc.write_text("no markers here\n")
+    with pytest.raises(SystemExit, match="no survey-table block"):
+        main([str(survey), "--table", "--doc", str(doc)])
+    doc.write_text(f"# Survey\n{TABLE_START}{TABLE_END}\n")
+    with pytest.raises(SystemExit, match="out of date"):
+        main([str(survey), "--table", "--doc", str(doc), "--check"])
+    main([str(survey), "--table", "--doc", str(doc)])
+    assert "| Good | 100% |" in doc.read_text()
+    main([str(survey), "--table", "--doc", str(doc), "--check"])

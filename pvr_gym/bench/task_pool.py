@@ -327,6 +327,20 @@ def survey_table(rows: list[dict[str, Any]], pvr: str = DEFAULT_PVR, floor_pvr: 
     return lines
 
 
+TABLE_START = "<!-- survey-table: python -m pvr_gym.bench.task_pool docs/task-survey-50.json --table --doc docs/benchmark.md -->\n"
+TABLE_END = "\n<!-- /survey-table -->"
+
+
+def doc_with_table(doc: str, lines: list[str]) -> str:
+    """``doc`` (Markdown) with the block between its survey-table markers holding ``lines``."""
+    if TABLE_START not in doc or TABLE_END not in doc:
+        raise ValueError(f"no survey-table block: the markers {TABLE_START.strip()} and {TABLE_END.strip()}")
+    head, rest = doc.split(TABLE_START, 1)
+    _, tail = rest.split(TABLE_END, 1)
+    # Blank lines around the table: Markdown would read a table right after a comment as part of its HTML block.
+    return head + TABLE_START + "\n" + "\n".join(lines) + "\n" + TABLE_END + tail
+
+
 def main(argv: list[str] | None = None) -> None:
     """``python -m pvr_gym.bench.task_pool docs/task-survey-50.json``: the pool and every other task's reason."""
     import argparse
@@ -342,8 +356,28 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="the suite fields the pool fixes (tasks, task_demos), once every task is decided",
     )
+    p.add_argument("--doc", help="with --table: write it into this Markdown file, between its survey-table markers")
+    p.add_argument("--check", action="store_true", help="with --doc: only check that the file's table is current")
     args = p.parse_args(argv)
     rows = json.loads(Path(args.survey).read_text())
+    if args.doc:
+        if not args.table:
+            p.error("--doc writes the table: give --table too")
+        doc = Path(args.doc)
+        try:
+            text = doc_with_table(doc.read_text(), survey_table(rows))
+        except ValueError as e:
+            raise SystemExit(f"{doc}: {e}") from None
+        if args.check:
+            if text != doc.read_text():
+                raise SystemExit(
+                    f"{doc}: its survey table is out of date; run python -m pvr_gym.bench.task_pool {args.survey} --table --doc {doc}"
+                )
+            return
+        from ..atomic import atomic_write_text
+
+        atomic_write_text(doc, text)
+        return
     if args.suite:
         pool = select_pool(rows)
         unchecked = [t for t in pool.tasks if None in severity_rows(rows, t, pool.demos[t]).values()]
