@@ -360,16 +360,19 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--check", action="store_true", help="with --doc: only check that the file's table is current")
     args = p.parse_args(argv)
     rows = json.loads(Path(args.survey).read_text())
+    if args.check and not args.doc:
+        p.error("--check checks a doc's table: give --table --doc FILE too")
     if args.doc:
         if not args.table:
             p.error("--doc writes the table: give --table too")
         doc = Path(args.doc)
+        current = doc.read_text()
         try:
-            text = doc_with_table(doc.read_text(), survey_table(rows))
+            text = doc_with_table(current, survey_table(rows))
         except ValueError as e:
             raise SystemExit(f"{doc}: {e}") from None
         if args.check:
-            if text != doc.read_text():
+            if text != current:
                 raise SystemExit(
                     f"{doc}: its survey table is out of date; run python -m pvr_gym.bench.task_pool {args.survey} --table --doc {doc}"
                 )
