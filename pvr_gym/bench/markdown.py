@@ -14,3 +14,15 @@ def md_cell(text: Any) -> str:
     import html
 
     return html.escape(" ".join(str(text).split())).replace("|", "&#124;")
+
+
+def with_block(text: str, start: str, end: str, body: str) -> str:
+    """``text`` with what lies between the markers ``start`` and ``end`` (both kept) replaced by ``body``; the
+    caller checks that both markers are there.
+
+    >>> with_block("a<!-- x -->old<!-- /x -->b", "<!-- x -->", "<!-- /x -->", "new")
+    'a<!-- x -->new<!-- /x -->b'
+    """
+    head, rest = text.split(start, 1)
+    _, tail = rest.split(end, 1)
+    return head + start + body + end + tail

@@ -335,10 +335,10 @@ def doc_with_table(doc: str, lines: list[str]) -> str:
     """``doc`` (Markdown) with the block between its survey-table markers holding ``lines``."""
     if TABLE_START not in doc or TABLE_END not in doc:
         raise ValueError(f"no survey-table block: the markers {TABLE_START.strip()} and {TABLE_END.strip()}")
-    head, rest = doc.split(TABLE_START, 1)
-    _, tail = rest.split(TABLE_END, 1)
+    from .markdown import with_block
+
     # Blank lines around the table: Markdown would read a table right after a comment as part of its HTML block.
-    return head + TABLE_START + "\n" + "\n".join(lines) + "\n" + TABLE_END + tail
+    return with_block(doc, TABLE_START, TABLE_END, "\n" + "\n".join(lines) + "\n")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -29,6 +29,7 @@ from pathlib import Path
 from statistics import NormalDist
 from typing import Any
 
+from pvr_gym.bench.markdown import with_block
 from pvr_gym.board.files import ROOT
 from pvr_gym.board.render import _points as _pts
 
@@ -351,9 +352,7 @@ def readme_with(readme: str, lines: list[str]) -> str:
         raise ValueError(
             "README.md has no paper-claims block (the markers <!-- paper-claims: ... --> and <!-- /paper-claims -->)"
         )
-    head, rest = readme.split(README_START, 1)
-    _, tail = rest.split(README_END, 1)
-    return head + README_START + "\n".join(f"- {line}" for line in lines) + README_END + tail
+    return with_block(readme, README_START, README_END, "\n".join(f"- {line}" for line in lines))
 
 
 def build_paper(
