@@ -17,8 +17,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 RECIPES = {
     "v0.1": dict(standardize=False, val_fraction=0.0, lr=1e-4, n_batches=2000, batch_size=256),
     "ln-val": dict(standardize=False, val_fraction=0.1, lr=1e-4, n_batches=2000, batch_size=256),
@@ -48,6 +46,7 @@ def main() -> None:
 
     from pvr_gym import encoders
     from pvr_gym.baselines import TrainConfig, evaluate, train_bc
+    from pvr_gym.bench.sweep_row import outcome_fields, outcome_text
     from pvr_gym.data import collect_demos, extract_features
     from pvr_gym.envs.tasks import get_task
     from pvr_gym.seeds import DEV_SEED_BASE
@@ -94,25 +93,21 @@ def main() -> None:
                 for cond in conditions:
                     env_c = env.replace(perturbation="texture") if cond == "texture" else env
                     records, secs = evaluate(policy, env_c, seeds, num_envs=args.num_envs)
-                    succ = [r.success for r in records]
+                    succ = [bool(r.success) for r in records]
                     row = dict(
                         task=task,
                         recipe=recipe,
                         method=method,
                         condition=cond,
                         demos=args.demos,
-                        success=float(np.mean(succ)),
-                        per_episode=succ,
-                        train_loss=stats["train_loss"],
-                        val_loss=stats["val_loss"],
+                        **outcome_fields(succ, stats),
                         train_s=stats["train_seconds"],
                         eval_s=secs,
                         recipe_kwargs=RECIPES[recipe],
                     )
                     rows.append(row)
                     print(
-                        f"{task} {recipe} {method} {cond}: {np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), "
-                        f"train {stats['train_loss']:.4f} val {stats['val_loss'] if stats['val_loss'] is None else round(stats['val_loss'], 4)}, "
+                        f"{task} {recipe} {method} {cond}: {outcome_text(succ, stats)}, "
                         f"train {stats['train_seconds']:.0f} s, eval {secs:.0f} s",
                         flush=True,
                     )

@@ -98,6 +98,7 @@ def main() -> None:
     from pvr_gym import encoders
     from pvr_gym.baselines import TrainConfig, evaluate, train_bc
     from pvr_gym.baselines.bc import fitting_batch_size
+    from pvr_gym.bench.sweep_row import outcome_fields, outcome_text
     from pvr_gym.bench.task_pool import DEMO_LADDER, next_survey_step, select_pool
     from pvr_gym.data import collect_demos, extract_features
     from pvr_gym.data.demos import DemoSet
@@ -224,16 +225,13 @@ def main() -> None:
                         horizon=horizon,
                         condition=condition,
                         method=args.method,
-                        success=float(np.mean(succ)),
-                        per_episode=succ,
+                        **outcome_fields(succ, stats),
                         episode_seeds=seeds,
                         **({"first_start": first} if first else {}),
                         steps=[int(r.steps) for r in records],
                         keep_rate=keep_rate,
                         attempts=len(attempted),
                         demo_steps=[e["steps"] for e in demos.manifest["episodes"]],
-                        train_loss=stats["train_loss"],
-                        val_loss=stats["val_loss"],
                         collect_s=collect_s,
                         extract_s=extract_s,
                         train_s=stats["train_seconds"] if fresh else 0.0,
@@ -242,8 +240,7 @@ def main() -> None:
                 )
                 print(
                     f"{task} {d} demos {pvr} {args.method} {condition} starts {first}-{first + n - 1}: "
-                    f"{np.mean(succ):.0%} ({sum(succ)}/{len(succ)}), keep rate {keep_rate:.0%}, train "
-                    f"{stats['train_loss']:.4f} val {stats['val_loss']:.4f}; collect {collect_s:.0f} s, extract "
+                    f"{outcome_text(succ, stats)}, keep rate {keep_rate:.0%}; collect {collect_s:.0f} s, extract "
                     f"{extract_s:.0f} s, train {stats['train_seconds'] if fresh else 0:.0f} s, eval {secs:.0f} s",
                     flush=True,
                 )

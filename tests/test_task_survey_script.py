@@ -174,3 +174,16 @@ def test_the_fewest_demos_train_with_a_batch_no_larger_than_their_transitions(tm
         RATES.clear()
         RATES.update(before)
     assert ("Assembly", LITE2, 5) in fake_work.trained
+
+
+def test_a_sweep_row_reads_its_episodes_and_a_fit_without_validation():
+    """The row shape both sweep scripts write: its rate is its episodes', and ``val -`` when unsplit."""
+    from pvr_gym.bench.sweep_row import outcome_fields, outcome_text
+
+    row = outcome_fields([True, False, False, True], {"train_loss": 0.01, "val_loss": None})
+    assert row == {"success": 0.5, "per_episode": [True, False, False, True], "train_loss": 0.01, "val_loss": None}
+    assert outcome_text([True, False, False, True], {"train_loss": 0.01, "val_loss": None}) == (
+        "50% (2/4), train 0.0100 val -"
+    )
+    with pytest.raises(ValueError, match="at least one episode"):
+        outcome_fields([], {"train_loss": 0.01, "val_loss": 0.02})
