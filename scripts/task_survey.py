@@ -89,8 +89,9 @@ def main() -> None:
     p.add_argument(
         "--pool-conditions",
         nargs="*",
-        default=["texture-3", "light-2"],
-        help="with a PVR and its floor: the perturbed conditions the default PVR is evaluated in on each pooled task",
+        default=None,
+        help="with a PVR and its floor: the perturbed conditions the default PVR is evaluated in on each pooled "
+        "task (default: the pool rule's severity checks, task_pool.SEVERITY_CHECKS)",
     )
     p.add_argument("--out", default="results/task-survey.json")
     args = p.parse_args()
@@ -99,7 +100,7 @@ def main() -> None:
     from pvr_gym.baselines import TrainConfig, evaluate, train_bc
     from pvr_gym.baselines.bc import fitting_batch_size
     from pvr_gym.bench.sweep_row import outcome_fields, outcome_text
-    from pvr_gym.bench.task_pool import DEMO_LADDER, next_survey_step, select_pool
+    from pvr_gym.bench.task_pool import DEMO_LADDER, SEVERITY_CHECKS, next_survey_step, select_pool
     from pvr_gym.data import collect_demos, extract_features
     from pvr_gym.data.demos import DemoSet
     from pvr_gym.envs.tasks import PAPER_TASKS, get_task
@@ -140,6 +141,7 @@ def main() -> None:
             )
             print(f"{task}: expert {rate:.0%} of {len(expert_seeds)} dev starts ({secs:.0f} s)", flush=True)
     adaptive = len(args.pvrs) > 1 and not args.no_ladder
+    pool_conditions = SEVERITY_CHECKS if args.pool_conditions is None else tuple(args.pool_conditions)
     ladder = (max(args.demos), *(d for d in DEMO_LADDER if d < max(args.demos)))  # the pool rule's demo counts
 
     def next_cells(task: str) -> list[tuple]:
@@ -160,7 +162,7 @@ def main() -> None:
         d, have = pool.demos[task], {_key(r) for r in mine}
         return [
             (d, args.pvrs[0], parse_condition(c), 0, args.episodes)
-            for c in args.pool_conditions
+            for c in pool_conditions
             if (task, "bc", d, args.pvrs[0], c, 0) not in have
         ]
 
