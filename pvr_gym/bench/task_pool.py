@@ -26,11 +26,12 @@ floor's rows of the first 21 tasks, before any pretrained pair was compared on t
 Only the default PVR and its floor are read: the rows of other PVRs are ignored, so the pool cannot
 favour one of them.
 
-Examples:
-    >>> pool = select_pool(json.load(open("docs/task-survey-50.json")))
-    >>> pool.tasks            # ['CoffeePull', ...]
-    >>> pool.demos["Assembly"] # 10: at the ceiling with 25 demos, off it with 10
-    >>> pool.reasons["Reach"] # 'random features solve it too: 20/20 and its floor 20/20 at 25 demos'
+Example (from the repository root; the functions below carry doctests on made-up rows)::
+
+    pool = select_pool(json.load(open("docs/task-survey-50.json")))
+    pool.tasks                 # ['Assembly', 'BinPicking', ...]
+    pool.demos["Assembly"]     # 10: at the ceiling with 25 demos, off it with 10
+    pool.reasons["DrawerOpen"] # 'random features solve it too: 20/20 and its floor 20/20 at 25 demos'
 """
 
 from __future__ import annotations
