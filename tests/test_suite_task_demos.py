@@ -9,7 +9,7 @@ import json
 import pytest
 
 from pvr_gym.bench import jobs
-from pvr_gym.bench.suites import SUITES
+from pvr_gym.bench.suites import RANK_V1, RANK_V2
 
 
 def _recorded(definition: dict) -> dict:
@@ -17,7 +17,7 @@ def _recorded(definition: dict) -> dict:
 
 
 def test_a_task_demo_count_is_part_of_the_protocol_and_leaves_other_suites_hashes_alone() -> None:
-    rank = SUITES["rank"]
+    rank = RANK_V1
     assert "task_demos" not in rank.to_dict()  # every committed rank v1 record keeps its hash
     assert rank.same_protocol(_recorded(rank.to_dict()))
     fewer = dataclasses.replace(rank, task_demos=(("CoffeePull", 10),))
@@ -29,9 +29,9 @@ def test_a_task_demo_count_is_part_of_the_protocol_and_leaves_other_suites_hashe
 
 def test_a_task_demo_count_for_a_task_the_suite_lacks_is_refused_by_name() -> None:
     with pytest.raises(ValueError, match=r"task_demos names \['Reach'\], not among its tasks"):
-        dataclasses.replace(SUITES["rank"], task_demos=(("Reach", 10),))
+        dataclasses.replace(RANK_V1, task_demos=(("Reach", 10),))
     with pytest.raises(ValueError, match="at least 1"):
-        dataclasses.replace(SUITES["rank"], task_demos=(("CoffeePull", 0),))
+        dataclasses.replace(RANK_V1, task_demos=(("CoffeePull", 0),))
 
 
 def test_the_demos_collected_for_a_task_are_its_own_count(monkeypatch) -> None:
@@ -54,10 +54,15 @@ def test_the_demos_collected_for_a_task_are_its_own_count(monkeypatch) -> None:
 
     monkeypatch.setattr(data, "collect_demos", fake_collect)
     monkeypatch.setattr(data, "extract_features", lambda *a, **k: Cache())
-    suite = dataclasses.replace(SUITES["rank"], task_demos=(("PegInsertSide", 5),))
+    suite = dataclasses.replace(RANK_V1, task_demos=(("PegInsertSide", 5),))
     for task in suite.tasks:
         jobs.prepare_task(suite, task, encoder=None)
     assert asked == {"CoffeePull": 25, "PegInsertSide": 5, "Disassemble": 25}
+    asked.clear()
+    for task in RANK_V2.tasks:  # v2 trains the tasks the survey's demo ladder took down on their own count
+        jobs.prepare_task(RANK_V2, task, encoder=None)
+    assert asked == {t: dict(RANK_V2.task_demos).get(t, 25) for t in RANK_V2.tasks}
+    assert sorted(set(asked.values())) == [10, 25]
 
 
 def test_a_few_short_demos_train_with_a_batch_no_larger_than_what_the_split_keeps() -> None:

@@ -213,3 +213,18 @@ def test_the_table_goes_between_its_markers_and_a_doc_without_them_is_refused(tm
     main([str(survey), "--table", "--doc", str(doc)])
     assert "| Good | 100% |" in doc.read_text()
     main([str(survey), "--table", "--doc", str(doc), "--check"])
+
+
+def test_rank_v2_is_the_committed_surveys_pool_under_the_severities_it_checked(capsys) -> None:
+    """`rank` v2's tasks and demo counts are what the rule prints from docs/task-survey-50.json, and its
+    perturbed conditions are the severities the survey checked on every pooled task."""
+    from pathlib import Path
+
+    from pvr_gym.bench.suites import get_suite
+    from pvr_gym.bench.task_pool import SEVERITY_CHECKS, main
+
+    v2 = get_suite("rank", 2)
+    main([str(Path(__file__).resolve().parents[1] / "docs/task-survey-50.json"), "--suite"])
+    assert capsys.readouterr().out.splitlines() == [f"tasks={v2.tasks!r},", f"task_demos={v2.task_demos!r},"]
+    assert tuple(c.name for c in v2.conditions if c.perturbation) == SEVERITY_CHECKS
+    assert len(v2.tasks) >= 10 and v2.seeds == (0,)

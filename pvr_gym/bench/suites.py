@@ -304,6 +304,91 @@ ROBUSTNESS_V2 = dataclasses.replace(
     ),
 )
 
+# rank v1: its verdicts are about its three tasks; v2 samples MetaWorld's tasks (docs/benchmark.md, "Across tasks").
+RANK_V1 = Suite(
+    name="rank",
+    # v1: tasks and severities chosen on dev starts (docs/benchmark.md, "The rank suite"): the three tasks of five
+    # mid-range ones where the offline PVRs differ most and the random floor is off every pretrained
+    # PVR; texture 3 and light 2, the severities that grade (below clean, off the floor) on all three.
+    version=1,
+    tasks=("CoffeePull", "PegInsertSide", "Disassemble"),
+    demos=25,
+    seeds=(0, 1, 2),
+    episodes=12,
+    methods=(Method("global", "te"),),
+    conditions=(CLEAN, severity("texture", RANK_TEXTURE), severity("light", RANK_LIGHT)),
+    render_profile="fast",
+    n_batches=2000,
+    batch_size=256,
+    num_envs=4,
+    runtime="onnx",
+    description=(
+        "ranks PVRs: global+te on 3 tasks x 3 training seeds x 3 conditions (clean, texture, light) x 12 = 324 "
+        "paired episodes per PVR, sized by `pvr-gym power` to resolve a 15-point pooled PVR-minus-PVR "
+        "difference with margin for the training seeds (measured q 0.22-0.28: 90 pairs for 80% power); "
+        "~30 min per PVR on a 2-core CPU (resumable)"
+    ),
+)
+
+# rank v2: the tasks are a sample. Its tasks and their demo counts are the survey's pool, frozen by the rule
+# (`python -m pvr_gym.bench.task_pool docs/task-survey-50.json --suite`; tests/test_task_pool.py holds them to
+# it); one training seed and few starts per task, sized by `pvr-gym power` over tasks x starts.
+RANK_V2 = Suite(
+    name="rank",
+    version=2,
+    tasks=(
+        "Assembly",
+        "BinPicking",
+        "CoffeePull",
+        "CoffeePush",
+        "DialTurn",
+        "DoorLock",
+        "DoorUnlock",
+        "HandInsert",
+        "HandlePull",
+        "HandlePullSide",
+        "LeverPull",
+        "PegUnplugSide",
+        "PickOutOfHole",
+        "PickPlace",
+        "PickPlaceWall",
+        "PlateSlide",
+        "Push",
+    ),
+    task_demos=(("Assembly", 10), ("DoorUnlock", 10), ("PlateSlide", 10)),
+    demos=25,
+    seeds=(0,),
+    episodes=12,
+    methods=(Method("global", "te"),),
+    conditions=(CLEAN, severity("texture", RANK_TEXTURE), severity("light", RANK_LIGHT)),
+    render_profile="fast",
+    n_batches=2000,
+    batch_size=256,
+    num_envs=4,
+    runtime="onnx",
+    description=(
+        "ranks PVRs across tasks: global+te on the survey's pool of N tasks x 1 training seed x 3 conditions "
+        "(clean, texture, light) x 12 starts = 36 paired episodes a task, tasks as the sample (Student's t over "
+        "per-task differences); sized by `pvr-gym power` over tasks x starts; ~M min per PVR on a 2-core CPU "
+        "(resumable)"
+    ),
+)
+
+# The TE gain on rank v2's tasks (the paper's Table 3 per PVR): `global` on the clean starts of rank v2, whose
+# `global+te` records it pairs with (docs/benchmark.md: a companion costs less than half a second method).
+RANK_TE_V1 = dataclasses.replace(
+    RANK_V2,
+    name="rank-te",
+    version=1,
+    methods=(Method("global", "none"),),
+    conditions=(CLEAN,),
+    pairs_with=(RANK_V2.name, RANK_V2.version),
+    description=(
+        "the TE gain beside rank v2 (the paper's Table 3): global without TE on rank v2's tasks, demos, seed and "
+        "clean starts; the board pairs each record with the same PVR's rank v2 global+te episode"
+    ),
+)
+
 SUITES: dict[str, Suite] = {
     "smoke": Suite(
         name="smoke",
@@ -361,30 +446,8 @@ SUITES: dict[str, Suite] = {
         ),
     ),
     "robustness": ROBUSTNESS_V2,
-    "rank": Suite(
-        name="rank",
-        # v1: tasks and severities chosen on dev starts (docs/benchmark.md, "The rank suite"): the three tasks of five
-        # mid-range ones where the offline PVRs differ most and the random floor is off every pretrained
-        # PVR; texture 3 and light 2, the severities that grade (below clean, off the floor) on all three.
-        version=1,
-        tasks=("CoffeePull", "PegInsertSide", "Disassemble"),
-        demos=25,
-        seeds=(0, 1, 2),
-        episodes=12,
-        methods=(Method("global", "te"),),
-        conditions=(CLEAN, severity("texture", RANK_TEXTURE), severity("light", RANK_LIGHT)),
-        render_profile="fast",
-        n_batches=2000,
-        batch_size=256,
-        num_envs=4,
-        runtime="onnx",
-        description=(
-            "ranks PVRs: global+te on 3 tasks x 3 training seeds x 3 conditions (clean, texture, light) x 12 = 324 "
-            "paired episodes per PVR, sized by `pvr-gym power` to resolve a 15-point pooled PVR-minus-PVR "
-            "difference with margin for the training seeds (measured q 0.22-0.28: 90 pairs for 80% power); "
-            "~30 min per PVR on a 2-core CPU (resumable)"
-        ),
-    ),
+    "rank": RANK_V2,
+    "rank-te": RANK_TE_V1,
     "paper": Suite(
         name="paper",
         version=2,  # v2: the causal transformer (ct, ct+te) joined the methods
@@ -441,7 +504,7 @@ SUITES: dict[str, Suite] = {
 
 
 # Versions replaced by a newer one, kept so the submissions made with them still validate and verify.
-RETIRED_SUITES: tuple[Suite, ...] = (ROBUSTNESS_V1,)
+RETIRED_SUITES: tuple[Suite, ...] = (ROBUSTNESS_V1, RANK_V1)
 
 
 def get_suite(name: str, version: int | None = None) -> Suite:
