@@ -11,6 +11,8 @@ from pvr_gym.bench import power
 from pvr_gym.bench.compare_pvrs import floor_for
 from pvr_gym.bench.forest import forest_svg
 from pvr_gym.bench.ranking import group_letters, rank_pvrs, rankings_by_suite
+from pvr_gym.bench.suites import SUITES
+from pvr_gym.board.render import render_rankings_markdown
 from pvr_gym.cli import main
 
 
@@ -98,6 +100,11 @@ def test_rankings_need_three_pvrs_of_one_suite_version_and_own_floors_are_prefer
     assert rankings_by_suite(docs[:2]) == []
     (ranking,) = rankings_by_suite(docs, reps=200)
     assert ranking["suite"] == "rank v1" and len(ranking["rows"]) == 3
+    # rank v1 is retired: the board says which version is current above its rows
+    assert ranking["current"] == SUITES["rank"].version != 1
+    assert f"Retired: `rank` v{ranking['current']} is the current version" in "\n".join(
+        render_rankings_markdown([ranking])
+    )
     assert floor_for("p", ["p", "random-q", "random-p"]) == "random-p"
     assert floor_for("q", ["q", "random-p"]) == "random-p" and floor_for("random-p", ["random-p"]) is None
 

@@ -105,12 +105,17 @@ def rank_pvrs(
 
 def rankings_by_suite(documents: list[dict[str, Any]], reps: int = 2000) -> list[dict[str, Any]]:
     """:func:`~pvr_gym.bench.ranking.rank_pvrs` of each suite version with at least three PVRs (with two,
-    the paired rows say it all); each carries ``suite``: "name vN"."""
+    the paired rows say it all); each carries ``suite``: "name vN", and ``current``: the suite's current
+    version when this one is retired (else None)."""
+    from .suites import SUITES
+
     out = []
     for suite, latest in latest_by_suite(documents):
         if len(latest) < 3:
             continue
         entries = [(name, d["records"]) for name, d in latest.items()]
         ranking = rank_pvrs(entries, method=comparison_method(latest), reps=reps)
-        out.append({"suite": f"{suite['name']} v{suite['version']}", **ranking})
+        now = SUITES.get(suite["name"])
+        current = now.version if now is not None and now.version != suite["version"] else None
+        out.append({"suite": f"{suite['name']} v{suite['version']}", "current": current, **ranking})
     return out

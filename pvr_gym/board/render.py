@@ -70,9 +70,16 @@ def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
         return [*lines, "No suite version has three PVRs yet.", ""]
     for ranking in rankings:
         conds = ranking["conditions"]
+        name = ranking["suite"].rsplit(" v", 1)[0]
+        retired = (
+            [f"Retired: `{_md(name)}` v{ranking['current']} is the current version; these rows still validate.", ""]
+            if ranking.get("current")
+            else []
+        )
         lines += [
             f"### {_md(ranking['suite'])} ({_md(ranking['method'])})",
             "",
+            *retired,
             "| rank | PVR | groups | " + " | ".join(CONDITION_LABELS.get(c, c) for c in conds) + " | episodes |",
             "|---:|---|---|" + "---:|" * len(conds) + "---:|",
         ]
@@ -257,7 +264,13 @@ def render_rankings_html(rankings: list[dict[str, Any]]) -> str:
         )
         parts.append(
             f"<h3>{html.escape(ranking['suite'])} ({html.escape(ranking['method'])})</h3>"
-            f'<table class="ranking"><thead><tr><th>rank</th><th>PVR</th><th>groups</th>{head}<th>episodes</th>'
+            + (
+                f"<p>Retired: {html.escape(ranking['suite'].rsplit(' v', 1)[0])} v{ranking['current']} is the "
+                "current version; these rows still validate.</p>"
+                if ranking.get("current")
+                else ""
+            )
+            + f'<table class="ranking"><thead><tr><th>rank</th><th>PVR</th><th>groups</th>{head}<th>episodes</th>'
             f"</tr></thead><tbody>{body}</tbody></table>"
         )
     return "".join(parts) or "<p>No suite version has three PVRs yet.</p>"
