@@ -62,7 +62,7 @@ def test_the_demos_collected_for_a_task_are_its_own_count(monkeypatch) -> None:
     for task in RANK_V2.tasks:  # v2 trains the tasks the survey's demo ladder took down on their own count
         jobs.prepare_task(RANK_V2, task, encoder=None)
     assert asked == {t: dict(RANK_V2.task_demos).get(t, 25) for t in RANK_V2.tasks}
-    assert sorted(set(asked.values())) == [10, 25]
+    assert sorted(set(asked.values())) == [5, 10, 25]
 
 
 def test_a_few_short_demos_train_with_a_batch_no_larger_than_what_the_split_keeps() -> None:

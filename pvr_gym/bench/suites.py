@@ -336,6 +336,8 @@ RANK_V1 = Suite(
 RANK_V2 = Suite(
     name="rank",
     version=2,
+    # The pool of the 50-task survey (docs/task-survey-50.json, `python -m pvr_gym.bench.task_pool ... --suite`),
+    # chosen on the default PVR and its random floor only; a test checks that these are what the rule prints.
     tasks=(
         "Assembly",
         "BinPicking",
@@ -354,11 +356,27 @@ RANK_V2 = Suite(
         "PickPlaceWall",
         "PlateSlide",
         "Push",
+        "PushBack",
+        "PushWall",
+        "Reach",
+        "ReachWall",
+        "StickPush",
+        "Sweep",
+        "WindowOpen",
     ),
-    task_demos=(("Assembly", 10), ("DoorUnlock", 10), ("PlateSlide", 10)),
+    task_demos=(
+        ("Assembly", 10),
+        ("DoorUnlock", 10),
+        ("PlateSlide", 10),
+        ("StickPush", 5),
+        ("Sweep", 10),
+        ("WindowOpen", 5),
+    ),
     demos=25,
     seeds=(0,),
-    episodes=12,
+    # 24 tasks x 24 paired starts: 84% power at a 10-point across-task difference (`pvr-gym power`, between-task
+    # SD 10.5), where 24 x 36 buys 90% at a quarter more time.
+    episodes=8,
     methods=(Method("global", "te"),),
     conditions=(CLEAN, severity("texture", RANK_TEXTURE), severity("light", RANK_LIGHT)),
     render_profile="fast",
@@ -367,12 +385,13 @@ RANK_V2 = Suite(
     num_envs=4,
     runtime="onnx",
     description=(
-        "ranks PVRs across tasks: global+te on the survey's pool of N tasks x 1 training seed x 3 conditions "
-        "(clean, texture, light) x 12 starts = 36 paired episodes a task, tasks as the sample (Student's t over "
-        "per-task differences); sized by `pvr-gym power` over tasks x starts; ~M min per PVR on a 2-core CPU "
-        "(resumable)"
+        "ranks PVRs across tasks: global+te on the 50-task survey's pool of 24 tasks x 1 training seed x 3 "
+        "conditions (clean, texture, light) x 8 starts = 24 paired episodes a task, tasks as the sample "
+        "(Student's t over per-task differences); sized by `pvr-gym power` over tasks x starts; ~55-60 min per "
+        "PVR on a 2-core CPU (resumable)"
     ),
 )
+
 
 # The TE gain on rank v2's tasks (the paper's Table 3 per PVR): `global` on the clean starts of rank v2, whose
 # `global+te` records it pairs with (docs/benchmark.md: a companion costs less than half a second method).
