@@ -387,8 +387,8 @@ RANK_V2 = Suite(
     description=(
         "ranks PVRs across tasks: global+te on the 50-task survey's pool of 24 tasks x 1 training seed x 3 "
         "conditions (clean, texture, light) x 8 starts = 24 paired episodes a task, tasks as the sample "
-        "(Student's t over per-task differences); sized by `pvr-gym power` over tasks x starts; ~55-60 min per "
-        "PVR on a 2-core CPU (resumable)"
+        "(Student's t over per-task differences); sized by `pvr-gym power` over tasks x starts; ~54 min per PVR "
+        "on a 2-core CPU at the survey's median costs (resumable)"
     ),
 )
 
