@@ -80,7 +80,7 @@ def test_suites_are_hashed_paired_and_validated():
     assert {c.name for c in paper.conditions} == {"clean", "texture", "light"}
     with pytest.raises(
         ValueError,
-        match="unknown suite .fast.; valid suites: smoke, quick, standard, robustness, rank, paper, ct, video",
+        match="unknown suite .fast.; valid suites: smoke, quick, standard, robustness, rank, rank-te, paper, ct, video",
     ):
         get_suite("fast")
 
