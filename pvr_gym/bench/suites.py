@@ -333,11 +333,10 @@ RANK_V1 = Suite(
 # rank v2: the tasks are a sample. Its tasks and their demo counts are the survey's pool, frozen by the rule
 # (`python -m pvr_gym.bench.task_pool docs/task-survey-50.json --suite`; tests/test_task_pool.py holds them to
 # it); one training seed and few starts per task, sized by `pvr-gym power` over tasks x starts.
-RANK_V2 = Suite(
-    name="rank",
+# v1's recipe (global+te, fast, ONNX, 2,000 x 256) on the pool, chosen on the default PVR and its random floor only.
+RANK_V2 = dataclasses.replace(
+    RANK_V1,
     version=2,
-    # The pool of the 50-task survey (docs/task-survey-50.json, `python -m pvr_gym.bench.task_pool ... --suite`),
-    # chosen on the default PVR and its random floor only; a test checks that these are what the rule prints.
     tasks=(
         "Assembly",
         "BinPicking",
@@ -372,18 +371,10 @@ RANK_V2 = Suite(
         ("Sweep", 10),
         ("WindowOpen", 5),
     ),
-    demos=25,
     seeds=(0,),
     # 24 tasks x 24 paired starts: 84% power at a 10-point across-task difference (`pvr-gym power`, between-task
     # SD 10.5), where 24 x 36 buys 90% at a quarter more time.
     episodes=8,
-    methods=(Method("global", "te"),),
-    conditions=(CLEAN, severity("texture", RANK_TEXTURE), severity("light", RANK_LIGHT)),
-    render_profile="fast",
-    n_batches=2000,
-    batch_size=256,
-    num_envs=4,
-    runtime="onnx",
     description=(
         "ranks PVRs across tasks: global+te on the 50-task survey's pool of 24 tasks x 1 training seed x 3 "
         "conditions (clean, texture, light) x 8 starts = 24 paired episodes a task, tasks as the sample "
