@@ -9,7 +9,7 @@ import pytest
 
 from pvr_gym.bench import power
 from pvr_gym.bench.compare_pvrs import floor_for
-from pvr_gym.bench.forest import forest_svg
+from pvr_gym.bench.forest import forest_svg, task_forest_name, task_forest_svg
 from pvr_gym.bench.ranking import group_letters, rank_pvrs, rankings_by_suite
 from pvr_gym.bench.suites import SUITES
 from pvr_gym.board.render import render_rankings_markdown
@@ -116,3 +116,25 @@ def test_forest_svg_escapes_names_and_is_deterministic():
     svg = forest_svg([pair])
     assert "<evil>" not in svg and "&lt;evil&gt;" in svg and svg == forest_svg([pair])
     assert svg.startswith("<svg") and svg.rstrip().endswith("</svg>")
+
+
+def test_task_forest_draws_one_dot_per_task_and_the_across_task_bar():
+    # A wins big on T0 and loses a little on T1-T3: every task has its own dot, on both sides of 0.
+    outcomes = {"T0": ([1] * 10, [0] * 10), "T1": ([0] * 10, [1] * 2 + [0] * 8)}
+    outcomes |= {"T2": outcomes["T1"], "T3": outcomes["T1"]}
+    recs = {"a<": [], "b": [], "c": []}
+    for task, (a, b) in outcomes.items():
+        for name, o in (("a<", a), ("b", b), ("c", [0] * 10)):
+            recs[name] += _records({name: o}, task=task)[name]
+    ranking = {"suite": "rank v9", **rank_pvrs(list(recs.items()), reps=200)}
+    svg = task_forest_svg(ranking)
+    assert svg == task_forest_svg(ranking) and "a&lt;" in svg and "a<" not in svg
+    pooled = [d for d in ranking["pairs"] if d["condition"] == "all"]
+    assert svg.count('r="2.2"') == 4 * len(pooled)  # a dot per task and pair
+    ab = next(d for d in pooled if {d["a"], d["b"]} == {"a<", "b"})
+    assert ab["across_tasks"]["wins"] == (
+        {"a": 1, "b": 3, "ties": 0} if ab["a"] == "a<" else {"a": 3, "b": 1, "ties": 0}
+    )
+    assert "T0: +100.0" in svg or "T0: -100.0" in svg
+    assert task_forest_name("rank v2") == "forest-tasks-rank-v2.svg"
+    assert f"]({task_forest_name('rank v9')})" in "\n".join(render_rankings_markdown([ranking]))

@@ -25,8 +25,9 @@ def leaderboard_dir() -> Path:
 
 
 def build(root: Path | None = None, check: bool = False) -> list[Path]:
-    """Write ``README.md``, ``forest.svg`` and the HTML page ``index.html`` from the submissions; with
-    ``check``, only verify that the committed two are current and that the page renders.
+    """Write ``README.md``, ``forest.svg``, a per-task forest per ranked suite version
+    (``forest-tasks-<suite>-v<N>.svg``) and the HTML page ``index.html`` from the submissions; with
+    ``check``, only verify that the committed files are current and that the page renders.
 
     ``index.html`` is generated, never committed: its one source is the template
     ``pvr_gym/board/board.html`` filled from the same rows."""
@@ -34,7 +35,7 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
     paper = load_paper_reported(data_file("paper_reported.json"))
     submissions = load_submissions(root)
     rows = board_rows(submissions)
-    from pvr_gym.bench.forest import forest_svg
+    from pvr_gym.bench.forest import forest_svg, task_forest_name, task_forest_svg
     from pvr_gym.bench.ranking import rankings_by_suite
 
     refuted = {r["file"] for r in rows if is_refuted(r)}
@@ -42,6 +43,9 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
     rankings = rankings_by_suite([data for path, data in submissions if path.name not in refuted])
     forest = forest_svg(pairs)
     committed = {root / "README.md": render_markdown(rows, paper, pairs, rankings), root / "forest.svg": forest}
+    for ranking in rankings:  # one per-task forest per suite version with tasks to compare across
+        if any(d.get("across_tasks") for d in ranking["pairs"]):
+            committed[root / task_forest_name(ranking["suite"])] = task_forest_svg(ranking)
     page = {root / "index.html": render_html(rows, paper, rankings, forest)}
     if check:
         problems = [

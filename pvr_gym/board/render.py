@@ -16,6 +16,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from pvr_gym.bench.forest import task_forest_name
 from pvr_gym.board.files import md_cell
 from pvr_gym.board.rows import is_refuted
 from pvr_gym.board.validate import SubmissionError
@@ -89,6 +90,14 @@ def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
                 + " | ".join(_pct(r[c]) for c in conds)
                 + f" | {r['episodes']} |"
             )
+        if any(d.get("across_tasks") for d in ranking["pairs"]):
+            lines += [
+                "",
+                f"Per-task forest, pooled: each orange dot is one task's A - B, the bar the across-task interval "
+                f"([{task_forest_name(ranking['suite'])}]({task_forest_name(ranking['suite'])})).",
+                "",
+                f"![{_md(ranking['suite'])}: per-task forest]({task_forest_name(ranking['suite'])})",
+            ]
         lines += [
             "",
             "| A | B | condition | A - B on these tasks (points) | resolved on these tasks | A - B across tasks "
@@ -272,6 +281,12 @@ def render_rankings_html(rankings: list[dict[str, Any]]) -> str:
             )
             + f'<table class="ranking"><thead><tr><th>rank</th><th>PVR</th><th>groups</th>{head}<th>episodes</th>'
             f"</tr></thead><tbody>{body}</tbody></table>"
+            + (
+                f'<p><img src="{html.escape(task_forest_name(ranking["suite"]))}" alt="per-task forest of '
+                f'{html.escape(ranking["suite"])}"></p>'
+                if any(d.get("across_tasks") for d in ranking["pairs"])
+                else ""
+            )
         )
     return "".join(parts) or "<p>No suite version has three PVRs yet.</p>"
 
