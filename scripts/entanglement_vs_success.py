@@ -79,7 +79,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--survey", help="the task survey's JSON")
     p.add_argument("--survey-pvrs", nargs=2, default=["efficientnet-lite2", "random-efficientnet-lite2"])
-    p.add_argument("--submissions", nargs="*", default=[], help="suite submissions (one suite version)")
+    p.add_argument("--submissions", nargs="*", default=[], help="suite submissions (one per PVR and suite version)")
     p.add_argument("--out", default="results/entanglement-vs-success.json")
     p.add_argument("--plot", default=None)
     p.add_argument("--reps", type=int, default=4000)
@@ -94,12 +94,15 @@ def main() -> None:
     sources: dict[str, list[tuple[str, str, float, int]]] = {}
     if args.survey:
         sources["survey"] = survey_cells(json.loads(Path(args.survey).read_text()), args.survey_pvrs)
-    if args.submissions:
-        docs = [json.loads(Path(s).read_text()) for s in args.submissions]
-        versions = {f"{d['suite']['name']} v{d['suite']['version']}" for d in docs}
-        if len(versions) != 1:
-            raise SystemExit(f"--submissions must be of one suite version, got {sorted(versions)}")
-        sources[versions.pop()] = submission_cells(docs)
+    by_version: dict[str, list[dict]] = {}
+    for s in args.submissions:  # one source per suite version: v1's 3 tasks and v2's 24 are different samples
+        d = json.loads(Path(s).read_text())
+        by_version.setdefault(f"{d['suite']['name']} v{d['suite']['version']}", []).append(d)
+    for version, docs in sorted(by_version.items()):
+        pvrs = [d["pvr"]["name"] for d in docs]
+        if len(set(pvrs)) != len(pvrs):
+            raise SystemExit(f"--submissions: one submission per PVR and suite version, {version} has {sorted(pvrs)}")
+        sources[version] = submission_cells(docs)
     result: dict = {"probe_scores": probes, "sources": {}}
     for name, cells in sources.items():
         scored = []
