@@ -279,8 +279,8 @@ MUTANTS = [
     Mutant(
         "ranking-letters-ignore-resolved-pairs",
         "pvr_gym/bench/ranking.py",
-        "not in resolved for k in range(i, j + 1))",
-        "in resolved or True for k in range(i, j + 1))",
+        "            split += [g - {x}, g - {y}] if x in g and y in g else [g]",
+        "            split += [g]",
         ("tests/test_power_and_ranking.py::test_group_letters_by_hand",),
         "every PVR shares one letter: the board says nothing is told apart when it is",
     ),

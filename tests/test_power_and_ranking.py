@@ -72,6 +72,15 @@ def test_group_letters_by_hand():
     assert group_letters(["a", "b", "c"], set()) == {"a": "a", "b": "a", "c": "a"}
     everything = {frozenset(p) for p in [("a", "b"), ("a", "c"), ("b", "c")]}
     assert group_letters(["a", "b", "c"], everything) == {"a": "a", "b": "b", "c": "c"}
+    # Where runs of neighbours mislead: b and d are not resolved, but c, between them, is resolved
+    # against d. Runs would give b "a" and d "b"; every unresolved pair must share a letter.
+    order = ["a", "b", "c", "d"]
+    resolved = {frozenset(p) for p in [("a", "d"), ("c", "d")]}
+    letters = group_letters(order, resolved)
+    assert letters == {"a": "a", "b": "ab", "c": "a", "d": "b"}
+    for i, x in enumerate(order):
+        for y in order[i + 1 :]:
+            assert bool(set(letters[x]) & set(letters[y])) == (frozenset((x, y)) not in resolved)
 
 
 def test_rank_orders_by_pooled_success_and_resolves_only_clear_gaps():

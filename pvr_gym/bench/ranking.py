@@ -25,24 +25,31 @@ POOLED = "all"  # every condition of the suite, clean and perturbed
 
 
 def group_letters(order: list[str], resolved: set[frozenset[str]]) -> dict[str, str]:
-    """Letters for PVRs listed best first: each maximal run of consecutive PVRs with no resolved pair
-    inside gets a letter (the "underline" display), and a PVR carries the letters of the runs it is in.
+    """Compact letter display for PVRs listed best first: two PVRs share a letter exactly when their pair
+    is not resolved (Piepho's insert-and-absorb, 2004). Start from one group holding every PVR; for each
+    resolved pair, split every group holding both into one without either side; drop groups inside
+    another. The groups get letters in the order of their best members.
+
+    The "underline" display (runs of consecutive PVRs) is simpler but can give two unresolved PVRs
+    different letters when a PVR ranked between them is resolved against one of them.
 
     >>> group_letters(["a", "b", "c"], {frozenset({"a", "c"})})
     {'a': 'a', 'b': 'ab', 'c': 'b'}
     """
-    runs: list[tuple[int, int]] = []
-    for i in range(len(order)):
-        j = i
-        while j + 1 < len(order) and all(frozenset({order[k], order[j + 1]}) not in resolved for k in range(i, j + 1)):
-            j += 1
-        if not runs or j > runs[-1][1]:  # a run inside the previous one adds nothing
-            runs.append((i, j))
+    rank = {name: i for i, name in enumerate(order)}
+    groups: list[frozenset[str]] = [frozenset(order)]
+    for pair in sorted(resolved, key=lambda p: sorted(rank[n] for n in p)):
+        x, y = sorted(pair, key=rank.__getitem__)
+        split: list[frozenset[str]] = []
+        for g in groups:
+            split += [g - {x}, g - {y}] if x in g and y in g else [g]
+        groups = [g for g in dict.fromkeys(split) if g and not any(g < h for h in split)]
+    groups.sort(key=lambda g: sorted(rank[n] for n in g))
     alphabet = string.ascii_lowercase + string.ascii_uppercase
     letters = {name: "" for name in order}
-    for index, (i, j) in enumerate(runs):
-        for k in range(i, j + 1):
-            letters[order[k]] += alphabet[index % len(alphabet)]
+    for index, g in enumerate(groups):
+        for name in sorted(g, key=rank.__getitem__):
+            letters[name] += alphabet[index % len(alphabet)]
     return letters
 
 
@@ -56,7 +63,8 @@ def rank_pvrs(
     the group letters) and ``pairs`` (every pair and condition: ``a - b`` with its interval and
     ``resolved``, both on these tasks, i.e. tasks fixed; with two tasks or more also ``across_tasks``: the
     interval with tasks resampled, its verdict, the between-task SD of the difference, the tasks each side
-    wins and the per-task differences). The letters are on these tasks."""
+    wins and the per-task differences). ``letters`` are on these tasks; with two tasks or more each row also
+    has ``letters_across_tasks``, from the pooled pairs resolved across tasks."""
     names = [p for p, _ in entries]
     if len(set(names)) != len(names):
         raise ValueError(f"one submission per PVR and suite version, got {sorted(names)}")
@@ -89,12 +97,16 @@ def rank_pvrs(
                     "per_task": x["per_task"],
                 }
             pairs.append(pair)
-    resolved = {frozenset({d["a"], d["b"]}) for d in pairs if d["condition"] == POOLED and d["resolved"]}
-    letters = group_letters(order, resolved)
+    pooled = [d for d in pairs if d["condition"] == POOLED]
+    letters = group_letters(order, {frozenset({d["a"], d["b"]}) for d in pooled if d["resolved"]})
+    across = None
+    if all("across_tasks" in d for d in pooled):  # two tasks or more: the letters of tasks as a sample too
+        across = group_letters(order, {frozenset({d["a"], d["b"]}) for d in pooled if d["across_tasks"]["resolved"]})
     rows = [
         {
             "pvr": p,
             "letters": letters[p],
+            **({"letters_across_tasks": across[p]} if across else {}),
             **{c: means[c][p] for c in conditions},
             "episodes": tables[POOLED].data[(p, POOLED)].size,
         }

@@ -57,13 +57,14 @@ def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
         "## Ranking",
         "",
         "Per suite version, the PVRs ordered by pooled success of the compared method (every condition of the",
-        "suite, clean and perturbed, on the same episodes). PVRs that share a letter are **not told apart**: no",
-        "interval of a pair among them excludes 0 (95% per pair, hierarchical bootstrap, not corrected for the",
-        "number of pairs). A pair is *resolved* only when its interval excludes 0. The letters and the first",
-        "interval are **on these tasks** (tasks fixed, seeds and starts resampled): a claim about the suite's",
-        "tasks. *Across tasks* treats the tasks as a sample, a claim about tasks like them: Student's t over the",
-        "per-task differences (a percentile bootstrap over so few tasks is too narrow: it excluded 0 in 22% of",
-        "simulated 3-task suites with no true difference). With 3 tasks (t = 4.30) it is wide by design.",
+        "suite, clean and perturbed, on the same episodes). PVRs that share a letter are **not told apart**, two",
+        "that share none are (Piepho's compact letter display; 95% per pair, hierarchical bootstrap, not",
+        "corrected for the number of pairs). A pair is *resolved* only when its interval excludes 0. The first",
+        "letters and the first interval are **on these tasks** (tasks fixed, seeds and starts resampled): a claim",
+        "about the suite's tasks. *Across tasks* (the second letters and interval) treats the tasks as a sample,",
+        "a claim about tasks like them: Student's t over the per-task differences (a percentile bootstrap over so",
+        "few tasks is too narrow: it excluded 0 in 22% of simulated 3-task suites with no true difference). With",
+        "3 tasks (t = 4.30) it is wide by design.",
         "The between-task SD is how much the difference moves from task to task (net of sampling noise).",
         "",
     ]
@@ -71,6 +72,7 @@ def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
         return [*lines, "No suite version has three PVRs yet.", ""]
     for ranking in rankings:
         conds = ranking["conditions"]
+        across = all("letters_across_tasks" in r for r in ranking["rows"])
         name = ranking["suite"].rsplit(" v", 1)[0]
         retired = (
             [f"Retired: `{_md(name)}` v{ranking['current']} is the current version; these rows still validate.", ""]
@@ -81,12 +83,16 @@ def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
             f"### {_md(ranking['suite'])} ({_md(ranking['method'])})",
             "",
             *retired,
-            "| rank | PVR | groups | " + " | ".join(CONDITION_LABELS.get(c, c) for c in conds) + " | episodes |",
-            "|---:|---|---|" + "---:|" * len(conds) + "---:|",
+            "| rank | PVR | groups on these tasks | "
+            + ("groups across tasks | " if across else "")
+            + " | ".join(CONDITION_LABELS.get(c, c) for c in conds)
+            + " | episodes |",
+            "|---:|---|---|" + ("---|" if across else "") + "---:|" * len(conds) + "---:|",
         ]
         for i, r in enumerate(ranking["rows"], 1):
             lines.append(
                 f"| {i} | {_md(r['pvr'])} | {r['letters']} | "
+                + (f"{r['letters_across_tasks']} | " if across else "")
                 + " | ".join(_pct(r[c]) for c in conds)
                 + f" | {r['episodes']} |"
             )
