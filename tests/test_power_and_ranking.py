@@ -147,3 +147,27 @@ def test_task_forest_draws_one_dot_per_task_and_the_across_task_bar():
     assert "T0: +100.0" in svg or "T0: -100.0" in svg
     assert task_forest_name("rank v2") == "forest-tasks-rank-v2.svg"
     assert f"]({task_forest_name('rank v9')})" in "\n".join(render_rankings_markdown([ranking]))
+
+
+def test_the_readme_block_shows_the_current_rank_version_and_its_pretrained_pairs():
+    from pvr_gym.board.readme_ranking import END, START, pick, readme_with_ranking, render_block
+
+    outcomes = {"T0": ([1] * 10, [0] * 10), "T1": ([0] * 10, [1] * 2 + [0] * 8)}
+    recs = {"efficientnet-lite0": [], "efficientnet-lite2": [], "random-efficientnet-lite2": []}
+    for task, (a, b) in outcomes.items():
+        for name, o in zip(recs, (a, b, [0] * 10), strict=True):
+            recs[name] += _records({name: o}, task=task)[name]
+    current = {"suite": "rank v2", "current": None, **rank_pvrs(list(recs.items()), reps=200)}
+    retired = {**current, "suite": "rank v1", "current": 2}
+    other = {**current, "suite": "quick v6"}
+    assert pick([retired, current, other]) is current and pick([retired, other]) is retired and pick([other]) is None
+    block = render_block([retired, current])
+    assert block.startswith("`rank v2`, `global+te`, 20 paired episodes per PVR:")
+    assert "random-efficientnet-lite2 (floor)" in block and "groups across tasks" in block
+    pair_rows = [line for line in block.splitlines() if " - " in line and line.startswith("| efficientnet")]
+    assert len(pair_rows) == 1 and "1 / 1" in pair_rows[0]  # the floor's pairs are left out; one win each side
+    assert "retired: v2 is current" in render_block([retired])
+    readme = f"# x\n\n{START}\nold numbers{END}\n\ntail\n"
+    new = readme_with_ranking(readme, [current])
+    assert "old numbers" not in new and block in new and new.endswith("tail\n")
+    assert readme_with_ranking("# no block\n", [current]) is None

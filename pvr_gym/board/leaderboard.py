@@ -13,6 +13,7 @@ from pathlib import Path
 
 from pvr_gym.atomic import atomic_write_text
 from pvr_gym.board.files import ROOT, data_file, verifications_file
+from pvr_gym.board.readme_ranking import readme_with_ranking
 from pvr_gym.board.render import load_paper_reported, render_html, render_markdown
 from pvr_gym.board.rows import board_rows, is_refuted, pvr_pairs
 from pvr_gym.board.validate import SubmissionError, load_submissions, row_key, submit, validate
@@ -26,7 +27,8 @@ def leaderboard_dir() -> Path:
 
 def build(root: Path | None = None, check: bool = False) -> list[Path]:
     """Write ``README.md``, ``forest.svg``, a per-task forest per ranked suite version
-    (``forest-tasks-<suite>-v<N>.svg``) and the HTML page ``index.html`` from the submissions; with
+    (``forest-tasks-<suite>-v<N>.svg``), the project README's rank-table block (when it has one) and the
+    HTML page ``index.html`` from the submissions; with
     ``check``, only verify that the committed files are current and that the page renders.
 
     ``index.html`` is generated, never committed: its one source is the template
@@ -43,6 +45,10 @@ def build(root: Path | None = None, check: bool = False) -> list[Path]:
     rankings = rankings_by_suite([data for path, data in submissions if path.name not in refuted])
     forest = forest_svg(pairs)
     committed = {root / "README.md": render_markdown(rows, paper, pairs, rankings), root / "forest.svg": forest}
+    readme = root.parent / "README.md"  # the project's README, when its rank-table block is there
+    text = readme_with_ranking(readme.read_text(), rankings) if readme.exists() else None
+    if text is not None:
+        committed[readme] = text
     for ranking in rankings:  # one per-task forest per suite version with tasks to compare across
         if any(d.get("across_tasks") for d in ranking["pairs"]):
             committed[root / task_forest_name(ranking["suite"])] = task_forest_svg(ranking)
