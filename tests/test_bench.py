@@ -663,7 +663,10 @@ def test_method_options_are_protocol_and_reach_the_head(tmp_path, monkeypatch):
     from pvr_gym.bench import run_suite
     from pvr_gym.bench.suites import CLEAN, Method
 
-    committed = json.loads(next(Path("leaderboard/submissions").glob("*-robustness-*.json")).read_text())["suite"]
+    committed = min(  # v1's: robustness v2's submission sits beside it, and glob order is the filesystem's
+        (json.loads(p.read_text())["suite"] for p in Path("leaderboard/submissions").glob("*-robustness-*.json")),
+        key=lambda suite: suite["version"],
+    )
     v1 = get_suite("robustness", committed["version"])
     assert v1.hash == committed["hash"] and "options" not in v1.to_dict()["methods"][1]
     v2 = get_suite("robustness")

@@ -16,12 +16,16 @@ def _key(r):
     return (r["task"], r["method"], r["seed"], r["condition"], r["episode_seed"])
 
 
+def _rank_v1(pvr: str) -> dict:
+    """The PVR's `rank` v1 submission (the numbers below are v1's; v2 submissions sit beside it)."""
+    docs = [json.loads(p.read_text()) for p in sorted((ROOT / "submissions").glob(f"{pvr}-rank-*.json"))]
+    (doc,) = [d for d in docs if d["suite"]["version"] == 1]
+    return doc
+
+
 def _relabel_attack():
     """Lite0's `rank` records relabelled as Lite1: the episodes whose outcome differs from Lite1's own run."""
-    lite0, lite1 = (
-        json.loads(next((ROOT / "submissions").glob(f"efficientnet-{n}-rank-*.json")).read_text())
-        for n in ("lite0", "lite1")
-    )
+    lite0, lite1 = (_rank_v1(f"efficientnet-{n}") for n in ("lite0", "lite1"))
     real = {_key(r): (r["success"], r["steps"]) for r in lite1["records"]}
     altered = {_key(r) for r in lite0["records"] if (r["success"], r["steps"]) != real[_key(r)]}
     return lite0["records"], altered
