@@ -15,6 +15,23 @@ WIDTH, LABEL_W, ROW_H, TOP, BOTTOM = 860, 430, 18, 34, 40
 RESOLVED, UNRESOLVED = "#1f6fb4", "#999999"
 
 
+def _frame(title: str, height: int, bottom: float, x) -> list[str]:
+    """The SVG's opening, background, title and the -100..+100 point axis (gridlines and labels)."""
+    parts = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{height}" '
+        f'viewBox="0 0 {WIDTH} {height}" font-family="sans-serif" font-size="11">',
+        f'<rect width="{WIDTH}" height="{height}" fill="white"/>',
+        f'<text x="{WIDTH / 2:.0f}" y="18" text-anchor="middle" font-size="13">{escape(title)}</text>',
+    ]
+    for tick in range(-100, 101, 25):
+        parts.append(
+            f'<line x1="{x(tick):.1f}" y1="{TOP - 4}" x2="{x(tick):.1f}" y2="{bottom}" '
+            f'stroke="{"#333" if tick == 0 else "#e4e4e4"}" stroke-width="{1.2 if tick == 0 else 1}"/>'
+        )
+        parts.append(f'<text x="{x(tick):.1f}" y="{bottom + 14}" text-anchor="middle">{tick:+d}</text>')
+    return parts
+
+
 def forest_svg(
     pairs: list[dict[str, Any]], title: str = "PVR minus reference (points of success, 95% interval)"
 ) -> str:
@@ -27,19 +44,8 @@ def forest_svg(
     def x(points: float) -> float:
         return LABEL_W + (points + 100) / 200 * plot_w
 
-    parts = [
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{height}" '
-        f'viewBox="0 0 {WIDTH} {height}" font-family="sans-serif" font-size="11">',
-        f'<rect width="{WIDTH}" height="{height}" fill="white"/>',
-        f'<text x="{WIDTH / 2:.0f}" y="18" text-anchor="middle" font-size="13">{escape(title)}</text>',
-    ]
     bottom = TOP + ROW_H * max(len(pairs), 1)
-    for tick in range(-100, 101, 25):
-        parts.append(
-            f'<line x1="{x(tick):.1f}" y1="{TOP - 4}" x2="{x(tick):.1f}" y2="{bottom}" '
-            f'stroke="{"#333" if tick == 0 else "#e4e4e4"}" stroke-width="{1.2 if tick == 0 else 1}"/>'
-        )
-        parts.append(f'<text x="{x(tick):.1f}" y="{bottom + 14}" text-anchor="middle">{tick:+d}</text>')
+    parts = _frame(title, height, bottom, x)
     parts.append(
         f'<text x="{x(0):.1f}" y="{bottom + 30}" text-anchor="middle">difference (points); '
         "blue: resolved (interval excludes 0), grey: not resolved</text>"
@@ -83,19 +89,8 @@ def task_forest_svg(ranking: dict[str, Any], condition: str = "all") -> str:
         return LABEL_W + (max(-100.0, min(100.0, points)) + 100) / 200 * plot_w
 
     title = f"{ranking['suite']} ({ranking['method']}, {condition if condition != 'all' else 'pooled'}): A - B per task"
-    parts = [
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{height}" '
-        f'viewBox="0 0 {WIDTH} {height}" font-family="sans-serif" font-size="11">',
-        f'<rect width="{WIDTH}" height="{height}" fill="white"/>',
-        f'<text x="{WIDTH / 2:.0f}" y="18" text-anchor="middle" font-size="13">{escape(title)}</text>',
-    ]
     bottom = TOP + ROW_H * max(len(pairs), 1)
-    for tick in range(-100, 101, 25):
-        parts.append(
-            f'<line x1="{x(tick):.1f}" y1="{TOP - 4}" x2="{x(tick):.1f}" y2="{bottom}" '
-            f'stroke="{"#333" if tick == 0 else "#e4e4e4"}" stroke-width="{1.2 if tick == 0 else 1}"/>'
-        )
-        parts.append(f'<text x="{x(tick):.1f}" y="{bottom + 14}" text-anchor="middle">{tick:+d}</text>')
+    parts = _frame(title, height, bottom, x)
     parts += [
         f'<text x="{x(0):.1f}" y="{bottom + 30}" text-anchor="middle">difference (points); orange: one task; '
         "bar: across tasks (t interval over tasks),</text>",
