@@ -72,7 +72,7 @@ def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
         return [*lines, "No suite version has three PVRs yet.", ""]
     for ranking in rankings:
         conds = ranking["conditions"]
-        across = all("letters_across_tasks" in r for r in ranking["rows"])
+        has_across_letters = all("letters_across_tasks" in r for r in ranking["rows"])
         name = ranking["suite"].rsplit(" v", 1)[0]
         retired = (
             [f"Retired: `{_md(name)}` v{ranking['current']} is the current version; these rows still validate.", ""]
@@ -84,15 +84,15 @@ def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
             "",
             *retired,
             "| rank | PVR | groups on these tasks | "
-            + ("groups across tasks | " if across else "")
+            + ("groups across tasks | " if has_across_letters else "")
             + " | ".join(CONDITION_LABELS.get(c, c) for c in conds)
             + " | episodes |",
-            "|---:|---|---|" + ("---|" if across else "") + "---:|" * len(conds) + "---:|",
+            "|---:|---|---|" + ("---|" if has_across_letters else "") + "---:|" * len(conds) + "---:|",
         ]
         for i, r in enumerate(ranking["rows"], 1):
             lines.append(
                 f"| {i} | {_md(r['pvr'])} | {r['letters']} | "
-                + (f"{r['letters_across_tasks']} | " if across else "")
+                + (f"{r['letters_across_tasks']} | " if has_across_letters else "")
                 + " | ".join(_pct(r[c]) for c in conds)
                 + f" | {r['episodes']} |"
             )
