@@ -79,3 +79,59 @@ def test_a_companion_definition_keeps_older_suites_hashes_and_round_trips() -> N
     d = json.loads(json.dumps(COMPANION.to_dict()))
     assert d["pairs_with"] == ["pair-base", 1] and "pairs_with" not in get_suite("rank").to_dict()
     assert COMPANION.same_protocol(d) and not BASE.same_protocol(d)
+
+
+TASKS6 = ("DrawerOpen", "DrawerClose", "ButtonPress", "DoorOpen", "WindowOpen", "Reach")
+BASE6 = dataclasses.replace(BASE, name="pair-base6", tasks=TASKS6)
+COMPANION6 = dataclasses.replace(COMPANION, name="pair-te6", tasks=TASKS6, pairs_with=("pair-base6", 1))
+# Per task, how many of the 8 starts succeed: global+te (base) and global (companion).
+TE_WINS = dict(zip(TASKS6, (6, 5, 8, 2, 4, 3), strict=True))
+PLAIN_WINS = dict(zip(TASKS6, (3, 5, 4, 2, 1, 4), strict=True))
+
+
+def _per_task(data: dict, wins: dict[str, int]) -> dict:
+    for r in data["records"]:
+        r["success"] = r["episode_seed"] % 8 < wins[r["task"]]
+    return data
+
+
+def test_a_suite_of_many_tasks_reads_the_te_gain_with_tasks_as_the_sample(tmp_path) -> None:
+    import numpy as np
+    from scipy import stats
+
+    from pvr_gym.board.paper import pooled_across_tasks
+    from pvr_gym.board.render import te_across_tasks_lines
+    from pvr_gym.board.rows import board_rows
+
+    board = tmp_path / "board"
+    subs = []
+    for pvr, te_wins in (("efficientnet-lite0", TE_WINS), ("efficientnet-lite1", PLAIN_WINS)):
+        base = _per_task(smoke_submission(pvr=pvr, suite=BASE6), te_wins)
+        companion = _per_task(smoke_submission(pvr=pvr, suite=COMPANION6), PLAIN_WINS)
+        subs += [_write(board, base), _write(board, companion)]
+    rows = board_rows(subs)
+    lite0 = next(r for r in rows if r["pvr"] == "efficientnet-lite0" and r["suite"] == "pair-base6 v1")
+    x = lite0["te_gain_across_tasks"]
+    gains = np.array([(TE_WINS[t] - PLAIN_WINS[t]) / 8 for t in TASKS6])
+    assert x["per_task"] == pytest.approx(dict(zip(TASKS6, gains, strict=True)))
+    # The interval is Student's t over the six per-task gains: scipy's, not ours.
+    ci = stats.ttest_1samp(gains, 0).confidence_interval(0.95)
+    assert x["mean_diff"] == pytest.approx((gains.mean(), ci.low, ci.high))
+    assert x["wins"]["a"] == 3 and x["wins"]["b"] == 1  # gains 3, 0, 4, 0, 3, -1 of 8
+    assert lite0["te_gain"][0] == pytest.approx(gains.mean())  # tasks fixed: the same estimate
+    # The board lists each base row once (the companion repeats it), with its verdict across tasks.
+    lines = te_across_tasks_lines(rows)
+    assert sum("pair-base6 v1" in line for line in lines) == 2 and not any("pair-te6" in line for line in lines)
+    lite1 = next(r for r in rows if r["pvr"] == "efficientnet-lite1" and r["suite"] == "pair-base6 v1")
+    assert lite1["te_gain_across_tasks"]["mean_diff"] == (0.0, 0.0, 0.0)
+    # Pooled over the two PVRs: each task's gain averaged over them, then t over the tasks.
+    (pooled,) = pooled_across_tasks(rows, "te_gain_across_tasks")
+    ci = stats.ttest_1samp(gains / 2, 0).confidence_interval(0.95)
+    assert pooled["te_gain_across_tasks"]["mean_diff"] == pytest.approx((gains.mean() / 2, ci.low, ci.high))
+    assert pooled["pvr"].startswith("pooled (2 PVRs") and pooled["kind"] == ("supervised", "CNN")
+    # A suite of fewer than five tasks is read on its tasks only.
+    short = [
+        _write(tmp_path / "b5", smoke_submission(suite=BASE)),
+        _write(tmp_path / "b5", smoke_submission(suite=COMPANION)),
+    ]
+    assert all(r["te_gain_across_tasks"] is None for r in board_rows(short))

@@ -138,28 +138,40 @@ class Claim:
     short: str  # the README's line: the verdict word per measured row
 
 
-def _gain_claim(rows, paper_rows, key, effect_of, name, what, condition) -> Claim:
-    """A table of every board row with ``key`` (te_gain / afa_gain) beside the paper's matching groups."""
-    table = [
-        f"| PVR | suite | {what} ({condition}, points) | kind | paper rows of that kind: mean {what} | verdict |",
-        "|---|---|---:|---|---:|---|",
-    ]
+def _gain_claim(rows, paper_rows, key, effect_of, name, what, condition, across_key: str | None = None) -> Claim:
+    """A table of every board row with ``key`` (te_gain / afa_gain) beside the paper's matching groups.
+
+    With ``across_key`` (``te_gain_across_tasks``), a row that has that read is judged on it (tasks as the
+    sample, the paper's claim being about tasks in general), and the PVRs of one suite version that all have
+    it are pooled too (:func:`pooled_across_tasks`)."""
+    head = f"| PVR | suite | {what} ({condition}, points) |"
+    rule = "|---|---|---:|"
+    if across_key:
+        head, rule = head + f" {what} across tasks (points) |", rule + "---:|"
+    table = [head + " kind | paper rows of that kind: mean " + what + " | verdict |", rule + "---|---:|---|"]
     verdicts: dict[tuple[str, str], tuple[str, list[tuple[Verdict, str]]]] = {}
-    for r in rows:
-        if r.get(key) is None:
-            continue
-        kind = our_kind(r["pvr"])
+    judged = [r for r in rows if r.get(key) is not None and not r.get("companion_of")]
+    if across_key:
+        judged += pooled_across_tasks(rows, across_key)
+    for r in judged:
+        kind = r.get("kind") or our_kind(r["pvr"])
         if kind[0] == "random weights":
             continue  # a floor, not a PVR the paper's claims are about
+        across = r.get(across_key)["mean_diff"] if across_key and r.get(across_key) else None
+        judged_on = across or r[key]
         for label, group in _groups(paper_rows, kind):
             effect = sum(effect_of(p) for p in group) / len(group) / 100
-            v = verdict(r[key], effect)
+            v = verdict(judged_on, effect)
+            cells = f"{_pts(r[key]) if r[key] else '-'} |" + (
+                f" {_pts(across) if across else '-'} |" if across_key else ""
+            )
             table.append(
-                f"| {r['pvr']} | {r['suite']} | {_pts(r[key])} | {kind[0]} {kind[1]} | {label}: {100 * effect:+.1f} | {v} |"
+                f"| {r['pvr']} | {r['suite']} | {cells} {kind[0]} {kind[1]} | {label}: {100 * effect:+.1f} | {v} |"
             )
             power = f" (power {v.power:.0%})" if v.power is not None else ""
             versus = f"{v.word}{power} vs {label.split(' ')[0]} {100 * effect:+.1f}"
-            verdicts.setdefault((r["pvr"], r["suite"]), (_pts(r[key]), []))[1].append((v, versus))
+            read = f"{_pts(judged_on)}" + (" across tasks" if across else "")
+            verdicts.setdefault((r["pvr"], r["suite"]), (read, []))[1].append((v, versus))
     if not verdicts:
         summary = short = f"{name}: not measured yet"
     else:
@@ -168,6 +180,45 @@ def _gain_claim(rows, paper_rows, key, effect_of, name, what, condition) -> Clai
         words = {k: " / ".join(dict.fromkeys(v.word for v, _ in vs)) for k, (_, vs) in verdicts.items()}
         short = f"{name}: " + "; ".join(f"{w} on {pvr} ({suite})" for (pvr, suite), w in words.items())
     return Claim(name, table, summary, short)
+
+
+def pooled_across_tasks(rows: list[dict[str, Any]], across_key: str) -> list[dict[str, Any]]:
+    """One pseudo-row per suite version where at least two PVRs of one kind (not floors) have ``across_key``
+    on the same tasks: each task's gain averaged over those PVRs, then Student's t over the tasks (the
+    PVRs' gains share the tasks, so the tasks are the unit that is resampled).
+
+    Its ``pvr`` names the PVRs pooled; ``kind`` is theirs; its on-these-tasks read (``te_gain``) is None."""
+    import numpy as np
+
+    from pvr_gym.bench.task_power import t_interval
+
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for r in rows:
+        x = r.get(across_key)
+        if not x or r.get("companion_of") or our_kind(r["pvr"])[0] == "random weights":
+            continue
+        groups.setdefault((r["suite"], our_kind(r["pvr"]), tuple(sorted(x["per_task"]))), []).append(r)
+    out = []
+    for (suite, kind, tasks), members in sorted(groups.items()):
+        if len(members) < 2:
+            continue
+        per_task = np.array([[m[across_key]["per_task"][t] for t in tasks] for m in members]).mean(axis=0)
+        lo, hi = t_interval(per_task)
+        out.append(
+            {
+                "pvr": f"pooled ({len(members)} PVRs: {', '.join(sorted(m['pvr'] for m in members))})",
+                "suite": suite,
+                "kind": kind,
+                "te_gain": None,
+                across_key: {
+                    "tasks": len(tasks),
+                    "mean_diff": (float(per_task.mean()), float(lo), float(hi)),
+                    "per_task": dict(zip(tasks, map(float, per_task), strict=True)),
+                    "wins": {"a": int((per_task > 0).sum()), "b": int((per_task < 0).sum())},
+                },
+            }
+        )
+    return out
 
 
 def _paper_gain_table(paper_rows, effect_of, what) -> list[str]:
@@ -265,7 +316,9 @@ def render(
     def afa_gain(p):
         return p["perturbed_te_afa"] - p["perturbed_te"]
 
-    te_claim = _gain_claim(rows, paper_rows, "te_gain", te_gain, "Table 3, TE helps every PVR", "TE gain", "clean")
+    te_claim = _gain_claim(
+        rows, paper_rows, "te_gain", te_gain, "Table 3, TE helps every PVR", "TE gain", "clean", "te_gain_across_tasks"
+    )
     afa_claim = _gain_claim(
         rows, paper_rows, "afa_gain", afa_gain, "Table 4, AFA makes policies robust", "AFA gain", "perturbed"
     )

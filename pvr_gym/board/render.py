@@ -127,6 +127,35 @@ def render_rankings_markdown(rankings: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def te_across_tasks_lines(rows: list[dict]) -> list[str]:
+    """The TE gain with tasks as the sample, one line per row that has it (a companion's row repeats its
+    base's, so it is left out): the interval is Student's t over the per-task gains."""
+    have = [r for r in rows if r.get("te_gain_across_tasks") and not r.get("companion_of")]
+    if not have:
+        return []
+    lines = [
+        "",
+        "## TE gain across tasks",
+        "",
+        "`global+te` minus `global`, clean scenes, paired on the same starts. *On these tasks*: tasks fixed "
+        "(the column above); *across tasks*: tasks as the sample (Student's t over the per-task gains), a claim "
+        "about tasks like these. Between-task SD: the spread of the true per-task gain (sampling noise taken out).",
+        "",
+        "| PVR | suite | TE gain on these tasks (points) | TE gain across tasks (points) | resolved across tasks "
+        "| between-task SD | tasks TE ahead / behind |",
+        "|---|---|---:|---:|---|---:|---:|",
+    ]
+    for r in have:
+        x = r["te_gain_across_tasks"]
+        lo, hi = x["mean_diff"][1:]
+        sd = _points(x["between_task_sd"]).replace("+", "") if x["between_task_sd"] else "-"
+        lines.append(
+            f"| {_md(r['pvr'])} | {_md(r['suite'])} | {_points(r['te_gain'])} | {_points(x['mean_diff'])} "
+            f"| {'yes' if lo > 0 or hi < 0 else 'no'} | {sd} | {x['wins']['a']} / {x['wins']['b']} |"
+        )
+    return lines
+
+
 def _ranked(rows: list[dict]) -> list[tuple[str, dict]]:
     """(rank, row) in board order: ranks restart per suite; a refuted row gets ``-``."""
     out, rank, last_suite = [], 0, None
@@ -186,6 +215,7 @@ def render_markdown(
                 f"| {_md(r['pvr'])} | {_md(r['suite'])} | {_md(f['factor'])} ({_md(', '.join(f['conditions']))}) | {_pct(f['te'])} "
                 f"| {_pct(f['te_retained'])} | {_pct(f['afa'])} | {_pct(f['afa_gain'])} |"
             )
+    lines += te_across_tasks_lines(rows)
     lines += ["", *render_rankings_markdown(rankings or [])]
     lines += [
         "## Paired PVR differences",

@@ -41,9 +41,7 @@ def board_rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             "perturbed": table.aggregate(te, "perturbed")["mean"] if perturbed else None,
             "drop": table.difference((te, "clean"), (te, "perturbed"))["mean_diff"] if perturbed else None,
             "afa_perturbed": table.aggregate(afa, "perturbed")["mean"] if afa and perturbed else None,
-            "te_gain": _te_gain(table, te)
-            if "global" in methods
-            else _te_gain_with_companion(path, data, te, companions),
+            **_te_gains(table if "global" in methods else _paired_with_companion(path, data, te, companions), te),
             "afa_gain": table.difference((afa, "perturbed"), (te, "perturbed"))["mean_diff"]
             if afa and perturbed
             else None,
@@ -55,8 +53,9 @@ def board_rows(submissions: list[tuple[Path, dict]]) -> list[dict[str, Any]]:
             # A companion's `global` is not the `global+te` the columns name: its row shows the TE gain it
             # pairs for (with the base suite's submission of the same PVR) and its verification.
             base = _base_of(data, submissions)
-            gain = _te_gain_with_companion(base[0], base[1], "global+te", companions) if base else None
-            row.update(clean=None, perturbed=None, drop=None, te_gain=gain, factors=[], companion_of=pairs)
+            paired = _paired_with_companion(base[0], base[1], "global+te", companions) if base else None
+            row.update(clean=None, perturbed=None, drop=None, factors=[], companion_of=pairs)
+            row.update(_te_gains(paired, "global+te"))
         row["verification"], row["stale"] = _latest_verification(path, data)
         rows.append(row)
     # A refuted submission is shown, last in its suite, and not ranked; a companion row is not ranked either.
@@ -86,9 +85,9 @@ def _companions(submissions: list[tuple[Path, dict]]) -> dict[tuple, tuple[Path,
     return out
 
 
-def _te_gain_with_companion(path: Path, data: dict, te: str, companions: dict) -> tuple | None:
-    """TE gain from a companion submission's ``global`` clean episodes paired with this one's ``te`` clean
-    episodes (the same PVR and weights, the same starts); None without a companion."""
+def _paired_with_companion(path: Path, data: dict, te: str, companions: dict):
+    """A ScoreTable of this submission's ``te`` clean episodes and its companion's ``global`` clean episodes
+    (the same PVR and weights, the same starts); None without a companion."""
     from pvr_gym.bench.stats import ScoreTable
 
     key = (data["pvr"]["name"], data["pvr"]["weights_sha256"], data["suite"]["name"], data["suite"]["version"])
@@ -103,12 +102,28 @@ def _te_gain_with_companion(path: Path, data: dict, te: str, companions: dict) -
             other_path,
             [f"its global clean episodes are not the starts of {path.name}'s {te} clean episodes: they cannot pair"],
         )
-    return _te_gain(ScoreTable.from_records(mine + theirs), te)
+    return ScoreTable.from_records(mine + theirs)
 
 
-def _te_gain(table, te: str) -> tuple[float, float, float]:
-    """TE gain: ``te`` minus ``global``, clean scenes, paired on the table's starts."""
-    return table.difference((te, "clean"), ("global", "clean"))["mean_diff"]
+# Fewer tasks than this and a t interval over tasks says little (df < 4): the TE gain is read on these tasks only.
+MIN_TASKS_ACROSS = 5
+
+
+def _te_gains(table, te: str) -> dict[str, Any]:
+    """``te_gain``: ``te`` minus ``global``, clean scenes, paired on the table's starts (tasks fixed), and
+    ``te_gain_across_tasks``: the same read with tasks as the sample (``ScoreTable.across_tasks``: Student's
+    t over per-task gains, the per-task gains and the between-task SD), for suites of at least
+    ``MIN_TASKS_ACROSS`` tasks. Both None without a ``global`` to pair with."""
+    if table is None or ("global", "clean") not in table.data:
+        return {"te_gain": None, "te_gain_across_tasks": None}
+    across = None
+    if len(table.tasks) >= MIN_TASKS_ACROSS:
+        x = table.across_tasks((te, "clean"), ("global", "clean"))
+        across = {k: x[k] for k in ("tasks", "mean_diff", "per_task", "wins", "between_task_sd")}
+    return {
+        "te_gain": table.difference((te, "clean"), ("global", "clean"))["mean_diff"],
+        "te_gain_across_tasks": across,
+    }
 
 
 def _latest_verification(path: Path, data: dict[str, Any]) -> tuple[dict[str, Any] | None, str]:
