@@ -75,6 +75,23 @@ def submission_cells(docs: list[dict], method: str = "global+te") -> list[tuple[
     return out
 
 
+def te_gain_cells(docs: list[dict], companions: list[dict]) -> list[tuple[str, str, float, int]]:
+    """(task, pvr, TE gain, pairs) per cell: a base submission's ``global+te`` clean success minus its
+    companion's ``global`` on the same starts (the same PVR and weights)."""
+    out = []
+    for c in companions:
+        name, version = c["suite"]["definition"]["pairs_with"]
+        base = [
+            d for d in docs if (d["suite"]["name"], d["suite"]["version"]) == (name, version) and d["pvr"] == c["pvr"]
+        ]
+        if not base:
+            continue
+        te = {(t, p): (s, n) for t, p, s, n in submission_cells(base)}
+        plain = {(t, p): s for t, p, s, _ in submission_cells([c], method="global")}
+        out += [(t, p, te[(t, p)][0] - plain[(t, p)], te[(t, p)][1]) for (t, p) in plain if (t, p) in te]
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--survey", help="the task survey's JSON")
@@ -95,8 +112,12 @@ def main() -> None:
     if args.survey:
         sources["survey"] = survey_cells(json.loads(Path(args.survey).read_text()), args.survey_pvrs)
     by_version: dict[str, list[dict]] = {}
+    companions: list[dict] = []
     for s in args.submissions:  # one source per suite version: v1's 3 tasks and v2's 24 are different samples
         d = json.loads(Path(s).read_text())
+        if d["suite"].get("definition", {}).get("pairs_with"):  # its global pairs with its base's global+te
+            companions.append(d)
+            continue
         by_version.setdefault(f"{d['suite']['name']} v{d['suite']['version']}", []).append(d)
     for version, docs in sorted(by_version.items()):
         pvrs = [d["pvr"]["name"] for d in docs]
@@ -122,6 +143,19 @@ def main() -> None:
                 entry[f"{score}_pretrained"] = correlations(mine, reps=args.reps)
                 print("\n".join(["", *format_summary(entry[f"{score}_pretrained"], score, f"{name}, pretrained PVRs")]))
         result["sources"][name] = entry
+    # Does TE help more where the features are more entangled (the paper's reason for TE)? Positive rho.
+    result["te_gain_sources"] = {}
+    for d in companions:
+        name, version = d["suite"]["definition"]["pairs_with"]
+        key = f"{name} v{version}"
+        if key in result["te_gain_sources"]:
+            continue
+        cells = te_gain_cells(by_version.get(key, []), [c for c in companions if c["suite"] == d["suite"]])
+        scored = [{"task": t, "pvr": p, "te_gain": g, "pairs": n, **probe_task(t, p, probes)} for t, p, g, n in cells]
+        cs = [Cell(c["task"], c["pvr"], c["nn_phase_error"], c["te_gain"], c["pairs"]) for c in scored]
+        entry = {"cells": scored, "nn_phase_error": correlations(cs, reps=args.reps)}
+        print("\n".join(["", *format_summary(entry["nn_phase_error"], "nn_phase_error", f"{key}, TE gain")]))
+        result["te_gain_sources"][key] = entry
     out.write_text(json.dumps(result, indent=1))
     if args.plot:
         panels = {}

@@ -301,7 +301,36 @@ def _trap_section() -> tuple[list[str], str]:
                 lines.append(f"| {source}, {who} | {label} | {rho:+.2f} [{iv[0]:+.2f}, {iv[1]:+.2f}] | {n} | {word} |")
                 if view == "within_task":
                     summary.append(f"{source}, {who}, within task {rho:+.2f} [{iv[0]:+.2f}, {iv[1]:+.2f}]: {word}")
+    lines += _te_gain_vs_entanglement(data.get("te_gain_sources", {}))
     return lines, "The Temporal Trap (entanglement predicts failure): " + "; ".join(summary)
+
+
+def _te_gain_vs_entanglement(sources: dict[str, Any]) -> list[str]:
+    """The paper's reason for TE read off the cells: TE should help most where the features are most
+    entangled, a positive rho of the probe's NN phase error against each cell's TE gain."""
+    if not sources:
+        return []
+    lines = [
+        "",
+        "Does TE help most where the features are most entangled (the paper's reason for TE)? Spearman's rho of",
+        "the NN phase error against each cell's TE gain (`global+te` minus `global`, clean, the same starts); the",
+        "reason predicts a positive rho. Intervals resample tasks.",
+        "",
+        "| cells | view | rho [95% CI] | rests on | verdict |",
+        "|---|---|---:|---|---|",
+    ]
+    for source, entry in sources.items():
+        s = entry["nn_phase_error"]
+        for view, label, n in (
+            ("all", "all cells", f"{s['cells']} cells, {s['tasks']} tasks"),
+            ("within_task", "within task", f"{s['within_task']['tasks']} tasks"),
+        ):
+            rho, iv = s[view]["rho"], s[view]["interval"]
+            if rho is None or iv is None:
+                continue
+            word = "supports" if iv[0] > 0 else "against" if iv[1] < 0 else "not resolved"
+            lines.append(f"| {source}, TE gain | {label} | {rho:+.2f} [{iv[0]:+.2f}, {iv[1]:+.2f}] | {n} | {word} |")
+    return lines
 
 
 def render(
