@@ -172,13 +172,21 @@ MUTANTS = [
     Mutant(
         "board-te-gain-sign",
         "pvr_gym/board/rows.py",
-        'return table.difference((te, "clean"), ("global", "clean"))["mean_diff"]',
-        'return table.difference(("global", "clean"), (te, "clean"))["mean_diff"]',
+'"te_gain": table.difference((te, "clean"), ("global", "clean"))["mean_diff"],',
+        '"te_gain": table.difference(("global", "clean"), (te, "clean"))["mean_diff"],',
         (
             f"{CORE}::test_summary_and_board_columns_equal_values_computed_by_hand",
             "tests/test_companion_suite.py::test_the_te_gain_of_a_base_row_comes_from_its_companion_on_the_same_starts",
         ),
         "the board's TE gain has its sign flipped",
+    ),
+    Mutant(
+        "board-te-gain-across-tasks-sign",
+        "pvr_gym/board/rows.py",
+        'x = table.across_tasks((te, "clean"), ("global", "clean"))',
+        'x = table.across_tasks(("global", "clean"), (te, "clean"))',
+        ("tests/test_companion_suite.py::test_a_suite_of_many_tasks_reads_the_te_gain_with_tasks_as_the_sample",),
+        "the board's across-task TE gain has its sign flipped",
     ),
     Mutant(
         "results-without-dedup",
