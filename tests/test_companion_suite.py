@@ -129,6 +129,13 @@ def test_a_suite_of_many_tasks_reads_the_te_gain_with_tasks_as_the_sample(tmp_pa
     ci = stats.ttest_1samp(gains / 2, 0).confidence_interval(0.95)
     assert pooled["te_gain_across_tasks"]["mean_diff"] == pytest.approx((gains.mean() / 2, ci.low, ci.high))
     assert pooled["pvr"].startswith("pooled (2 PVRs") and pooled["kind"] == ("supervised", "CNN")
+    # And the two PVRs' gains against each other: Lite1's gain is 0 on every task, so Lite0 - Lite1 is Lite0's.
+    from pvr_gym.board.paper import _pairwise_gain_lines
+
+    judged = [r for r in rows if r["suite"] == "pair-base6 v1"] + [pooled]
+    (line,) = [x for x in _pairwise_gain_lines(judged, "te_gain_across_tasks", "TE gain") if "lite0 | " in x]
+    lo, hi = stats.ttest_1samp(gains, 0).confidence_interval(0.95)
+    assert f"| {100 * gains.mean():+.1f} [{100 * lo:+.1f}, {100 * hi:+.1f}] |" in line
     # A suite of fewer than five tasks is read on its tasks only.
     short = [
         _write(tmp_path / "b5", smoke_submission(suite=BASE)),

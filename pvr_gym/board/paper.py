@@ -179,7 +179,41 @@ def _gain_claim(rows, paper_rows, key, effect_of, name, what, condition, across_
         summary = f"{name}: " + "; ".join(parts)
         words = {k: " / ".join(dict.fromkeys(v.word for v, _ in vs)) for k, (_, vs) in verdicts.items()}
         short = f"{name}: " + "; ".join(f"{w} on {pvr} ({suite})" for (pvr, suite), w in words.items())
+    if across_key:
+        table += _pairwise_gain_lines(judged, across_key, what)
     return Claim(name, table, summary, short)
+
+
+def _pairwise_gain_lines(judged: list[dict[str, Any]], across_key: str, what: str) -> list[str]:
+    """For each pooled group: does one PVR's gain differ from another's? Per pair, Student's t over the
+    per-task differences of their gains (the same tasks and starts), so a verdict that differs between two
+    PVRs is read against the difference it rests on."""
+    import itertools
+
+    import numpy as np
+
+    from pvr_gym.bench.task_power import t_interval
+
+    lines: list[str] = []
+    for pooled in (r for r in judged if r.get("members")):
+        members = [r for r in judged if r["suite"] == pooled["suite"] and r["pvr"] in pooled["members"]]
+        tasks = sorted(pooled[across_key]["per_task"])
+        if not lines:
+            lines += [
+                "",
+                f"Do the PVRs' {what}s differ? A minus B of their {what}s, Student's t over the per-task differences:",
+                "",
+                f"| suite | A | B | A - B of the {what} across tasks (points) | resolved |",
+                "|---|---|---|---:|---|",
+            ]
+        for a, b in itertools.combinations(sorted(members, key=lambda r: r["pvr"]), 2):
+            d = np.array([a[across_key]["per_task"][t] - b[across_key]["per_task"][t] for t in tasks])
+            lo, hi = t_interval(d)
+            iv = (float(d.mean()), float(lo), float(hi))
+            lines.append(
+                f"| {pooled['suite']} | {a['pvr']} | {b['pvr']} | {_pts(iv)} | {'yes' if lo > 0 or hi < 0 else 'no'} |"
+            )
+    return lines
 
 
 def pooled_across_tasks(rows: list[dict[str, Any]], across_key: str) -> list[dict[str, Any]]:
@@ -209,6 +243,7 @@ def pooled_across_tasks(rows: list[dict[str, Any]], across_key: str) -> list[dic
                 "pvr": f"pooled ({len(members)} PVRs: {', '.join(sorted(m['pvr'] for m in members))})",
                 "suite": suite,
                 "kind": kind,
+                "members": sorted(m["pvr"] for m in members),
                 "te_gain": None,
                 across_key: {
                     "tasks": len(tasks),
