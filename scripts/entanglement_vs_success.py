@@ -92,6 +92,28 @@ def te_gain_cells(docs: list[dict], companions: list[dict]) -> list[tuple[str, s
     return out
 
 
+def te_gain_by_quartile(te_cells: list[dict], success_cells: list[dict]) -> list[dict]:
+    """The TE-gain cells cut into quarters by NN phase error: each quarter's mean entanglement, TE gain and
+    ``global+te`` success (from the base suite's cells), so a correlation can be read as where the gain is."""
+    success = {(c["task"], c["pvr"]): c["success"] for c in success_cells}
+    cells = sorted(te_cells, key=lambda c: c["nn_phase_error"])
+    out = []
+    for i, part in enumerate(np.array_split(np.arange(len(cells)), 4), 1):
+        chosen = [cells[j] for j in part]
+        if not chosen:
+            continue
+        out.append(
+            {
+                "quartile": i,
+                "cells": len(chosen),
+                "nn_phase_error": float(np.mean([c["nn_phase_error"] for c in chosen])),
+                "te_gain": float(np.mean([c["te_gain"] for c in chosen])),
+                "success_te": float(np.mean([success.get((c["task"], c["pvr"]), np.nan) for c in chosen])),
+            }
+        )
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--survey", help="the task survey's JSON")
@@ -154,6 +176,12 @@ def main() -> None:
         scored = [{"task": t, "pvr": p, "te_gain": g, "pairs": n, **probe_task(t, p, probes)} for t, p, g, n in cells]
         cs = [Cell(c["task"], c["pvr"], c["nn_phase_error"], c["te_gain"], c["pairs"]) for c in scored]
         entry = {"cells": scored, "nn_phase_error": correlations(cs, reps=args.reps)}
+        entry["by_quartile"] = te_gain_by_quartile(scored, result["sources"].get(key, {}).get("cells", []))
+        for q in entry["by_quartile"]:
+            print(
+                f"NN phase error quartile {q['quartile']} ({q['cells']} cells, mean {q['nn_phase_error']:.3f}): "
+                f"TE gain {100 * q['te_gain']:+.1f} points, global+te success {100 * q['success_te']:.1f}%"
+            )
         print("\n".join(["", *format_summary(entry["nn_phase_error"], "nn_phase_error", f"{key}, TE gain")]))
         result["te_gain_sources"][key] = entry
     out.write_text(json.dumps(result, indent=1))

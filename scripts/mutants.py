@@ -172,7 +172,7 @@ MUTANTS = [
     Mutant(
         "board-te-gain-sign",
         "pvr_gym/board/rows.py",
-'"te_gain": table.difference((te, "clean"), ("global", "clean"))["mean_diff"],',
+        '"te_gain": table.difference((te, "clean"), ("global", "clean"))["mean_diff"],',
         '"te_gain": table.difference(("global", "clean"), (te, "clean"))["mean_diff"],',
         (
             f"{CORE}::test_summary_and_board_columns_equal_values_computed_by_hand",

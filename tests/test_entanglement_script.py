@@ -55,3 +55,15 @@ def test_te_gain_cells_pair_a_base_with_its_own_pvrs_companion() -> None:
         ("DoorOpen", "efficientnet-lite0"): (pytest.approx(0.0), 8),
     }
     assert script.te_gain_cells([other], [companion]) == []  # no base of its PVR: no cells
+
+
+def test_te_gain_by_quartile_cuts_cells_by_entanglement_and_reads_each_quarter() -> None:
+    script = _script()
+    te_cells = [{"task": f"T{i}", "pvr": "p", "nn_phase_error": 0.1 * (8 - i), "te_gain": float(i)} for i in range(8)]
+    success = [{"task": f"T{i}", "pvr": "p", "success": i / 10} for i in range(8)]
+    quarters = script.te_gain_by_quartile(te_cells, success)
+    assert [q["cells"] for q in quarters] == [2, 2, 2, 2]
+    # The least entangled quarter is T7 and T6 (errors 0.1, 0.2): their gains 7 and 6, successes 0.7, 0.6.
+    assert quarters[0]["nn_phase_error"] == pytest.approx(0.15)
+    assert quarters[0]["te_gain"] == pytest.approx(6.5) and quarters[0]["success_te"] == pytest.approx(0.65)
+    assert quarters[-1]["te_gain"] == pytest.approx(0.5)
