@@ -19,7 +19,7 @@ def _key(r):
 def _rank_v1(pvr: str) -> dict:
     """The PVR's `rank` v1 submission (the numbers below are v1's; v2 submissions sit beside it)."""
     docs = [json.loads(p.read_text()) for p in sorted((ROOT / "submissions").glob(f"{pvr}-rank-*.json"))]
-    (doc,) = [d for d in docs if d["suite"]["version"] == 1]
+    (doc,) = [d for d in docs if (d["suite"]["name"], d["suite"]["version"]) == ("rank", 1)]  # not rank-te
     return doc
 
 
