@@ -299,6 +299,20 @@ def _ct_section(submissions) -> tuple[list[str], str]:
     return head, f"Table 2, CT + TE beats CT (+18.3): {v.word}, {_pts(gain)} ({latest['pvr']['name']})"
 
 
+def _rho_views(s: dict[str, Any]) -> list[tuple[str, str, str, float, list[float]]]:
+    """(view, label, what it rests on, rho, interval) of a ``correlations`` summary: over all cells and
+    within task, the views that have a rho and an interval."""
+    views = (
+        ("all", "all cells", f"{s['cells']} cells, {s['tasks']} tasks"),
+        ("within_task", "within task", f"{s['within_task']['tasks']} tasks"),
+    )
+    return [
+        (view, label, n, s[view]["rho"], s[view]["interval"])
+        for view, label, n in views
+        if s[view]["rho"] is not None and s[view]["interval"] is not None
+    ]
+
+
 def _trap_section() -> tuple[list[str], str]:
     if not CELLS.exists():
         return ["Not measured yet."], "The Temporal Trap (entanglement predicts failure): not measured yet"
@@ -318,13 +332,7 @@ def _trap_section() -> tuple[list[str], str]:
             if key not in entry:
                 continue
             s = entry[key]
-            for view, label, n in (
-                ("all", "all cells", f"{s['cells']} cells, {s['tasks']} tasks"),
-                ("within_task", "within task", f"{s['within_task']['tasks']} tasks"),
-            ):
-                rho, iv = s[view]["rho"], s[view]["interval"]
-                if rho is None or iv is None:
-                    continue
+            for view, label, n, rho, iv in _rho_views(s):
                 if s["tasks"] < 5:
                     word = "not resolved (under 5 tasks)"
                 elif iv[1] < 0:
@@ -355,14 +363,7 @@ def _te_gain_vs_entanglement(sources: dict[str, Any]) -> list[str]:
         "|---|---|---:|---|---|",
     ]
     for source, entry in sources.items():
-        s = entry["nn_phase_error"]
-        for view, label, n in (
-            ("all", "all cells", f"{s['cells']} cells, {s['tasks']} tasks"),
-            ("within_task", "within task", f"{s['within_task']['tasks']} tasks"),
-        ):
-            rho, iv = s[view]["rho"], s[view]["interval"]
-            if rho is None or iv is None:
-                continue
+        for _, label, n, rho, iv in _rho_views(entry["nn_phase_error"]):
             word = "supports" if iv[0] > 0 else "against" if iv[1] < 0 else "not resolved"
             lines.append(f"| {source}, TE gain | {label} | {rho:+.2f} [{iv[0]:+.2f}, {iv[1]:+.2f}] | {n} | {word} |")
     return lines
